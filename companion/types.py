@@ -1,0 +1,209 @@
+"""Typed values shared by the companion and the simulator.
+
+Conventions (DESIGN.md s.3-4):
+- World frame NWU (x north, y west, z up); body frame FLU (x forward, y left, z up).
+- Arm j (1..4) points along e_j in FLU: e_1 = [1, 1, 0]/sqrt2, e_2 = [1, -1, 0]/sqrt2,
+  e_3 = [-1, -1, 0]/sqrt2, e_4 = [-1, 1, 0]/sqrt2 (X configuration, eq. 2 of the paper).
+- Quaternions are w-first (`q_wxyz`) and rotate body vectors into the world frame.
+- SI units, named in the field (`_m`, `_m_s`, `_rad`, `_N`, `_s`, `_us`, `_volts`).
+- Every input sample carries the time it was taken (`t_s`, the owner clock of DESIGN.md s.5).
+
+Only companion/mavlink/frames.py (and sim_bridge/mavlink_server.py) convert to NED/FRD.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+SQRT1_2 = float(np.sqrt(0.5))
+
+#: Arm directions e_j in the body frame (FLU), rows j = 1..4.
+ARM_DIRS_FLU = np.array(
+    [
+        [SQRT1_2, SQRT1_2, 0.0],
+        [SQRT1_2, -SQRT1_2, 0.0],
+        [-SQRT1_2, -SQRT1_2, 0.0],
+        [-SQRT1_2, SQRT1_2, 0.0],
+    ]
+)
+ARM_DIRS_FLU.setflags(write=False)
+
+N_ARMS = 4
+GRAVITY_M_S2 = 9.81
+
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class HallFrame:
+    """One frame from the Nano: sequence number, Nano clock, and four raw 10-bit ADC counts.
+
+    `adc[j-1]` is arm j's A1302 output, 0..1023 counts of the 5 V reference.
+    """
+
+    seq: int
+    t_us: int
+    adc: tuple[int, int, int, int]
+
+
+@dataclass(frozen=True)
+class HallSample:
+    """A decoded Hall frame in physical units, stamped on arrival by the host clock."""
+
+    t_s: float
+    seq: int
+    volts: tuple[float, float, float, float]
+    arm_length_m: tuple[float, float, float, float]
+    fault: tuple[bool, bool, bool, bool] = (False, False, False, False)
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """Filtered state of the four arms: length l_j [m] and rate dl_j/dt [m/s], body frame along e_j."""
+
+    t_s: float
+    length_m: tuple[float, float, float, float]
+    rate_m_s: tuple[float, float, float, float]
+    deflection_m: tuple[float, float, float, float]  # L - l_j, positive when compressed
+    stale: bool = False
+    faulty: tuple[bool, bool, bool, bool] = (False, False, False, False)
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """Body-frame IMU sample (FLU): specific force [m/s^2] and angular rate [rad/s]."""
+
+    t_s: float
+    accel_flu_m_s2: Vec3
+    gyro_flu_rad_s: Vec3
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """Estimated vehicle state as the autopilot reports it, converted to NWU/FLU."""
+
+    t_s: float
+    pos_nwu_m: Vec3
+    vel_nwu_m_s: Vec3
+    q_wxyz: Quat  # body FLU -> world NWU
+    omega_flu_rad_s: Vec3 = (0.0, 0.0, 0.0)
+
+
+class ImpactSource(str, Enum):
+    HALL = "hall"
+    IMU = "imu"
+
+
+@dataclass(frozen=True)
+class ImpactEvent:
+    """A detected impact.
+
+    `direction_*` is the unit vector from the robot's centre towards the contact (the direction the
+    obstacle pushes from, negated): the recovery moves along -direction (eq. 17).
+    """
+
+    t_s: float
+    source: ImpactSource
+    direction_flu: Vec3
+    direction_nwu: Vec3
+    arms: tuple[int, ...]  # arm numbers 1..4 that see the contact (empty for IMU detection)
+    force_N: float  # magnitude of the estimated contact force at detection
+    speed_m_s: float  # estimated approach speed along the direction (0 if unknown)
+    contact_pos_nwu_m: Vec3 | None = None
+
+
+@dataclass(frozen=True)
+class AttitudeTarget:
+    """Attitude + collective thrust setpoint (maps to SET_ATTITUDE_TARGET).
+
+    `thrust_N` is the total thrust along body +z; the MAVLink boundary normalizes it.
+    """
+
+    t_s: float
+    q_wxyz: Quat  # desired body FLU -> world NWU
+    thrust_N: float
+    body_rate_flu_rad_s: Vec3 | None = None  # None: let the autopilot's attitude loop decide
+
+
+@dataclass(frozen=True)
+class PositionTarget:
+    """Position/velocity/acceleration setpoint (maps to SET_POSITION_TARGET_LOCAL_NED).
+
+    A field set to None is unset (ignored by the autopilot), as PX4's type_mask does.
+    """
+
+    t_s: float
+    pos_nwu_m: Vec3 | None = None
+    vel_nwu_m_s: Vec3 | None = None
+    acc_nwu_m_s2: Vec3 | None = None
+    yaw_rad: float | None = None  # yaw about +z up, NWU (0 = north, positive towards west)
+
+
+@dataclass(frozen=True)
+class FlatOutput:
+    """Reference for the tracking controller at one instant (trajectory.update(t_s) -> FlatOutput)."""
+
+    pos_nwu_m: Vec3
+    vel_nwu_m_s: Vec3 = (0.0, 0.0, 0.0)
+    acc_nwu_m_s2: Vec3 = (0.0, 0.0, 0.0)
+    yaw_rad: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class StampedHallFrame:
+    """A Hall frame with the host time it arrived (`t_s`, the companion's clock)."""
+
+    t_s: float
+    frame: HallFrame
+
+
+@dataclass(frozen=True)
+class AutopilotStatus:
+    """What the autopilot reports about itself (HEARTBEAT, EXTENDED_SYS_STATE), decoded."""
+
+    t_s: float
+    armed: bool
+    mode: str  # PX4 mode name: "POSCTL", "OFFBOARD", "HOLD", "LAND", "TAKEOFF", ...
+    landed: bool
+
+
+@dataclass(frozen=True)
+class CoreInputs:
+    """Everything CompanionCore.step sees in one cycle; each item carries its own timestamp.
+
+    `hall` and `imu` hold every sample that arrived since the previous step (possibly none);
+    `vehicle` and `status` are the latest received (None until the first one arrives).
+    """
+
+    hall: tuple[StampedHallFrame, ...] = ()
+    imu: tuple[ImuSample, ...] = ()
+    vehicle: VehicleState | None = None
+    status: AutopilotStatus | None = None
+
+
+class Request(str, Enum):
+    """Actions the core asks its shell to perform on the autopilot."""
+
+    ARM = "arm"
+    OFFBOARD = "offboard"
+    LAND = "land"
+    HOLD = "hold"
+    DISARM = "disarm"
+
+
+@dataclass(frozen=True)
+class CoreOutputs:
+    """What CompanionCore.step decides: at most one setpoint, requests, events, and its phase."""
+
+    attitude: AttitudeTarget | None = None
+    position: PositionTarget | None = None
+    requests: tuple[Request, ...] = ()
+    impacts: tuple[ImpactEvent, ...] = ()
+    phase: str = "idle"
+    done: bool = False
+    warnings: tuple[str, ...] = ()

@@ -1,0 +1,46 @@
+"""Round-trips and known values for every NWU/FLU <-> NED/FRD conversion."""
+import numpy as np
+from hypothesis import given, strategies as st
+
+from companion.mavlink import frames
+
+finite = st.floats(-1e3, 1e3, allow_nan=False)
+vec = st.tuples(finite, finite, finite)
+
+
+def _quat_to_R(q):
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+@given(vec)
+def test_vectors_round_trip(v):
+    assert np.allclose(frames.ned_to_nwu(frames.nwu_to_ned(v)), v)
+    assert np.allclose(frames.frd_to_flu(frames.flu_to_frd(v)), v)
+
+
+def test_known_vectors():
+    # 1 m up in NWU is -1 m (down) in NED; 1 m west is -1 m east.
+    assert np.allclose(frames.nwu_to_ned([0, 1, 1]), [0, -1, -1])
+    assert np.allclose(frames.flu_to_frd([1, 1, 1]), [1, -1, -1])
+
+
+@given(st.tuples(finite, finite, finite, finite).filter(lambda q: np.linalg.norm(q) > 1e-3), vec)
+def test_quaternion_conversion_is_consistent_with_vectors(q, v_body):
+    q = np.asarray(q) / np.linalg.norm(q)
+    q_ned = frames.q_nwu_flu_to_ned_frd(q)
+    # Rotating a body vector then converting must equal converting then rotating.
+    lhs = frames.nwu_to_ned(_quat_to_R(q) @ np.asarray(v_body))
+    rhs = _quat_to_R(q_ned) @ frames.flu_to_frd(v_body)
+    assert np.allclose(lhs, rhs, atol=1e-9 * (1 + np.linalg.norm(v_body)))
+    assert np.allclose(frames.q_ned_frd_to_nwu_flu(q_ned), q)
+
+
+def test_yaw():
+    # Facing west is +90 deg in NWU and -90 deg (i.e. 270) in NED.
+    assert frames.yaw_nwu_to_ned(np.pi / 2) == -np.pi / 2
+    assert frames.yaw_ned_to_nwu(frames.yaw_nwu_to_ned(0.3)) == 0.3
