@@ -23,7 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("hall-decode", help="decode a raw capture of the Nano's bytes")
     d.add_argument("file")
     d.add_argument("--json", action="store_true")
-    add_handler(d, "companion.hall.tools:cli_decode")
+    add_handler(d, "companion.hall.decode_cmd:cli_decode")
 
     m = sub.add_parser("hall-monitor", help="live volts, arm lengths and deflections")
     m.add_argument("--hall", required=True, help="Hall serial URL")
