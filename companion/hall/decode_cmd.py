@@ -1,0 +1,77 @@
+"""`arq-companion hall-decode FILE [--json]`: decode a raw capture of the Nano's serial bytes.
+
+JSON contract (DESIGN.md s.6): {"frames": [{"seq", "t_us", "adc": [4 counts, arms 1-4]}...],
+"bad_frames": n, "bytes_skipped": n}. Bytes left over at the end of the file count as skipped.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from companion.clitools import print_json
+from companion.errors import UserError
+from companion.hall.codec import ADC_REF_VOLTS, FrameDecoder, seq_delta, t_us_delta
+
+_CHUNK = 1 << 20
+
+
+def _read_decode(path: Path) -> tuple[list, FrameDecoder]:
+    if not path.exists():
+        raise UserError(f"FILE {str(path)!r} does not exist")
+    if path.is_dir():
+        raise UserError(f"FILE {str(path)!r} is a directory, expected a raw capture file")
+    dec = FrameDecoder()
+    frames = []
+    try:
+        with path.open("rb") as fh:
+            while chunk := fh.read(_CHUNK):
+                frames += dec.feed(chunk)
+    except OSError as exc:
+        raise UserError(f"FILE {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    dec.flush()
+    return frames, dec
+
+
+def summarize(frames: list) -> dict:
+    """Frame-rate and gap figures of a decoded capture (Nano clock), for the human-readable output."""
+    out = {"frames": len(frames)}
+    if len(frames) >= 2:
+        dts = [t_us_delta(a.t_us, b.t_us) for a, b in zip(frames, frames[1:])]
+        steps = [seq_delta(a.seq, b.seq) for a, b in zip(frames, frames[1:])]
+        gaps = sum(d - 1 for d in steps if d > 1)
+        span_us = sum(dts)
+        out.update(
+            span_s=span_us * 1e-6,
+            # sample rate of the Nano: sequence steps (dropped frames included) per second of its clock
+            rate_hz=sum(steps) / (span_us * 1e-6) if span_us else float("nan"),
+            dt_min_us=min(dts),
+            dt_max_us=max(dts),
+            missing_frames=gaps,
+        )
+    return out
+
+
+def cli_decode(args: argparse.Namespace) -> int:
+    frames, dec = _read_decode(Path(args.file))
+    if args.json:
+        print_json(
+            {
+                "frames": [{"seq": f.seq, "t_us": f.t_us, "adc": list(f.adc)} for f in frames],
+                "bad_frames": dec.bad_frames,
+                "bytes_skipped": dec.bytes_skipped,
+            }
+        )
+        return 0
+    s = summarize(frames)
+    print(f"{args.file}: {dec.frames_ok} frames, {dec.bad_frames} bad frames, {dec.bytes_skipped} bytes skipped")
+    if len(frames) >= 2:
+        print(
+            f"span {s['span_s']:.3f} s, rate {s['rate_hz']:.1f} Hz, frame interval {s['dt_min_us']}..{s['dt_max_us']} us, "
+            f"{s['missing_frames']} missing (sequence gaps)"
+        )
+    if frames:
+        print("first frames (seq, t_us, counts and volts of arms 1-4):")
+        for f in frames[:5]:
+            volts = " ".join(f"{a:4d} ({a * ADC_REF_VOLTS / 1024:.3f} V)" for a in f.adc)
+            print(f"  {f.seq:5d} {f.t_us:10d}  {volts}")
+    return 0
