@@ -1,0 +1,215 @@
+"""The robot as others use it: parameters + walls -> initial_state / step / derivative / energy / contacts.
+
+Pure: no I/O, no clock; time is carried in the state and advanced by `step`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from companion.errors import UserError, require_finite, require_positive
+from companion.types import ARM_DIRS_FLU
+from sim_bridge.dynamics import integrate as _int
+from sim_bridge.dynamics.compliant import energy_compliant
+from sim_bridge.dynamics.contact import Contact, cage_contact, contact_potential, quat_to_rot
+from sim_bridge.dynamics.params import RobotParams, Wall, pack_params, pack_walls
+
+
+@dataclass(frozen=True, eq=False)
+class State:
+    """Robot state at time `t_s` [s] around the flat vector `x` (layout in loads.py).
+
+    Accessors return copies in the project's frames: world NWU, body FLU, q_wxyz body -> world.
+    """
+
+    t_s: float
+    x: np.ndarray
+
+    @property
+    def pos_nwu_m(self) -> np.ndarray:
+        return self.x[0:3].copy()
+
+    @property
+    def vel_nwu_m_s(self) -> np.ndarray:
+        return self.x[3:6].copy()
+
+    @property
+    def q_wxyz(self) -> np.ndarray:
+        return self.x[6:10].copy()
+
+    @property
+    def omega_flu_rad_s(self) -> np.ndarray:
+        return self.x[10:13].copy()
+
+    @property
+    def arm_length_m(self) -> np.ndarray:
+        return self.x[13:17].copy()
+
+    @property
+    def arm_rate_m_s(self) -> np.ndarray:
+        return self.x[17:21].copy()
+
+    @property
+    def R(self) -> np.ndarray:
+        """Rotation matrix body FLU -> world NWU."""
+        return quat_to_rot(self.x[6:10])
+
+
+class Robot:
+    """One robot among planar walls. Build it with `make_robot`.
+
+    `model` is "rigid" (Newton-Euler, eq. 1-2), "compliant" (Euler-Lagrange, eq. 3-12) or "locked"
+    (the compliant equations with the arms held at full length). Integration is adaptive
+    (Dormand-Prince 5(4), tolerances `rtol`/`atol`, largest internal step `h_max_s`).
+    """
+
+    _MODELS = {"rigid": _int.RIGID, "compliant": _int.COMPLIANT, "locked": _int.LOCKED}
+
+    def __init__(self, params: RobotParams, walls: Sequence[Wall] = (), model: str = "compliant",
+                 rtol: float = 1e-8, atol: float = 1e-9, h_max_s: float = 1e-3):
+        if not isinstance(params, RobotParams):
+            raise UserError(f"params must be a RobotParams, got {type(params).__name__}")
+        if model not in self._MODELS:
+            raise UserError(f"model must be one of {sorted(self._MODELS)}, got {model!r}")
+        if model == "compliant" and not params.compliant:
+            raise UserError(f"{params.name} has rigid arms (compliant=False); use model='rigid'")
+        require_positive("rtol", rtol)
+        require_positive("atol", atol)
+        require_positive("h_max_s", h_max_s)
+        self.params = params
+        self.walls = tuple(walls)
+        self.model = model
+        self.rtol, self.atol, self.h_max_s = float(rtol), float(atol), float(h_max_s)
+        self._id = self._MODELS[model]
+        self._P = pack_params(params)
+        self._W = pack_walls(self.walls)
+
+    def __repr__(self) -> str:
+        return f"Robot({self.params.name}, model={self.model}, walls={len(self.walls)})"
+
+    def with_walls(self, walls: Sequence[Wall]) -> "Robot":
+        return Robot(self.params, walls, self.model, self.rtol, self.atol, self.h_max_s)
+
+    # -- state ---------------------------------------------------------------------------------
+    def initial_state(self, pos_nwu_m=(0.0, 0.0, 0.0), vel_nwu_m_s=(0.0, 0.0, 0.0), q_wxyz=(1.0, 0.0, 0.0, 0.0),
+                      omega_flu_rad_s=(0.0, 0.0, 0.0), arm_length_m=None, arm_rate_m_s=None,
+                      t_s: float = 0.0) -> State:
+        """A state; arms default to full length at rest (a rigid model ignores given arm values)."""
+        x = np.zeros(21)
+        for name, val, sl in (("pos_nwu_m", pos_nwu_m, slice(0, 3)), ("vel_nwu_m_s", vel_nwu_m_s, slice(3, 6)),
+                              ("q_wxyz", q_wxyz, slice(6, 10)), ("omega_flu_rad_s", omega_flu_rad_s, slice(10, 13))):
+            arr = np.asarray(val, dtype=float).ravel()
+            if arr.shape != (sl.stop - sl.start,):
+                raise UserError(f"{name} must have {sl.stop - sl.start} components, got {val!r}")
+            require_finite(name, arr)
+            x[sl] = arr
+        nq = np.linalg.norm(x[6:10])
+        if not nq > 1e-9:
+            raise UserError(f"q_wxyz must be a non-zero quaternion, got {q_wxyz!r}")
+        x[6:10] /= nq
+        x[13:17] = self.params.arm_length_m
+        if self.model == "compliant":
+            for name, val, sl in (("arm_length_m", arm_length_m, slice(13, 17)), ("arm_rate_m_s", arm_rate_m_s, slice(17, 21))):
+                if val is not None:
+                    arr = np.broadcast_to(np.asarray(val, dtype=float), (4,))
+                    require_finite(name, arr)
+                    x[sl] = arr
+            if np.any(x[13:17] <= 0):
+                raise UserError(f"arm_length_m must be > 0, got {arm_length_m!r}")
+        require_finite("t_s", t_s)
+        return State(float(t_s), x)
+
+    def _u(self, rotor_thrusts_N) -> np.ndarray:
+        u = np.asarray(rotor_thrusts_N, dtype=float)
+        if u.shape != (4,):
+            raise UserError(f"rotor_thrusts_N must have 4 values (arms 1..4), got shape {u.shape}")
+        if not np.all(np.isfinite(u)):
+            raise UserError(f"rotor_thrusts_N must be finite, got {u.tolist()}")
+        return u
+
+    # -- dynamics ------------------------------------------------------------------------------
+    def derivative(self, s: State, rotor_thrusts_N) -> np.ndarray:
+        """dx/dt (flat, layout of State.x) for constant rotor thrusts [N]."""
+        return _int.deriv(self._id, s.x, self._u(rotor_thrusts_N), self._P, self._W)
+
+    def step(self, s: State, rotor_thrusts_N, dt_s: float) -> State:
+        """Advance by dt_s [s] holding the rotor thrusts [N] (arm order 1..4); adaptive substeps."""
+        if not (dt_s > 0.0 and np.isfinite(dt_s)):
+            raise UserError(f"dt_s must be a finite number > 0, got {dt_s!r}")
+        x1, _, _ = _int.integrate(self._id, s.x, self._u(rotor_thrusts_N), float(dt_s), self._P, self._W,
+                                  self.rtol, self.atol, self.h_max_s)
+        return State(s.t_s + float(dt_s), x1)
+
+    def accel_nwu_m_s2(self, s: State, rotor_thrusts_N) -> np.ndarray:
+        """Main body linear acceleration [m/s^2], world NWU. The IMU's specific force is R^T (a + g e_z)."""
+        return self.derivative(s, rotor_thrusts_N)[3:6].copy()
+
+    def specific_force_flu_m_s2(self, s: State, rotor_thrusts_N) -> np.ndarray:
+        """What an ideal accelerometer at the body origin reads [m/s^2], body FLU."""
+        a = self.accel_nwu_m_s2(s, rotor_thrusts_N)
+        a[2] += self.params.gravity_m_s2
+        return s.R.T @ a
+
+    # -- ground truth --------------------------------------------------------------------------
+    def contacts(self, s: State) -> list[Contact]:
+        """Every (wall, cage) pair in contact, with the force the wall applies."""
+        out: list[Contact] = []
+        x = s.x
+        R = quat_to_rot(x[6:10])
+        P = self._P
+        for w in range(self._W.shape[0]):
+            for j in range(4):
+                d, fn, fw, point, _ = cage_contact(x[0:3], x[3:6], R, x[10:13], x[13 + j], x[17 + j],
+                                                   np.ascontiguousarray(ARM_DIRS_FLU[j]), P[12], P[17], P[18], self._W[w])
+                if d > 0.0:
+                    out.append(Contact(w, j + 1, float(d), point.copy(), float(fn), fw.copy()))
+        return out
+
+    def energy_J(self, s: State) -> float:
+        """Mechanical energy [J]: kinetic + gravity + arm springs + elastic energy stored in walls."""
+        e = float(energy_compliant(s.x, self._P))
+        for c in self.contacts(s):
+            e += float(contact_potential(c.penetration_m, self._W[c.wall_index]))
+        return e
+
+    def linear_momentum(self, s: State) -> np.ndarray:
+        """Total linear momentum [kg m/s], world."""
+        x = s.x
+        R = s.R
+        p = self.params
+        out = p.body_mass_kg * x[3:6]
+        for j in range(4):
+            e = ARM_DIRS_FLU[j]
+            out = out + p.arm_mass_kg * (x[3:6] + R @ (x[17 + j] * e + x[13 + j] * np.cross(x[10:13], e)))
+        return out
+
+    def angular_momentum(self, s: State) -> np.ndarray:
+        """Total angular momentum about the world origin [kg m^2/s], world."""
+        x = s.x
+        R = s.R
+        p = self.params
+        I0 = p.body_inertia_kg_m2
+        out = p.body_mass_kg * np.cross(x[0:3], x[3:6]) + R @ (I0 @ x[10:13])
+        for j in range(4):
+            e = ARM_DIRS_FLU[j]
+            pj = x[0:3] + x[13 + j] * (R @ e)
+            vj = x[3:6] + R @ (x[17 + j] * e + x[13 + j] * np.cross(x[10:13], e))
+            out = out + p.arm_mass_kg * np.cross(pj, vj)
+        return out
+
+    def com_velocity_nwu_m_s(self, s: State) -> np.ndarray:
+        return self.linear_momentum(s) / self.params.mass_kg
+
+
+def make_robot(params: RobotParams, walls: Sequence[Wall] = (), rigid: bool | None = None, **kw) -> Robot:
+    """Robot from parameters: compliant params -> Euler-Lagrange model, rigid ones -> Newton-Euler.
+
+    rigid=True on compliant params locks the arms (Newton-Euler with the same mass and inertia).
+    """
+    if rigid is None:
+        rigid = not params.compliant
+    if not rigid and not params.compliant:
+        raise UserError(f"{params.name} has rigid arms; rigid=False needs compliant params")
+    return Robot(params, walls, "rigid" if rigid else "compliant", **kw)

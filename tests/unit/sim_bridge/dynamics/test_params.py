@@ -1,0 +1,61 @@
+"""Parameters: the readings of Table I/II and validation of bad input."""
+import numpy as np
+import pytest
+
+from companion.errors import UserError
+from sim_bridge.dynamics import ARQ, ARQ_SLIDER, QUAD, QUAD_SLIDER, Wall, battery_mass_from_flight_times, make_robot
+
+
+def test_battery_from_flight_time_ratio():
+    b = battery_mass_from_flight_times()
+    assert b == pytest.approx(0.374, abs=0.002)
+    # The inferred battery makes the hover-power model reproduce the flight-time ratio.
+    ratio = ((0.844 + b) / (1.034 + b)) ** 1.5
+    assert ratio == pytest.approx(461 / 573, rel=1e-12)
+
+
+def test_masses_and_thrust_limits():
+    assert ARQ_SLIDER.mass_kg == pytest.approx(2.082)
+    assert QUAD_SLIDER.mass_kg == pytest.approx(1.892)
+    assert ARQ.mass_kg - QUAD.mass_kg == pytest.approx(1.034 - 0.844)
+    assert 4 * ARQ.max_thrust_per_motor_N == pytest.approx((1.034 + 1.38) * 9.81)
+    assert 4 * QUAD.max_thrust_per_motor_N == pytest.approx((0.844 + 1.64) * 9.81)
+    # Hover needs well under the maximum thrust.
+    assert ARQ.hover_thrust_per_motor_N < 0.7 * ARQ.max_thrust_per_motor_N
+
+
+def test_inertia_split_reassembles_table_one():
+    np.testing.assert_allclose(ARQ_SLIDER.inertia_at_kg_m2(0.19), np.diag([0.0100, 0.0116, 0.0197]), atol=1e-15)
+    # Compressed arms lower the roll/pitch/yaw inertia.
+    assert np.all(np.diag(ARQ.inertia_at_kg_m2(0.15)) < np.diag(ARQ.inertia_kg_m2))
+
+
+@pytest.mark.parametrize("field,value,word", [
+    ("body_mass_kg", -1.0, "body_mass_kg"),
+    ("arm_mass_kg", 0.0, "arm_mass_kg"),
+    ("k_l_N_m", 0.0, "k_l_N_m"),
+    ("b_l_N_s_m", -2.0, "b_l_N_s_m"),
+    ("arm_length_m", float("nan"), "arm_length_m"),
+])
+def test_bad_robot_params_name_the_field(field, value, word):
+    with pytest.raises(UserError, match=word):
+        ARQ.with_(**{field: value})
+
+
+def test_bad_wall_and_thrust():
+    with pytest.raises(UserError, match="normal_nwu"):
+        Wall((0, 0, 0), 1.0)
+    with pytest.raises(UserError, match="k_c_N_m"):
+        Wall((1, 0, 0), 1.0, k_c_N_m=0.0)
+    w = Wall((2, 0, 0), 1.0)
+    assert w.normal_nwu == (1.0, 0.0, 0.0)
+    r = make_robot(QUAD)
+    s = r.initial_state()
+    with pytest.raises(UserError, match="rotor_thrusts_N"):
+        r.step(s, [1, 1, float("nan"), 1], 1e-3)
+    with pytest.raises(UserError, match="rotor_thrusts_N"):
+        r.step(s, [1, 1, 1], 1e-3)
+    with pytest.raises(UserError, match="dt_s"):
+        r.step(s, [1, 1, 1, 1], 0.0)
+    with pytest.raises(UserError, match="rigid"):
+        make_robot(QUAD, rigid=False)
