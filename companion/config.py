@@ -1,0 +1,269 @@
+"""Companion configuration: dataclasses with units and bounds, loaded from TOML (stdlib tomllib).
+
+Every section is a frozen dataclass; every numeric field declares its unit and bounds in the field
+metadata, and `load_config` rejects unknown sections/keys, wrong types and out-of-range values with a
+`UserError` that names the key (`[control].kx_N_m`). Defaults describe the ARQ robot of the paper
+flown through the emulated PX4 (docs/companion.md lists every key); `robot = "quad"` switches the
+vehicle defaults to the rigid twin.
+
+The thrust model must match the autopilot: PX4-style normalized collective thrust u in [0, 1] maps to
+newtons as thrust_N = max_total_thrust_N * u (the emulator's model, docs/mavlink.md). On a real robot
+set `max_total_thrust_N` from a thrust-stand measurement or from the hover throttle:
+max_total_thrust_N = mass_kg * g / hover_throttle.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from companion.errors import UserError
+
+
+def _num(default: float, lo: float, hi: float, unit: str, doc: str = ""):
+    """A numeric field with inclusive bounds [lo, hi] and its unit (for messages and docs)."""
+    return field(default=default, metadata={"min": lo, "max": hi, "unit": unit, "doc": doc})
+
+
+def _choice(default: str, choices: tuple[str, ...], doc: str = ""):
+    return field(default=default, metadata={"choices": choices, "doc": doc})
+
+
+def _text(default: str, doc: str = ""):
+    return field(default=default, metadata={"doc": doc})
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """Physical vehicle as the companion sees it (weigh the robot; measure the thrust)."""
+
+    robot: str = _choice("arq", ("arq", "quad"), "arq: Hall-based impact detection; quad: IMU-based")
+    mass_kg: float = _num(1.334, 0.05, 20.0, "kg", "take-off mass including battery")
+    max_total_thrust_N: float = _num(26.16, 1.0, 500.0, "N", "collective thrust at normalized thrust 1.0")
+    arm_length_m: float = _num(0.19, 0.01, 2.0, "m", "free arm length L")
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """SE(3) geometric tracking controller (Lee, Leok, McClamroch 2010), gains in force units.
+
+    Gains are forces per error (N/m, N s/m), as in Lee et al.: the same gains on a heavier robot give
+    a slower response, which is how the paper's two robots share one controller.
+    """
+
+    rate_hz: float = _num(250.0, 20.0, 1000.0, "Hz", "control loop rate")
+    kx_N_m: float = _num(14.0, 0.0, 500.0, "N/m", "position gain")
+    kv_N_s_m: float = _num(7.0, 0.0, 200.0, "N s/m", "velocity gain")
+    ki_N_m_s: float = _num(2.0, 0.0, 100.0, "N/(m s)", "integral gain (mass/thrust-model mismatch)")
+    integral_limit_N: float = _num(2.0, 0.0, 50.0, "N", "anti-windup clamp on the integral force")
+    max_tilt_deg: float = _num(75.0, 5.0, 89.0, "deg", "commanded tilt limit (vertical force has priority)")
+    min_thrust_N: float = _num(0.5, 0.0, 50.0, "N", "lowest collective thrust commanded in flight")
+    max_thrust_fraction: float = _num(0.95, 0.1, 1.0, "1", "highest collective thrust, fraction of max_total_thrust_N")
+    telemetry_timeout_s: float = _num(0.3, 0.02, 10.0, "s", "pose older than this in flight -> HOLD, mission aborted")
+    arming_timeout_s: float = _num(10.0, 1.0, 120.0, "s", "OFFBOARD + armed must be confirmed within this")
+    land_timeout_s: float = _num(20.0, 1.0, 300.0, "s", "landed/disarmed must be reported within this after LAND")
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """Collision recovery supervisor NOMINAL -> IMPACT -> RECOVER -> HOVER (eq. 17)."""
+
+    detector: str = _choice("auto", ("auto", "hall", "imu"), "auto: hall for arq, imu for quad")
+    recovery_distance_m: float = _num(0.1, 0.0, 2.0, "m", "L_c of eq. (17): distance back from the contact")
+    recovery_duration_s: float = _num(0.6, 0.05, 5.0, "s", "smooth reference from detection point to p_r")
+    impact_phase_max_s: float = _num(0.25, 0.01, 2.0, "s", "longest IMPACT phase before RECOVER")
+    settle_pos_m: float = _num(0.15, 0.01, 2.0, "m", "HOVER when within this of p_r ...")
+    settle_vel_m_s: float = _num(0.2, 0.01, 5.0, "m/s", "... and slower than this ...")
+    settle_dwell_s: float = _num(0.3, 0.0, 10.0, "s", "... for this long")
+    recover_timeout_s: float = _num(5.0, 0.5, 60.0, "s", "RECOVER gives up (warns) and hovers after this")
+    rearm_s: float = _num(0.3, 0.0, 10.0, "s", "ignore new detections this long after one (contact chatter)")
+    hall_timeout_s: float = _num(0.1, 0.005, 10.0, "s", "Hall data older than this -> IMU fallback + warning")
+    release_deflection_m: float = _num(0.004, 0.0, 0.1, "m", "contact over when every arm is compressed less than this")
+    calibration: str = _text("", "Hall calibration file; empty: physical model")
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Mission geometry (world NWU, m). The wall's position is never given to the robot."""
+
+    takeoff_alt_m: float = _num(1.0, 0.2, 20.0, "m", "hover altitude above the start point")
+    takeoff_speed_m_s: float = _num(0.5, 0.05, 5.0, "m/s", "climb speed")
+    hover_s: float = _num(3.0, 0.0, 600.0, "s", "hover before the mission and after a recovery")
+    land_speed_m_s: float = _num(0.4, 0.05, 3.0, "m/s", "descent speed")
+    wall_speed_m_s: float = _num(2.0, 0.1, 6.0, "m/s", "approach speed at the planned contact")
+    wall_pitch_deg: float = _num(0.0, -60.0, 60.0, "deg", "pitch at contact (+ nose down, accelerating)")
+    wall_plan_x_m: float = _num(2.5, 0.3, 50.0, "m", "where the offline plan expects contact (centre x); "
+                                "the plan continues past it, the supervisor never uses it")
+    wall_accel_m_s2: float = _num(4.0, 0.5, 15.0, "m/s^2", "run-up acceleration")
+    wall_lead_s: float = _num(0.2, 0.0, 1.0, "s", "contact acceleration starts this long before the plan point")
+    wall_timeout_s: float = _num(4.0, 0.5, 60.0, "s", "after the plan point without impact: stop, hover, land")
+    step_interval_s: float = _num(5.0, 1.0, 60.0, "s", "Section V-C: setpoints every interval")
+    circle_radius_m: float = _num(1.0, 0.1, 10.0, "m", "Section V-C circle radius")
+    circle_periods_s: tuple = field(default=(2 * math.pi, math.pi), metadata={"doc": "periods flown in turn, s"})
+    circle_laps: float = _num(2.0, 0.25, 100.0, "1", "laps per period")
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """MAVLink link behaviour (companion/mavlink/link.py)."""
+
+    system_id: int = _num(1, 1, 255, "1", "companion's MAVLink system id (same system as PX4)")
+    component_id: int = _num(191, 1, 255, "1", "MAV_COMP_ID_ONBOARD_COMPUTER")
+    target_system: int = _num(1, 1, 255, "1", "autopilot system id")
+    target_component: int = _num(1, 0, 255, "1", "autopilot component id")
+    connect_timeout_s: float = _num(10.0, 0.1, 600.0, "s", "wait this long for the autopilot's heartbeat")
+    link_loss_s: float = _num(1.5, 0.1, 60.0, "s", "no message for this long -> link lost")
+    command_timeout_s: float = _num(1.5, 0.1, 30.0, "s", "COMMAND_ACK wait per attempt")
+    offboard_prestream_s: float = _num(1.0, 0.5, 10.0, "s", "stream setpoints this long before OFFBOARD")
+    telemetry_hz: float = _num(100.0, 1.0, 1000.0, "Hz", "requested rate of pose/IMU streams")
+    signing_key_hex: str = _text("", "64 hex chars: MAVLink 2 signing key; empty: unsigned")
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    flush_s: float = _num(0.5, 0.05, 1.0, "s", "flush the CSV and .tlog at least this often")
+
+
+@dataclass(frozen=True)
+class CompanionConfig:
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    mission: MissionConfig = field(default_factory=MissionConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+
+    @property
+    def detector(self) -> str:
+        """The impact detector in use: 'hall' or 'imu'."""
+        if self.recovery.detector != "auto":
+            return self.recovery.detector
+        return "hall" if self.vehicle.robot == "arq" else "imu"
+
+
+#: Vehicle defaults per robot. Masses: Table I without battery plus the battery mass the simulator
+#: documents (docs/model.md); thrust: Table I maximum payload + mass, i.e. (m + payload) g.
+ROBOT_DEFAULTS: dict[str, dict[str, float]] = {
+    "arq": {"mass_kg": 1.334, "max_total_thrust_N": (1.334 + 1.38) * 9.81},
+    "quad": {"mass_kg": 1.144, "max_total_thrust_N": (1.144 + 1.64) * 9.81},
+}
+
+_SECTION_TYPES = {
+    "vehicle": VehicleConfig, "control": ControlConfig, "recovery": RecoveryConfig,
+    "mission": MissionConfig, "link": LinkConfig, "log": LogConfig,
+}
+
+
+def _check_value(section: str, f: dataclasses.Field, value: Any) -> Any:
+    key = f"[{section}].{f.name}"
+    meta = f.metadata
+    if "choices" in meta:
+        if value not in meta["choices"]:
+            raise UserError(f"config {key} must be one of {', '.join(meta['choices'])}, got {value!r}")
+        return value
+    if "min" in meta:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise UserError(f"config {key} must be a number ({meta['unit']}), got {value!r}")
+        if not math.isfinite(value) or not meta["min"] <= value <= meta["max"]:
+            raise UserError(f"config {key} = {value!r} is out of range [{meta['min']}, {meta['max']}] {meta['unit']}")
+        if isinstance(f.default, int) and not isinstance(f.default, bool):
+            if value != int(value):
+                raise UserError(f"config {key} must be an integer, got {value!r}")
+            return int(value)
+        return float(value)
+    if isinstance(f.default, str):
+        if not isinstance(value, str):
+            raise UserError(f"config {key} must be a string, got {value!r}")
+        return value
+    if isinstance(f.default, tuple):
+        if not isinstance(value, list) or not value or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < 1e4 for v in value):
+            raise UserError(f"config {key} must be a non-empty list of positive numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+    raise UserError(f"config {key}: unsupported value {value!r}")  # pragma: no cover
+
+
+def config_from_dict(data: dict[str, Any]) -> CompanionConfig:
+    """Build a validated CompanionConfig from nested dicts (as tomllib returns); UserError names the key."""
+    if not isinstance(data, dict):
+        raise UserError("config must be a table of sections")
+    for name in data:
+        if name not in _SECTION_TYPES:
+            raise UserError(f"config: unknown section [{name}] (known: {', '.join(_SECTION_TYPES)})")
+    robot = data.get("vehicle", {}).get("robot", "arq") if isinstance(data.get("vehicle"), dict) else "arq"
+    sections = {}
+    for name, cls in _SECTION_TYPES.items():
+        raw = data.get(name, {})
+        if not isinstance(raw, dict):
+            raise UserError(f"config: [{name}] must be a table")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        values: dict[str, Any] = {}
+        if name == "vehicle" and robot in ROBOT_DEFAULTS:
+            values.update(ROBOT_DEFAULTS[robot])
+        for key, value in raw.items():
+            if key not in fields:
+                raise UserError(f"config: unknown key [{name}].{key} (known: {', '.join(fields)})")
+            values[key] = _check_value(name, fields[key], value)
+        sections[name] = cls(**values)
+    cfg = CompanionConfig(**sections)
+    _check_consistency(cfg)
+    return cfg
+
+
+def _check_consistency(cfg: CompanionConfig) -> None:
+    """Cross-field rules that single bounds cannot express."""
+    weight_N = cfg.vehicle.mass_kg * 9.81
+    usable_N = cfg.vehicle.max_total_thrust_N * cfg.control.max_thrust_fraction
+    if usable_N <= 1.1 * weight_N:
+        raise UserError(
+            f"config [vehicle].max_total_thrust_N = {cfg.vehicle.max_total_thrust_N:g} N leaves no margin over "
+            f"the weight {weight_N:.2f} N of [vehicle].mass_kg (need > 1.1 x weight after max_thrust_fraction)")
+    key = cfg.link.signing_key_hex
+    if key:
+        try:
+            raw = bytes.fromhex(key)
+        except ValueError:
+            raw = b""
+        if len(raw) != 32:
+            raise UserError("config [link].signing_key_hex must be 64 hexadecimal characters (32 bytes)")
+
+
+def default_config(robot: str = "arq", **overrides: dict[str, Any]) -> CompanionConfig:
+    """Defaults for `robot`, with optional per-section overrides: default_config('quad', mission={...})."""
+    data: dict[str, Any] = {k: dict(v) for k, v in overrides.items()}
+    data.setdefault("vehicle", {})["robot"] = robot
+    return config_from_dict(data)
+
+
+def load_config(path: str | Path | None, robot: str | None = None) -> CompanionConfig:
+    """Load and validate a TOML file (None: defaults). `robot` overrides [vehicle].robot if given."""
+    if path is None:
+        return default_config(robot or "arq")
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise UserError(f"--config: file not found: {p}") from None
+    except IsADirectoryError:
+        raise UserError(f"--config: {p} is a directory, expected a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"--config: {p} is not valid TOML: {exc}") from None
+    if robot is not None:
+        data.setdefault("vehicle", {})["robot"] = robot
+    return config_from_dict(data)
+
+
+def describe(cfg_cls=CompanionConfig) -> list[tuple[str, str, Any, str, str]]:
+    """(key, unit, default, bounds, doc) rows for docs/companion.md."""
+    rows = []
+    for name, cls in _SECTION_TYPES.items():
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            bounds = f"[{m['min']}, {m['max']}]" if "min" in m else ("|".join(m["choices"]) if "choices" in m else "")
+            default = f.default if f.default is not dataclasses.MISSING else "(list)"
+            rows.append((f"[{name}].{f.name}", m.get("unit", ""), default, bounds, m.get("doc", "")))
+    return rows

@@ -1,0 +1,191 @@
+"""Geometric tracking controller on SE(3) (Lee, Leok, McClamroch, CDC 2010), position loop.
+
+The position part of Lee et al. gives a desired force vector in the world frame,
+
+    F_des = -k_x e_x - k_v e_v - k_i int(e_x) + m g e_3 + m a_des       (world NWU, N)
+
+whose direction is the desired body z axis b_3d; the desired heading b_1c = (cos psi, sin psi, 0)
+fixes b_2d = b_3d x b_1c / |.| and b_1d = b_2d x b_3d, so R_des = [b_1d b_2d b_3d] (body FLU -> world
+NWU). The collective thrust is F_des projected on the *current* body z axis, f = F_des . R e_3, which
+is what makes the controller safe at large attitude errors (a robot pointing the wrong way does not
+push hard). The attitude loop is the autopilot's (PX4's quaternion controller after Brescianini et
+al.), as in the paper (footnote 2), so only (f, R_des) leave this module.
+
+Saturation: the vertical component has priority; the horizontal part is scaled down to respect the
+tilt limit and the thrust limit. Large angles are supported: R_des is built without Euler angles and
+stays defined up to a horizontal b_3d (the recovery of Section V-B reaches -66 deg of pitch).
+No I/O, no clock: dt_s is passed in.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.types import GRAVITY_M_S2, FlatOutput, VehicleState
+
+E3 = np.array([0.0, 0.0, 1.0])
+
+
+def quat_to_matrix(q_wxyz) -> np.ndarray:
+    """Rotation matrix (body -> world) of a w-first unit quaternion."""
+    w, x, y, z = q_wxyz
+    n = w * w + x * x + y * y + z * z
+    s = 2.0 / n if n > 0 else 0.0
+    return np.array([
+        [1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+        [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
+        [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quat(R: np.ndarray) -> tuple[float, float, float, float]:
+    """w-first unit quaternion of a rotation matrix, with w >= 0 (Shepperd's method).
+
+    Hand-written because scipy's Rotation costs ~0.3 ms per call here, a third of the 250 Hz
+    budget; tests/unit/companion/control/test_se3.py checks it against scipy.
+    """
+    m00, m11, m22 = R[0, 0], R[1, 1], R[2, 2]
+    tr = m00 + m11 + m22
+    if tr > 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        w, x, y, z = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        w, x, y, z = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0:
+        n = -n
+    return (float(w / n), float(x / n), float(y / n), float(z / n))
+
+
+def _cross(a, b) -> np.ndarray:
+    """3-vector cross product (np.cross costs ~25 us per call in its general form)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def yaw_of(q_wxyz) -> float:
+    """Heading of the body x axis projected on the horizontal plane, about +z up (NWU), rad."""
+    R = quat_to_matrix(q_wxyz)
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+def pitch_of(q_wxyz) -> float:
+    """Pitch about body y (FLU: positive = nose down), rad, from the ZYX Euler decomposition."""
+    R = quat_to_matrix(q_wxyz)
+    return math.asin(max(-1.0, min(1.0, -R[2, 0])))
+
+
+def tilt_of(q_wxyz) -> float:
+    """Angle between body z and world z, rad (0 level, pi/2 on its side)."""
+    R = quat_to_matrix(q_wxyz)
+    return math.acos(max(-1.0, min(1.0, R[2, 2])))
+
+
+@dataclass(frozen=True)
+class SE3Gains:
+    """Gains in force units (Lee et al.): N/m, N s/m, N/(m s); limits in N and rad."""
+
+    kx_N_m: float
+    kv_N_s_m: float
+    ki_N_m_s: float = 0.0
+    integral_limit_N: float = 0.0
+    max_tilt_rad: float = math.radians(75.0)
+    min_thrust_N: float = 0.5
+    max_thrust_N: float = 25.0
+
+
+@dataclass(frozen=True)
+class SE3Command:
+    """Controller output: collective thrust along body +z [N] and desired attitude (FLU -> NWU)."""
+
+    thrust_N: float
+    q_wxyz: tuple[float, float, float, float]
+    force_nwu_N: tuple[float, float, float]  # saturated desired force F_des
+    pos_error_nwu_m: tuple[float, float, float]
+    vel_error_nwu_m_s: tuple[float, float, float]
+
+
+class SE3Controller:
+    """update(state, reference, dt_s) -> SE3Command. Holds only the integral and the last heading."""
+
+    def __init__(self, mass_kg: float, gains: SE3Gains):
+        self.mass_kg = float(mass_kg)
+        self.gains = gains
+        self._integral_N = np.zeros(3)
+        self._last_b1 = np.array([1.0, 0.0, 0.0])
+
+    def reset_integral(self) -> None:
+        self._integral_N[:] = 0.0
+
+    @property
+    def integral_N(self) -> np.ndarray:
+        return self._integral_N.copy()
+
+    def desired_force(self, state: VehicleState, ref: FlatOutput, dt_s: float, integrate: bool = True):
+        g = self.gains
+        e_x = np.asarray(state.pos_nwu_m) - np.asarray(ref.pos_nwu_m)
+        e_v = np.asarray(state.vel_nwu_m_s) - np.asarray(ref.vel_nwu_m_s)
+        if integrate and g.ki_N_m_s > 0.0 and dt_s > 0.0:
+            self._integral_N = np.clip(self._integral_N - g.ki_N_m_s * e_x * dt_s, -g.integral_limit_N, g.integral_limit_N)
+        F = (-g.kx_N_m * e_x - g.kv_N_s_m * e_v + self._integral_N
+             + self.mass_kg * (GRAVITY_M_S2 * E3 + np.asarray(ref.acc_nwu_m_s2)))
+        return self._saturate(F), e_x, e_v
+
+    def _saturate(self, F: np.ndarray) -> np.ndarray:
+        """Vertical force first (>= min thrust, <= max), then as much horizontal force as tilt and thrust allow."""
+        g = self.gains
+        fz = float(np.clip(F[2], g.min_thrust_N, g.max_thrust_N))
+        h = F[:2]
+        h_norm = float(np.hypot(h[0], h[1]))
+        h_max = min(fz * math.tan(g.max_tilt_rad), math.sqrt(max(g.max_thrust_N ** 2 - fz ** 2, 0.0)))
+        if h_norm > h_max:
+            h = h * (h_max / h_norm)
+        return np.array([h[0], h[1], fz])
+
+    def attitude_from_force(self, F: np.ndarray, yaw_rad: float) -> np.ndarray:
+        """R_des = [b1d b2d b3d] with b3d along F and b1d as close to the heading as b3d allows."""
+        b3 = F / np.linalg.norm(F)
+        b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
+        b2 = _cross(b3, b1c)
+        n2 = np.linalg.norm(b2)
+        if n2 < 1e-3:  # b3 along the heading (pitched ~90 deg): keep the last body x axis
+            b2 = _cross(b3, self._last_b1)
+            n2 = np.linalg.norm(b2)
+        b2 = b2 / n2
+        b1 = _cross(b2, b3)
+        self._last_b1 = b1
+        return np.column_stack([b1, b2, b3])
+
+    def update(self, state: VehicleState, ref: FlatOutput, dt_s: float, integrate: bool = True) -> SE3Command:
+        F, e_x, e_v = self.desired_force(state, ref, dt_s, integrate)
+        R_des = self.attitude_from_force(F, ref.yaw_rad)
+        R = quat_to_matrix(state.q_wxyz)
+        thrust = float(np.clip(F @ R[:, 2], self.gains.min_thrust_N, self.gains.max_thrust_N))
+        return SE3Command(
+            thrust_N=thrust,
+            q_wxyz=matrix_to_quat(R_des),
+            force_nwu_N=tuple(float(v) for v in F),
+            pos_error_nwu_m=tuple(float(v) for v in e_x),
+            vel_error_nwu_m_s=tuple(float(v) for v in e_v),
+        )
+
+
+def gains_from_config(control, vehicle) -> SE3Gains:
+    """SE3Gains from companion.config ControlConfig + VehicleConfig."""
+    return SE3Gains(
+        kx_N_m=control.kx_N_m,
+        kv_N_s_m=control.kv_N_s_m,
+        ki_N_m_s=control.ki_N_m_s,
+        integral_limit_N=control.integral_limit_N,
+        max_tilt_rad=math.radians(control.max_tilt_deg),
+        min_thrust_N=control.min_thrust_N,
+        max_thrust_N=control.max_thrust_fraction * vehicle.max_total_thrust_N,
+    )

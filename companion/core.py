@@ -1,0 +1,418 @@
+"""CompanionCore: the companion's whole decision logic, one `step(t_s, inputs)` per control cycle.
+
+No I/O and no clock: the shell (companion/runtime.py in flight, sim_bridge/scenarios/runner.py in
+lockstep) stamps the inputs and passes the time in. The core
+
+1. feeds every Hall frame to the Hall pipeline (ARQ) and every IMU sample to the IMU detector,
+   watches Hall staleness (fallback to IMU detection with a warning, and back when data resumes);
+2. sequences the mission: wait for telemetry -> stream setpoints -> OFFBOARD + ARM -> take-off ->
+   hover -> mission (hover | wall | step | circle) -> hover -> land -> done;
+3. overlays the recovery supervisor (NOMINAL -> IMPACT -> RECOVER -> HOVER, eq. 17) in flight;
+4. runs the SE(3) controller on the resulting reference and emits an AttitudeTarget (thrust in N;
+   the MAVLink codec normalizes it), or a PositionTarget while on the ground before take-off;
+5. asks its shell for autopilot actions (Request.OFFBOARD, ARM, LAND, HOLD), repeating a request
+   once a second until the autopilot's status reflects it.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from companion.config import CompanionConfig
+from companion.control.recovery import Phase, RecoveryParams, RecoverySupervisor
+from companion.control.se3 import SE3Controller, gains_from_config, pitch_of, tilt_of, yaw_of
+from companion.control.trajectory import Circle, Hover, MinJerk, StepSetpoints, WallApproach
+from companion.types import (
+    ArmState, AttitudeTarget, AutopilotStatus, CoreInputs, CoreOutputs, FlatOutput, ImpactEvent,
+    PositionTarget, Request, VehicleState,
+)
+
+MISSIONS = ("hover", "wall", "step", "circle")
+REQUEST_RETRY_S = 1.0
+AIRBORNE_M = 0.1  # integrator frozen and detectors ignored below this height above the start
+
+
+def default_hall_pipeline(config: CompanionConfig):
+    """The Hall chain (companion.estimation.pipeline) with the configured calibration."""
+    from companion.estimation.pipeline import HallPipeline
+    from companion.hall.calibration import Calibration
+
+    path = config.recovery.calibration
+    cal = Calibration.load(path) if path else Calibration.physical_default()
+    return HallPipeline(cal)
+
+
+def default_imu_detector(config: CompanionConfig):
+    from companion.estimation.imu_impact import ImuImpactDetector
+
+    return ImuImpactDetector(None)
+
+
+@dataclass
+class _Mission:
+    """Mission progress: the current stage, its reference, and when it started."""
+
+    stage: str = "wait"
+    t_stage_s: float = 0.0
+    ref: Any = None
+    origin_nwu_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    queue: list = field(default_factory=list)  # remaining mission trajectories (step/circle)
+    failure: str | None = None
+
+
+class CompanionCore:
+    """step(t_s, inputs: CoreInputs) -> CoreOutputs. See the module docstring."""
+
+    def __init__(self, config: CompanionConfig, mission: str = "hover",
+                 hall_pipeline: Any = None, imu_detector: Any = None,
+                 hall_pipeline_factory: Callable | None = None, imu_detector_factory: Callable | None = None):
+        if mission not in MISSIONS:
+            from companion.errors import UserError
+            raise UserError(f"--mission must be one of {', '.join(MISSIONS)}, got {mission!r}")
+        self.cfg = config
+        self.mission_name = mission
+        self.detector_kind = config.detector
+        if self.detector_kind == "hall":
+            self.hall = hall_pipeline if hall_pipeline is not None else (hall_pipeline_factory or default_hall_pipeline)(config)
+        else:
+            self.hall = hall_pipeline
+        self.imu = imu_detector if imu_detector is not None else (imu_detector_factory or default_imu_detector)(config)
+        self.ctrl = SE3Controller(config.vehicle.mass_kg, gains_from_config(config.control, config.vehicle))
+        self.sup = RecoverySupervisor(RecoveryParams.from_config(config.recovery))
+        self.m = _Mission()
+        self.vehicle: VehicleState | None = None
+        self.status: AutopilotStatus | None = None
+        self.arm_state: ArmState | None = None
+        self.last_hall_t_s: float | None = None
+        self.hall_fallback = False
+        self._t_last_step: float | None = None
+        self._t_request: dict[Request, float] = {}
+        self._recovered_ok = False
+        self.signals: dict[str, float | str] = {}
+        self.impact_count = 0
+
+    # ---- inputs ---------------------------------------------------------------------------------
+    def _detect(self, t_s: float, inputs: CoreInputs, warnings: list[str]) -> ImpactEvent | None:
+        q = self.vehicle.q_wxyz if self.vehicle is not None else (1.0, 0.0, 0.0, 0.0)
+        hall_event = imu_event = None
+        if self.hall is not None:
+            for fr in inputs.hall:
+                self.arm_state, ev = self.hall.update(fr, q)
+                self.last_hall_t_s = fr.t_s
+                hall_event = hall_event or ev
+        for s in inputs.imu:
+            ev = self.imu.update(s, q) if self.imu is not None else None
+            imu_event = imu_event or ev
+        if self.detector_kind == "hall":
+            stale = self.last_hall_t_s is None or t_s - self.last_hall_t_s > self.cfg.recovery.hall_timeout_s
+            flying = self.m.stage not in ("wait", "prestream")
+            if stale and flying and not self.hall_fallback:
+                self.hall_fallback = True
+                warnings.append("Hall data stopped: falling back to IMU impact detection")
+            elif not stale and self.hall_fallback:
+                self.hall_fallback = False
+                warnings.append("Hall data resumed: Hall impact detection again")
+            return imu_event if self.hall_fallback else hall_event
+        return imu_event
+
+    def _contact_active(self) -> bool | None:
+        if self.detector_kind != "hall" or self.hall_fallback or self.arm_state is None:
+            return None
+        return max(self.arm_state.deflection_m) > self.cfg.recovery.release_deflection_m
+
+    # ---- requests -------------------------------------------------------------------------------
+    def _request(self, t_s: float, req: Request, out: list[Request]) -> None:
+        last = self._t_request.get(req)
+        if last is None or t_s - last >= REQUEST_RETRY_S:
+            self._t_request[req] = t_s
+            out.append(req)
+
+    def _enter(self, stage: str, t_s: float, ref=None) -> None:
+        self.m.stage = stage
+        self.m.t_stage_s = t_s
+        self.m.ref = ref
+
+    # ---- mission --------------------------------------------------------------------------------
+    def _build_mission(self, t_s: float, here: np.ndarray) -> None:
+        mc = self.cfg.mission
+        o = self.m.origin_nwu_m
+        hover_pt = o + np.array([0.0, 0.0, mc.takeoff_alt_m])
+        if self.mission_name == "hover":
+            self.m.queue = [_HoldFactory(mc.hover_s)]
+        elif self.mission_name == "wall":
+            self.m.queue = [_WallFactory(mc, tuple(here))]
+        elif self.mission_name == "step":
+            # Section V-C: from [0,0,1]: [0,0,2], [1,0,2], [1,1,2] at 5 s intervals (relative to the start).
+            pts = tuple(tuple(o + np.array(p)) for p in ((0, 0, 1 + mc.takeoff_alt_m), (1, 0, 1 + mc.takeoff_alt_m),
+                                                          (1, 1, 1 + mc.takeoff_alt_m)))
+            self.m.queue = [_StepFactory(pts, mc.step_interval_s)]
+        elif self.mission_name == "circle":
+            # Section V-C: radius 1 m about the hover point, start at hover + (r, 0, 0): fly there first.
+            self.m.queue = []
+            r = mc.circle_radius_m
+            centre = hover_pt - np.array([r, 0.0, 0.0])
+            for period in mc.circle_periods_s:
+                self.m.queue.append(_CircleFactory(tuple(centre), r, period, mc.circle_laps))
+                self.m.queue.append(_HoldFactory(mc.hover_s))
+
+    def _next_mission_ref(self, t_s: float, here_ref: FlatOutput):
+        if not self.m.queue:
+            return None
+        return self.m.queue.pop(0).build(t_s, here_ref)
+
+    def _mission_reference(self, t_s: float, outputs: dict) -> FlatOutput | None:
+        """Advance the mission stages and return the nominal reference (None: no setpoint this cycle)."""
+        mc, cc = self.cfg.mission, self.cfg.control
+        v, st, m = self.vehicle, self.status, self.m
+        reqs: list[Request] = outputs["requests"]
+        here = np.asarray(v.pos_nwu_m)
+        yaw0 = getattr(self, "_yaw0", 0.0)
+        if m.stage == "wait":
+            m.origin_nwu_m = here.copy()
+            self._yaw0 = yaw_of(v.q_wxyz)
+            self._enter("prestream", t_s, Hover(tuple(here), self._yaw0))
+            return None
+        if m.stage == "prestream":
+            m.origin_nwu_m = here.copy() if not (st and st.armed) else m.origin_nwu_m
+            elapsed = t_s - m.t_stage_s
+            if elapsed >= self.cfg.link.offboard_prestream_s:
+                if st is None or st.mode != "OFFBOARD":
+                    self._request(t_s, Request.OFFBOARD, reqs)
+                elif not st.armed:
+                    self._request(t_s, Request.ARM, reqs)
+                else:
+                    o = m.origin_nwu_m
+                    top = o + np.array([0.0, 0.0, mc.takeoff_alt_m])
+                    self.ctrl.reset_integral()
+                    self._enter("takeoff", t_s, MinJerk.at_speed(t_s, tuple(o), tuple(top), mc.takeoff_speed_m_s, yaw0))
+            if elapsed > cc.arming_timeout_s + self.cfg.link.offboard_prestream_s and m.stage == "prestream":
+                m.failure = f"autopilot did not confirm OFFBOARD and armed within {cc.arming_timeout_s:g} s"
+                self._enter("done", t_s)
+            outputs["position"] = PositionTarget(t_s, pos_nwu_m=tuple(m.origin_nwu_m), yaw_rad=yaw0)
+            return None
+        if m.stage == "takeoff":
+            if t_s >= m.ref.end_time():
+                self._enter("hover_pre", t_s, _Timed(Hover(m.ref.update(t_s).pos_nwu_m, yaw0), t_s, mc.hover_s))
+        elif m.stage == "hover_pre":
+            if t_s >= m.ref.end_time():
+                self._build_mission(t_s, here)
+                nxt = self._next_mission_ref(t_s, m.ref.update(t_s))
+                self._enter("mission", t_s, nxt)
+        elif m.stage == "mission":
+            end = m.ref.end_time()
+            if isinstance(m.ref, WallApproach):
+                end = m.ref.t_plan_s + mc.wall_timeout_s
+            if t_s >= end:
+                nxt = self._next_mission_ref(t_s, m.ref.update(t_s))
+                if nxt is None:
+                    if self.mission_name == "wall" and not self.sup.impacts:
+                        outputs["warnings"].append("wall mission: no impact detected; hovering and landing")
+                    self._enter("hover_post", t_s, _Timed(Hover(m.ref.update(t_s).pos_nwu_m, yaw0), t_s, mc.hover_s))
+                else:
+                    m.ref = nxt
+        elif m.stage == "hover_post":
+            if t_s >= m.ref.end_time():
+                p = np.asarray(m.ref.update(t_s).pos_nwu_m)
+                ground = np.array([p[0], p[1], m.origin_nwu_m[2]])
+                self._enter("land", t_s, MinJerk.at_speed(t_s, tuple(p), tuple(ground), mc.land_speed_m_s, yaw0))
+        elif m.stage == "land":
+            # Descend under our control to just above the ground, then let PX4's LAND finish and disarm.
+            if t_s >= m.ref.end_time() - 0.3 or (here[2] - m.origin_nwu_m[2]) < 0.15:
+                self._enter("landing", t_s)
+        if m.stage == "landing":
+            landed = st is not None and (st.landed or not st.armed)
+            if landed:
+                self._enter("done", t_s)
+                return None
+            if st is None or st.mode != "LAND":
+                self._request(t_s, Request.LAND, reqs)
+            if t_s - m.t_stage_s > cc.land_timeout_s:
+                m.failure = f"autopilot did not report landed within {cc.land_timeout_s:g} s after LAND"
+                self._enter("done", t_s)
+            return None
+        if m.stage == "done":
+            return None
+        return m.ref.update(t_s)
+
+    # ---- the step -------------------------------------------------------------------------------
+    def step(self, t_s: float, inputs: CoreInputs) -> CoreOutputs:
+        dt = 0.0 if self._t_last_step is None else max(t_s - self._t_last_step, 0.0)
+        self._t_last_step = t_s
+        if inputs.vehicle is not None:
+            self.vehicle = inputs.vehicle
+        if inputs.status is not None:
+            self.status = inputs.status
+        warnings: list[str] = []
+        event = self._detect(t_s, inputs, warnings)
+        outputs: dict[str, Any] = {"requests": [], "warnings": warnings, "position": None}
+        impacts: tuple[ImpactEvent, ...] = ()
+        if self.vehicle is None or self.m.stage == "done":
+            return self._finish(t_s, outputs, None, None, impacts)
+
+        stale = t_s - self.vehicle.t_s > self.cfg.control.telemetry_timeout_s
+        in_air = self.m.stage in ("takeoff", "hover_pre", "mission", "hover_post", "land")
+        if stale and in_air:
+            # Without a pose we cannot fly this controller: ask PX4 to hold on its own estimate and stop.
+            self.m.failure = f"vehicle pose older than {self.cfg.control.telemetry_timeout_s:g} s in flight: HOLD requested"
+            warnings.append(self.m.failure)
+            outputs["requests"].append(Request.HOLD)
+            self._enter("done", t_s)
+            return self._finish(t_s, outputs, None, None, impacts)
+
+        nominal = self._mission_reference(t_s, outputs)
+        if nominal is None:
+            return self._finish(t_s, outputs, None, None, impacts)
+
+        height = self.vehicle.pos_nwu_m[2] - self.m.origin_nwu_m[2]
+        supervised = self.m.stage in ("hover_pre", "mission", "hover_post")
+        if supervised and event is not None and height > AIRBORNE_M:
+            n_before = len(self.sup.impacts)
+            ref = self.sup.update(t_s, self.vehicle, nominal, event, self._contact_active())
+            if len(self.sup.impacts) > n_before:
+                impacts = (event,)
+                self.impact_count += 1
+        elif supervised:
+            ref = self.sup.update(t_s, self.vehicle, nominal, None, self._contact_active())
+        else:
+            ref = nominal
+        warnings.extend(self.sup.take_warnings())
+        if self.sup.phase is Phase.HOVER and self.m.stage in ("hover_pre", "mission"):
+            # Recovered: the mission is over; hover at the recovery setpoint, then land.
+            self._recovered_ok = not self.sup.timed_out
+            p_r = tuple(self.sup.setpoint_nwu_m)
+            self.sup.reset()
+            self.m.queue = []
+            self._enter("hover_post", t_s, _Timed(Hover(p_r, ref.yaw_rad), t_s, self.cfg.mission.hover_s))
+            ref = self.m.ref.update(t_s)
+
+        integrate = height > AIRBORNE_M and self.sup.phase is Phase.NOMINAL
+        cmd = self.ctrl.update(self.vehicle, ref, dt, integrate=integrate)
+        att = AttitudeTarget(t_s, cmd.q_wxyz, cmd.thrust_N)
+        self._log_signals(t_s, ref, cmd)
+        return self._finish(t_s, outputs, att, ref, impacts)
+
+    def _finish(self, t_s, outputs, att, ref, impacts) -> CoreOutputs:
+        phase = self.m.stage
+        if self.sup.phase is not Phase.NOMINAL and phase in ("hover_pre", "mission", "hover_post"):
+            phase = self.sup.phase.value
+        if att is None:
+            self._log_signals(t_s, None, None)
+        self.signals["phase"] = phase
+        return CoreOutputs(
+            attitude=att,
+            position=outputs["position"] if att is None else None,
+            requests=tuple(outputs["requests"]),
+            impacts=impacts,
+            phase=phase,
+            done=self.m.stage == "done",
+            warnings=tuple(outputs["warnings"]),
+        )
+
+    def _log_signals(self, t_s, ref: FlatOutput | None, cmd) -> None:
+        s: dict[str, float | str] = {"t_s": t_s}
+        v = self.vehicle
+        if v is not None:
+            s.update({"px": v.pos_nwu_m[0], "py": v.pos_nwu_m[1], "pz": v.pos_nwu_m[2],
+                      "vx": v.vel_nwu_m_s[0], "vy": v.vel_nwu_m_s[1], "vz": v.vel_nwu_m_s[2],
+                      "pitch_deg": math.degrees(pitch_of(v.q_wxyz)), "tilt_deg": math.degrees(tilt_of(v.q_wxyz))})
+        if ref is not None:
+            s.update({"ref_px": ref.pos_nwu_m[0], "ref_py": ref.pos_nwu_m[1], "ref_pz": ref.pos_nwu_m[2],
+                      "ref_vx": ref.vel_nwu_m_s[0], "ref_vy": ref.vel_nwu_m_s[1], "ref_vz": ref.vel_nwu_m_s[2]})
+        if cmd is not None:
+            s.update({"thrust_N": cmd.thrust_N, "qd_w": cmd.q_wxyz[0], "qd_x": cmd.q_wxyz[1],
+                      "qd_y": cmd.q_wxyz[2], "qd_z": cmd.q_wxyz[3]})
+        a = self.arm_state
+        if a is not None:
+            for j in range(4):
+                s[f"l{j + 1}_m"] = a.length_m[j]
+                s[f"defl{j + 1}_m"] = a.deflection_m[j]
+        s["hall_fallback"] = int(self.hall_fallback)
+        s["impacts"] = self.impact_count
+        self.signals = s
+
+    # ---- results --------------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self.m.stage == "done"
+
+    @property
+    def failure(self) -> str | None:
+        return self.m.failure
+
+    @property
+    def completed(self) -> bool:
+        """Landed as planned; for the wall mission also: an impact was detected and recovered in time."""
+        if self.m.stage != "done" or self.m.failure:
+            return False
+        if self.mission_name == "wall":
+            return bool(self.sup.impacts) and self._recovered_ok
+        return not self.sup.timed_out
+
+    def summary(self) -> dict:
+        """The DESIGN.md s.6 fields the core knows (the shell adds log_dir)."""
+        pos = list(self.vehicle.pos_nwu_m) if self.vehicle is not None else [float("nan")] * 3
+        return {
+            "mission": self.mission_name,
+            "completed": self.completed,
+            "impacts": [{"t_s": e.t_s, "direction_nwu": list(e.direction_nwu), "speed_m_s": e.speed_m_s}
+                        for e in self.sup.impacts],
+            "final_pos_nwu_m": [float(p) for p in pos],
+        }
+
+
+# ---- mission pieces built when their stage starts (so each starts where the last one ended) -------
+@dataclass
+class _Timed:
+    """A trajectory that ends `duration_s` after t0 (Hover has no end of its own)."""
+
+    traj: Any
+    t0_s: float
+    duration_s: float
+
+    def update(self, t_s):
+        return self.traj.update(t_s)
+
+    def end_time(self):
+        return self.t0_s + self.duration_s
+
+
+@dataclass
+class _WallFactory:
+    mc: Any
+    start: tuple
+
+    def build(self, t_s, here_ref: FlatOutput):
+        mc = self.mc
+        return WallApproach(t_s, here_ref.pos_nwu_m, mc.wall_plan_x_m, mc.wall_speed_m_s, mc.wall_pitch_deg,
+                            accel_m_s2=mc.wall_accel_m_s2, lead_s=mc.wall_lead_s, yaw_rad=here_ref.yaw_rad)
+
+
+@dataclass
+class _StepFactory:
+    pts: tuple
+    interval_s: float
+
+    def build(self, t_s, here_ref: FlatOutput):
+        return StepSetpoints(t_s, self.pts, self.interval_s, here_ref.yaw_rad)
+
+
+@dataclass
+class _CircleFactory:
+    centre: tuple
+    radius_m: float
+    period_s: float
+    laps: float
+
+    def build(self, t_s, here_ref: FlatOutput):
+        return Circle(t_s, self.centre, self.radius_m, self.period_s, self.laps, here_ref.yaw_rad)
+
+
+@dataclass
+class _HoldFactory:
+    duration_s: float
+
+    def build(self, t_s, here_ref: FlatOutput):
+        return _Timed(Hover(here_ref.pos_nwu_m, here_ref.yaw_rad), t_s, self.duration_s)

@@ -1,0 +1,182 @@
+"""CompanionCore end to end against a small ideal plant: a point mass whose body z follows the
+commanded attitude with a first-order lag, a PX4-like status model (OFFBOARD/ARM/LAND) and a wall
+that a fake Hall detector reports. Pure and deterministic: time is passed in."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.config import default_config
+from companion.control.se3 import quat_to_matrix
+from companion.core import CompanionCore
+from companion.types import (
+    ArmState, AutopilotStatus, CoreInputs, ImpactEvent, ImpactSource, ImuSample, Request, StampedHallFrame,
+    HallFrame, VehicleState,
+)
+
+DT = 1 / 250
+
+
+class FakeHall:
+    """Stands in for HallPipeline: reports one impact when `plant.x` crosses the wall."""
+
+    def __init__(self, plant):
+        self.plant = plant
+        self.fired = False
+
+    def update(self, fr: StampedHallFrame, q):
+        d = max(0.0, self.plant.pos[0] + 0.244 - self.plant.wall_x)
+        state = ArmState(fr.t_s, (0.19 - d,) * 4, (0.0,) * 4, (d, d, 0.0, 0.0))
+        if d > 0.005 and not self.fired:
+            self.fired = True
+            return state, ImpactEvent(fr.t_s, ImpactSource.HALL, (1.0, 0, 0), (1.0, 0, 0), (1, 2), 50.0,
+                                      float(self.plant.vel[0]))
+        return state, None
+
+
+class FakeImu:
+    def update(self, s, q):
+        return None
+
+
+class Plant:
+    """Point mass + lagged attitude + floor + a wall that stops it (inelastic, with recoil)."""
+
+    def __init__(self, mass_kg, max_thrust_N, wall_x=None):
+        self.m, self.tmax = mass_kg, max_thrust_N
+        self.pos = np.zeros(3)
+        self.vel = np.zeros(3)
+        self.q = np.array([1.0, 0.0, 0.0, 0.0])
+        self.thrust = 0.0
+        self.wall_x = wall_x if wall_x is not None else 1e9
+        self.armed, self.mode, self.landed = False, "POSCTL", True
+
+    def apply(self, t, out):
+        for r in out.requests:
+            if r is Request.OFFBOARD:
+                self.mode = "OFFBOARD"
+            elif r is Request.ARM:
+                self.armed = True
+            elif r is Request.LAND:
+                self.mode = "LAND"
+        if out.attitude is not None and self.armed and self.mode == "OFFBOARD":
+            qd = np.asarray(out.attitude.q_wxyz)
+            qd = qd if qd @ self.q >= 0 else -qd
+            self.q = self.q + (1 - math.exp(-DT / 0.04)) * (qd - self.q)  # lagged attitude (nlerp)
+            self.q /= np.linalg.norm(self.q)
+            self.thrust = min(out.attitude.thrust_N, self.tmax)
+        if self.mode == "LAND":
+            self.thrust = self.m * 9.81 * 0.9 if not self.landed else 0.0
+        acc = quat_to_matrix(self.q)[:, 2] * self.thrust / self.m - np.array([0, 0, 9.81])
+        self.vel += acc * DT
+        self.pos += self.vel * DT
+        if self.pos[2] <= 0:
+            self.pos[2] = 0
+            self.vel[2] = max(self.vel[2], 0)
+            self.vel[:2] *= 0.0 if self.thrust < self.m * 9.81 else 1.0
+        self.landed = self.pos[2] <= 0.001 and self.thrust <= self.m * 9.81
+        if self.mode == "LAND" and self.landed:
+            self.armed = False
+        if self.pos[0] + 0.244 > self.wall_x and self.vel[0] > 0:
+            self.vel[0] = -0.3 * self.vel[0]
+
+    def inputs(self, t):
+        v = VehicleState(t, tuple(self.pos), tuple(self.vel), tuple(self.q))
+        st = AutopilotStatus(t, self.armed, self.mode, self.landed)
+        hall = (StampedHallFrame(t, HallFrame(0, int(t * 1e6), (512,) * 4)),)
+        imu = (ImuSample(t, (0.0, 0.0, 9.81), (0.0, 0.0, 0.0)),)
+        return CoreInputs(hall=hall, imu=imu, vehicle=v, status=st)
+
+
+def fly(mission, robot="arq", wall_x=None, t_max=60.0, **over):
+    cfg = default_config(robot, **over)
+    plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N, wall_x)
+    core = CompanionCore(cfg, mission, hall_pipeline=FakeHall(plant), imu_detector=FakeImu())
+    t, log, phases = 0.0, [], []
+    while t < t_max and not core.done:
+        out = core.step(t, plant.inputs(t))
+        plant.apply(t, out)
+        if not phases or phases[-1] != out.phase:
+            phases.append(out.phase)
+        log.append((t, *plant.pos, *plant.vel))
+        t += DT
+    return core, plant, np.array(log), phases
+
+
+def test_hover_mission_takes_off_hovers_and_lands():
+    core, plant, log, phases = fly("hover")
+    assert core.done and core.completed, core.failure
+    assert phases[:4] == ["prestream", "takeoff", "hover_pre", "mission"]
+    assert phases[-2:] == ["landing", "done"]
+    hover = log[(log[:, 0] > 8) & (log[:, 0] < 10)]
+    assert np.all(np.abs(hover[:, 3] - 1.0) < 0.05)
+    assert plant.pos[2] < 0.01 and not plant.armed
+    s = core.summary()
+    assert s["mission"] == "hover" and s["completed"] and s["impacts"] == []
+
+
+def test_wall_mission_recovers_to_eq17_setpoint_and_lands():
+    core, plant, log, phases = fly("wall", wall_x=2.75)
+    assert core.done and core.completed, (core.failure, phases)
+    assert "impact" in phases and "recover" in phases and "hover_post" in phases
+    assert len(core.summary()["impacts"]) == 1
+    ev = core.sup.impacts[0]
+    i = int(np.argmin(np.abs(log[:, 0] - ev.t_s)))
+    x_detect = log[i, 1]
+    # eq. (17): hover and land L_c = 0.1 m back from where the impact was detected (direction +x)
+    assert abs(core.sup.setpoint_nwu_m[0] - (x_detect - 0.1)) < 0.01
+    assert abs(plant.pos[0] - (x_detect - 0.1)) < 0.05
+    assert ev.t_s > 0
+
+
+def test_refused_offboard_times_out_with_failure():
+    cfg = default_config("arq", control={"arming_timeout_s": 2.0})
+    plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N)
+    core = CompanionCore(cfg, "hover", hall_pipeline=FakeHall(plant), imu_detector=FakeImu())
+    t, reqs = 0.0, []
+    while t < 10 and not core.done:
+        out = core.step(t, plant.inputs(t))  # the plant never changes mode: OFFBOARD ignored
+        reqs += out.requests
+        t += DT
+    assert core.done and not core.completed
+    assert "OFFBOARD" in core.failure
+    # OFFBOARD was asked once a second, not every cycle
+    assert 1 < reqs.count(Request.OFFBOARD) <= 3
+
+
+def test_stale_pose_in_flight_requests_hold_and_aborts():
+    cfg = default_config("arq")
+    plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N)
+    core = CompanionCore(cfg, "hover", hall_pipeline=FakeHall(plant), imu_detector=FakeImu())
+    t, frozen, last = 0.0, None, None
+    while t < 20 and not core.done:
+        inp = plant.inputs(t)
+        if core.m.stage == "hover_pre" and frozen is None:
+            frozen = inp.vehicle
+        if frozen is not None:
+            inp = CoreInputs(vehicle=frozen, status=inp.status)
+        last = core.step(t, inp)
+        plant.apply(t, last)
+        t += DT
+    assert core.done and not core.completed
+    assert Request.HOLD in last.requests and "pose" in core.failure
+
+
+def test_hall_silence_falls_back_to_imu_and_warns():
+    cfg = default_config("arq")
+    plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N)
+    core = CompanionCore(cfg, "hover", hall_pipeline=FakeHall(plant), imu_detector=FakeImu())
+    t, warnings = 0.0, []
+    while t < 8:
+        inp = plant.inputs(t)
+        if 4.0 < t < 5.0:
+            inp = CoreInputs(imu=inp.imu, vehicle=inp.vehicle, status=inp.status)  # Hall silent
+        out = core.step(t, inp)
+        warnings += out.warnings
+        plant.apply(t, out)
+        t += DT
+    assert any("falling back to IMU" in w for w in warnings)
+    assert any("resumed" in w for w in warnings)
+    assert not core.hall_fallback
