@@ -1,0 +1,194 @@
+"""The emulated Arduino Nano: arm lengths -> A1302 volts -> 10-bit counts -> the firmware's frames on a pty.
+
+`HallEmulator` is pure (time is passed in): `sample(t_s, arm_length_m)` returns every frame the
+firmware would have produced since the previous call, at its own clock (NOMINAL_RATE_HZ, optional
+crystal error in ppm), with the arm lengths linearly interpolated between calls, the physical
+calibration inverted (Calibration.volts), Gaussian sensor noise (seeded), output clipped to the
+A1302's swing, and the ATmega328P's quantization floor(V * 1024 / 5 V). Faults (a channel stuck at
+0 V or at the rail) and lost frames can be injected.
+
+`PtyHallPort` is the imperative shell: a real pseudo-terminal (os.openpty) in raw mode whose slave
+path the companion opens like /dev/ttyUSB0; writes never block (bytes that do not fit in the pty
+buffer are dropped and counted, like a USB-serial adapter nobody reads); an optional symlink gives a
+stable path, as socat's link= does.
+"""
+from __future__ import annotations
+
+import os
+import termios
+import tty
+
+import numpy as np
+
+from companion.hall.calibration import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, Calibration,
+                                        volts_to_adc)
+from companion.hall.codec import NOMINAL_RATE_HZ, SEQ_MODULUS, T_US_MODULUS, encode_frame
+from companion.types import N_ARMS, HallFrame
+
+FAULT_LOW = "low"    # channel stuck at 0 V (broken wire, shorted output)
+FAULT_HIGH = "high"  # channel stuck at the 5 V rail (lost ground, short to Vcc)
+
+
+class HallEmulator:
+    """emu.sample(t_s, arm_length_m) -> list[HallFrame] at the firmware's rate (see module docstring)."""
+
+    def __init__(self, calibration: Calibration | None = None, noise_volts: float = 0.005, seed: int = 0,
+                 rate_hz: float = NOMINAL_RATE_HZ, clock_ppm: float = 0.0, t0_us: int = 0, seq0: int = 0,
+                 drop_prob: float = 0.0) -> None:
+        if not rate_hz > 0 or noise_volts < 0 or not 0.0 <= drop_prob < 1.0:
+            raise ValueError("rate_hz > 0, noise_volts >= 0 and 0 <= drop_prob < 1 required")
+        self.cal = calibration or Calibration.physical_default()
+        self.noise_volts = float(noise_volts)
+        self.rate_hz = float(rate_hz)
+        #: Nano clock period per frame [us], and the true (sim) period [s] with the crystal error.
+        self.period_us = 1e6 / self.rate_hz
+        self.period_s = 1.0 / (self.rate_hz * (1.0 + clock_ppm * 1e-6))
+        self.t0_us = int(t0_us)
+        self.seq0 = int(seq0)
+        self.drop_prob = float(drop_prob)
+        self._rng = np.random.default_rng(seed)
+        self._k = 0  # index of the next frame to emit
+        self._t_origin: float | None = None
+        self._prev: tuple[float, np.ndarray] | None = None
+        self.faults: list[str | None] = [None] * N_ARMS
+        self.frames_emitted = 0
+        self.frames_dropped = 0
+
+    def set_fault(self, arm: int, kind: str | None) -> None:
+        """Inject (FAULT_LOW / FAULT_HIGH) or clear (None) a stuck channel on arm 1..4."""
+        if arm not in (1, 2, 3, 4) or kind not in (None, FAULT_LOW, FAULT_HIGH):
+            raise ValueError(f"bad fault arm={arm!r} kind={kind!r}")
+        self.faults[arm - 1] = kind
+
+    def sample_time_s(self, k: int) -> float:
+        """Simulation time [s] at which frame k (0-based since the first call) is sampled."""
+        return (self._t_origin or 0.0) + k * self.period_s
+
+    def counts(self, arm_length_m) -> np.ndarray:
+        """ADC counts for arm lengths (shape (..., 4)): inverse calibration, noise, A1302 swing, quantization."""
+        v = self.cal.volts(np.asarray(arm_length_m, dtype=float))
+        if self.noise_volts > 0:
+            v = v + self._rng.normal(0.0, self.noise_volts, size=v.shape)
+        v = np.clip(v, A1302_VOUT_LOW_VOLTS, A1302_VOUT_HIGH_VOLTS)
+        c = volts_to_adc(v, self.cal.vref_volts)
+        for j, kind in enumerate(self.faults):
+            if kind == FAULT_LOW:
+                c[..., j] = 0
+            elif kind == FAULT_HIGH:
+                c[..., j] = 1023
+        return c
+
+    def sample(self, t_s: float, arm_length_m) -> list[HallFrame]:
+        """All frames sampled in (previous call, t_s]; the first call emits the frame at t_s."""
+        lengths = np.asarray(arm_length_m, dtype=float).reshape(N_ARMS)
+        if self._t_origin is None:
+            self._t_origin = float(t_s)
+            self._prev = (float(t_s), lengths)
+        t_prev, l_prev = self._prev
+        if t_s < t_prev:
+            raise ValueError(f"time went backwards: {t_s} < {t_prev}")
+        k_end = int(np.floor((t_s - self._t_origin) / self.period_s + 1e-9))
+        frames: list[HallFrame] = []
+        if k_end >= self._k:
+            ks = np.arange(self._k, k_end + 1)
+            ts = self._t_origin + ks * self.period_s
+            if t_s > t_prev:
+                w = ((ts - t_prev) / (t_s - t_prev))[:, None]
+                ls = l_prev[None, :] * (1.0 - w) + lengths[None, :] * w
+            else:
+                ls = np.repeat(lengths[None, :], len(ks), axis=0)
+            counts = self.counts(ls)
+            drops = self._rng.random(len(ks)) < self.drop_prob if self.drop_prob > 0 else np.zeros(len(ks), bool)
+            for i, k in enumerate(ks):
+                if drops[i]:
+                    self.frames_dropped += 1
+                    continue
+                t_us = (self.t0_us + int(round(k * self.period_us))) % T_US_MODULUS
+                frames.append(HallFrame(seq=(self.seq0 + int(k)) % SEQ_MODULUS, t_us=t_us,
+                                        adc=tuple(int(c) for c in counts[i])))
+            self._k = k_end + 1
+            self.frames_emitted += len(frames)
+        self._prev = (float(t_s), lengths)
+        return frames
+
+    def sample_bytes(self, t_s: float, arm_length_m) -> bytes:
+        """`sample` encoded as the firmware's bytes."""
+        return b"".join(encode_frame(f) for f in self.sample(t_s, arm_length_m))
+
+
+class PtyHallPort:
+    """A real pseudo-terminal the emulated Nano writes to; `path` is what the companion opens.
+
+    port = PtyHallPort(link_path=None); port.path; port.write(bytes) -> bytes written; port.close()
+    """
+
+    def __init__(self, link_path: str | os.PathLike | None = None) -> None:
+        self._master, self._slave = os.openpty()
+        # Raw mode on the slave (no echo, no line discipline, 8-bit clean), like a USB CDC port.
+        tty.setraw(self._slave, termios.TCSANOW)
+        os.set_blocking(self._master, False)
+        self.path = os.ttyname(self._slave)
+        self.link_path = os.fspath(link_path) if link_path is not None else None
+        self.bytes_written = 0
+        self.bytes_dropped = 0
+        self._link_owned = False
+        if self.link_path is not None:
+            if os.path.islink(self.link_path):
+                os.unlink(self.link_path)
+            elif os.path.exists(self.link_path):
+                self.close()
+                raise FileExistsError(f"--hall-link {self.link_path!r} exists and is not a symlink")
+            os.symlink(self.path, self.link_path)
+            self._link_owned = True
+
+    @property
+    def closed(self) -> bool:
+        return self._master < 0
+
+    def write(self, data: bytes) -> int:
+        """Write without blocking; returns the bytes accepted (the rest is dropped and counted)."""
+        if self._master < 0:
+            raise ValueError("PtyHallPort is closed")
+        view = memoryview(data)
+        done = 0
+        while done < len(view):
+            try:
+                n = os.write(self._master, view[done:])
+            except BlockingIOError:
+                break
+            if n <= 0:
+                break
+            done += n
+        self.bytes_written += done
+        self.bytes_dropped += len(view) - done
+        return done
+
+    def close(self) -> None:
+        """Close the pty (the reader sees the device vanish, as on unplug) and remove the symlink."""
+        for attr in ("_master", "_slave"):
+            fd = getattr(self, attr)
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+                setattr(self, attr, -1)
+        link, self._link_owned = (self.link_path if self._link_owned else None), False
+        if link is not None and os.path.islink(link):
+            try:
+                if os.readlink(link) == self.path:
+                    os.unlink(link)
+            except OSError:
+                pass
+
+    def __enter__(self) -> "PtyHallPort":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
