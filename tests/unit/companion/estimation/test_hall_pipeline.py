@@ -96,7 +96,8 @@ def test_dropped_frames_are_missed_measurements():
 def test_duplicates_are_ignored_and_stale_is_flagged():
     emu = HallEmulator(seed=0)
     pipe = HallPipeline()
-    frames = emu.sample(0.1, [L] * 4)
+    frames = emu.sample(0.0, [L] * 4) + emu.sample(0.1, [L] * 4)
+    assert len(frames) == 101
     for i, f in enumerate(frames):
         pipe.update(StampedHallFrame(i * 1e-3, f))
         pipe.update(StampedHallFrame(i * 1e-3, f))
@@ -136,9 +137,9 @@ def test_fault_clears_after_good_frames():
 def test_nano_reset_restarts_the_filter():
     pipe = HallPipeline()
     emu = HallEmulator(seed=0, t0_us=5_000_000, seq0=4000)
-    for f in emu.sample(0.05, [L] * 4):
+    for f in emu.sample(0.0, [L] * 4) + emu.sample(0.05, [L] * 4):
         pipe.update(StampedHallFrame(0.0, f))
     emu2 = HallEmulator(seed=1)  # clock and sequence start again from 0
-    for f in emu2.sample(0.05, [L] * 4):
+    for f in emu2.sample(0.0, [L] * 4) + emu2.sample(0.05, [L] * 4):
         st, ev = pipe.update(StampedHallFrame(0.1, f))
     assert pipe.stats.restarts == 1 and ev is None and not st.stale

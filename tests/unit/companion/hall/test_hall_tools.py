@@ -1,0 +1,94 @@
+"""hall-monitor / hall-calibrate: bad input -> one line + exit 2; calibrate end to end over socket://."""
+import socket
+import threading
+
+import numpy as np
+import pytest
+
+from companion.cli import main
+from companion.hall.calibration import Calibration
+from companion.hall.tools import parse_lengths
+from sim_bridge.hall_emulator import HallEmulator
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["hall-calibrate", "--hall", "loop://", "--lengths", "0.19,abc,0.15", "--out", "x.toml"], "--lengths must be comma-separated numbers"),
+    (["hall-calibrate", "--hall", "loop://", "--lengths", "0.19,0.18", "--out", "x.toml"], "at least 3 distinct"),
+    (["hall-calibrate", "--hall", "loop://", "--lengths", "0.19,0.18,0.5", "--out", "x.toml"], "outside the arm's range"),
+    (["hall-calibrate", "--hall", "loop://", "--lengths", "0.19,0.18,0.17", "--out", "/nonexistent/dir/x.toml"], "--out"),
+    (["hall-monitor", "--hall", "bogus://nowhere", "--duration", "0.1"], "cannot open --hall 'bogus://nowhere'"),
+    (["hall-monitor", "--hall", "/dev/arq-no-such-port", "--duration", "0.1"], "cannot open --hall"),
+    (["hall-monitor", "--hall", "loop://", "--calibration", "/nonexistent/cal.toml"], "does not exist"),
+    (["hall-monitor", "--hall", "loop://", "--duration", "-1"], "--duration"),
+])
+def test_bad_input_one_line_exit_2(capsys, argv, match):
+    assert main(argv) == 2
+    out, err = capsys.readouterr()
+    assert match in err and err.count("\n") == 1 and "Traceback" not in err and out == ""
+
+
+def test_parse_lengths():
+    assert parse_lengths(" 0.19, 0.17 ,0.15,") == [0.19, 0.17, 0.15]
+
+
+def test_monitor_runs_on_loop_url(capsys):
+    assert main(["hall-monitor", "--hall", "loop://", "--duration", "0.2"]) == 0
+    assert "hall-monitor: loop://" in capsys.readouterr().out
+
+
+def test_calibrate_over_socket_recovers_the_emulator_calibration(tmp_path, capsys):
+    truth = Calibration(quiescent_volts=(2.45, 2.5, 2.55, 2.52), gap_free_m=(0.011, 0.012, 0.013, 0.0125))
+    emu = HallEmulator(truth, noise_volts=0.003, seed=4)
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    stop = threading.Event()
+
+    def serve():  # a Nano whose arms sit at the lengths in order, 600 frames each
+        c, _ = srv.accept()
+        t = 0.0
+        emu.sample(t, [0.19] * 4)
+        try:
+            while not stop.is_set():
+                t += 0.01
+                c.sendall(emu.sample_bytes(t, [0.19] * 4))
+                stop.wait(0.002)
+        except OSError:
+            pass
+        c.close()
+
+    # Lengths change while recording: drive the emulator from a shared schedule instead.
+    schedule = [0.19, 0.18, 0.17, 0.16]
+    state = {"i": 0}
+    orig = emu.sample_bytes
+
+    def scheduled(t, _lengths):
+        return orig(t, [schedule[min(state["i"], 3)]] * 4)
+
+    emu.sample_bytes = scheduled
+    import companion.hall.tools as tools
+    real_collect = tools._collect
+
+    def collect(link, n, timeout_s=3.0):
+        out = real_collect(link, 50)  # let the new length settle, discard
+        out = real_collect(link, n)
+        state["i"] += 1
+        return out
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    out = tmp_path / "cal.toml"
+    tools._collect = collect
+    try:
+        state["i"] = 0
+        rc = main(["hall-calibrate", "--hall", f"socket://127.0.0.1:{srv.getsockname()[1]}",
+                   "--lengths", ",".join(map(str, schedule)), "--samples", "200", "--out", str(out), "--yes"])
+    finally:
+        tools._collect = real_collect
+        stop.set()
+        th.join(2)
+        srv.close()
+    assert rc == 0, capsys.readouterr().err
+    fit = Calibration.load(out)
+    test_l = np.linspace(0.165, 0.19, 20)[:, None] * np.ones(4)
+    assert np.max(np.abs(fit.length_m(truth.volts(test_l)) - test_l)) < 5e-4

@@ -1,0 +1,86 @@
+"""HallEmulator: rate on the Nano clock, quantization, inverse calibration, faults, drops; PtyHallPort."""
+import os
+
+import numpy as np
+import pytest
+
+from companion.hall.calibration import Calibration
+from companion.hall.codec import FrameDecoder, encode_frame
+from sim_bridge.hall_emulator import FAULT_HIGH, FAULT_LOW, HallEmulator, PtyHallPort
+
+
+def test_emits_one_frame_per_millisecond_whatever_the_call_rate():
+    emu = HallEmulator(noise_volts=0.0)
+    frames = []
+    for i in range(0, 1001, 4):  # called at 250 Hz
+        frames += emu.sample(i * 1e-3, [0.19] * 4)
+    assert len(frames) == 1001
+    assert [f.seq for f in frames] == list(range(1001))
+    assert np.all(np.diff([f.t_us for f in frames]) == 1000)
+
+
+def test_noise_free_counts_invert_the_calibration():
+    cal = Calibration.physical_default()
+    emu = HallEmulator(cal, noise_volts=0.0)
+    lengths = [0.19, 0.185, 0.18, 0.17]
+    f = emu.sample(0.0, lengths)[0]
+    v_expected = cal.volts(lengths)
+    assert f.adc == tuple(int(c) for c in np.floor(v_expected * 1024 / 5.0))
+
+
+def test_lengths_are_interpolated_between_calls():
+    emu = HallEmulator(noise_volts=0.0)
+    emu.sample(0.0, [0.19] * 4)
+    frames = emu.sample(0.01, [0.18] * 4)
+    c = [f.adc[0] for f in frames]
+    assert len(frames) == 10 and all(a >= b for a, b in zip(c, c[1:])) and c[0] > c[-1]
+
+
+def test_noise_is_seeded():
+    def run(seed):
+        emu = HallEmulator(seed=seed)
+        return emu.sample(0.0, [0.19] * 4) + emu.sample(0.1, [0.19] * 4)
+
+    a, b, c = run(5), run(5), run(6)
+    assert a == b and a != c
+    assert np.std([f.adc[0] for f in a]) > 0.3
+
+
+def test_faults_drops_and_clock_error():
+    emu = HallEmulator(noise_volts=0.0, drop_prob=0.1, clock_ppm=1000.0, seed=1)
+    emu.set_fault(2, FAULT_LOW)
+    emu.set_fault(4, FAULT_HIGH)
+    frames = emu.sample(0.0, [0.19] * 4) + emu.sample(1.0, [0.19] * 4)
+    assert all(f.adc[1] == 0 and f.adc[3] == 1023 for f in frames)
+    assert emu.frames_dropped + len(frames) == 1002  # a 0.1 % fast crystal sends one frame more per second
+    assert 50 < emu.frames_dropped < 150
+    with pytest.raises(ValueError):
+        emu.set_fault(5, FAULT_LOW)
+    with pytest.raises(ValueError):
+        emu.sample(0.5, [0.19] * 4)
+
+
+def test_pty_carries_the_exact_bytes_and_symlink(tmp_path):
+    link = tmp_path / "nano"
+    emu = HallEmulator(seed=0)
+    with PtyHallPort(link) as port:
+        assert os.path.realpath(link) == port.path
+        fd = os.open(port.path, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+        frames = emu.sample(0.0, [0.19] * 4) + emu.sample(0.05, [0.19] * 4)
+        data = b"".join(encode_frame(f) for f in frames)
+        assert port.write(data) == len(data)
+        got = b""
+        while len(got) < len(data):
+            try:
+                got += os.read(fd, 4096)
+            except BlockingIOError:
+                pass
+        os.close(fd)
+        assert got == data and FrameDecoder().feed(got) == frames
+    assert not link.exists()
+
+
+def test_pty_write_never_blocks_when_nobody_reads():
+    with PtyHallPort() as port:
+        n = port.write(b"\x00" * 1_000_000)
+        assert n < 1_000_000 and port.bytes_dropped == 1_000_000 - n
