@@ -17,17 +17,15 @@ Rayleigh function of eq. (11); thrust and contact through their power (eq. 9, 12
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from sim_bridge.dynamics._jit import kernel
 
-from sim_bridge.dynamics.contact import (
-    ARM_DIRS, P_BL, P_G, P_I0, P_KL, P_L, P_MA, P_MB, cross, quat_to_rot,
-)
-from sim_bridge.dynamics.loads import external_loads, quat_derivative
+from sim_bridge.dynamics.contact import ARM_DIRS, P_BL, P_G, P_I0, P_KL, P_L, P_MA, P_MB, cross, quat_to_rot
+from sim_bridge.dynamics.loads import external_loads, quat_derivative_into, solve_spd
 
 
-@njit(cache=True)
+@kernel
 def mass_matrix(x, P):
-    """M(l) of the system above (10x10), unknowns [a_b (3), domega (3), lddot (4)]."""
+    """M(l) of the system above (10x10), unknowns [a_b (3), domega (3), lddot (4)] (for tests/docs)."""
     ma = P[P_MA]
     m = P[P_MB] + 4.0 * ma
     M = np.zeros((10, 10))
@@ -39,7 +37,6 @@ def mass_matrix(x, P):
     for j in range(4):
         e = ARM_DIRS[j]
         lj = x[13 + j]
-        # hat(e) * l_j * m_a couples translation and rotation.
         h = np.array([[0.0, -e[2], e[1]], [e[2], 0.0, -e[0]], [-e[1], e[0], 0.0]]) * (ma * lj)
         for r in range(3):
             for c in range(3):
@@ -52,50 +49,114 @@ def mass_matrix(x, P):
     return M
 
 
-@njit(cache=True)
+@kernel
 def deriv_compliant(x, u, P, W, locked):
-    """dx/dt of the compliant robot; `locked` holds every arm at its current length (rates 0)."""
+    """dx/dt of the compliant robot; `locked` holds every arm at its current length (rates 0).
+
+    The arm rows of M are m_a (e_j^T, 0, 1): eliminating lddot_j = rhs_j / m_a - e_j.a_b leaves a
+    symmetric positive definite 6x6 system in (a_b, domega), solved by Cholesky.
+    """
     q = x[6:10]
     R = quat_to_rot(q)
     om = x[10:13]
+    w0, w1, w2 = om[0], om[1], om[2]
     ma = P[P_MA]
     m = P[P_MB] + 4.0 * ma
     L = P[P_L]
-    gw = np.array([0.0, 0.0, -P[P_G]])
-    gb = R.T @ gw
-    F, tau, Qarm = external_loads(x, u, P, W, R)
-    Fb = R.T @ F
-    M = mass_matrix(x, P)
-    Il = M[3:6, 3:6].copy()
-    rhs = np.zeros(10)
-    rhs[0:3] = Fb + m * gb
-    rhs[3:6] = tau - cross(om, Il @ om)
+    g = P[P_G]
+    # Gravity in the body frame: R^T (0, 0, -g).
+    gb0, gb1, gb2 = -g * R[2, 0], -g * R[2, 1], -g * R[2, 2]
+    F = np.zeros(3)
+    tau = np.zeros(3)
+    Q = np.zeros(4)
+    external_loads(x, u, P, W, R, F, tau, Q)
+    A = np.zeros((6, 6))
+    b = np.zeros(6)
+    I0 = P[P_I0:P_I0 + 9]
+    for r in range(3):
+        A[r, r] = m
+        for c in range(3):
+            A[3 + r, 3 + c] = I0[3 * r + c]
+    # Body-frame translational right-hand side: R^T F + m g_b.
+    b[0] = R[0, 0] * F[0] + R[1, 0] * F[1] + R[2, 0] * F[2] + m * gb0
+    b[1] = R[0, 1] * F[0] + R[1, 1] * F[1] + R[2, 1] * F[2] + m * gb1
+    b[2] = R[0, 2] * F[0] + R[1, 2] * F[1] + R[2, 2] * F[2] + m * gb2
+    b[3], b[4], b[5] = tau[0], tau[1], tau[2]
+    rarm = np.zeros(4)
     for j in range(4):
         e = ARM_DIRS[j]
+        e0, e1, e2 = e[0], e[1], e[2]
         lj = x[13 + j]
         ld = x[17 + j]
-        wxe = cross(om, e)
-        rhs[0:3] -= ma * (2.0 * ld * wxe + lj * cross(om, wxe))
-        ew = e[0] * om[0] + e[1] * om[1] + e[2] * om[2]
-        rhs[3:6] += ma * lj * cross(e, gb) - 2.0 * ma * lj * ld * (om - e * ew)
-        rhs[6 + j] = (Qarm[j] + ma * (e[0] * gb[0] + e[1] * gb[1] + e[2] * gb[2])
-                      - P[P_KL] * (lj - L) - P[P_BL] * ld
-                      + ma * lj * (wxe[0] * wxe[0] + wxe[1] * wxe[1] + wxe[2] * wxe[2]))
+        mal = ma * lj
+        # Inertia of the arm point mass about the origin, and the coupling m_a l_j hat(e_j).
+        A[3, 3] += mal * lj * (1.0 - e0 * e0)
+        A[3, 4] -= mal * lj * e0 * e1
+        A[3, 5] -= mal * lj * e0 * e2
+        A[4, 3] -= mal * lj * e1 * e0
+        A[4, 4] += mal * lj * (1.0 - e1 * e1)
+        A[4, 5] -= mal * lj * e1 * e2
+        A[5, 3] -= mal * lj * e2 * e0
+        A[5, 4] -= mal * lj * e2 * e1
+        A[5, 5] += mal * lj * (1.0 - e2 * e2)
+        # hat(e) = [[0,-e2,e1],[e2,0,-e0],[-e1,e0,0]]; A[0:3,3:6] -= mal*hat, A[3:6,0:3] += mal*hat.
+        A[0, 4] += mal * e2
+        A[0, 5] -= mal * e1
+        A[1, 3] -= mal * e2
+        A[1, 5] += mal * e0
+        A[2, 3] += mal * e1
+        A[2, 4] -= mal * e0
+        A[4, 0] += mal * e2
+        A[5, 0] -= mal * e1
+        A[3, 1] -= mal * e2
+        A[5, 1] += mal * e0
+        A[3, 2] += mal * e1
+        A[4, 2] -= mal * e0
+        # w x e, w x (w x e) and e.w
+        c0, c1, c2 = w1 * e2 - w2 * e1, w2 * e0 - w0 * e2, w0 * e1 - w1 * e0
+        cc0, cc1, cc2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
+        ew = e0 * w0 + e1 * w1 + e2 * w2
+        b[0] -= ma * (2.0 * ld * c0 + lj * cc0)
+        b[1] -= ma * (2.0 * ld * c1 + lj * cc1)
+        b[2] -= ma * (2.0 * ld * c2 + lj * cc2)
+        # Gravity moment of the arm mass and the Coriolis term of the changing inertia.
+        b[3] += mal * (e1 * gb2 - e2 * gb1) - 2.0 * mal * ld * (w0 - e0 * ew)
+        b[4] += mal * (e2 * gb0 - e0 * gb2) - 2.0 * mal * ld * (w1 - e1 * ew)
+        b[5] += mal * (e0 * gb1 - e1 * gb0) - 2.0 * mal * ld * (w2 - e2 * ew)
+        rarm[j] = (Q[j] + ma * (e0 * gb0 + e1 * gb1 + e2 * gb2) - P[P_KL] * (lj - L) - P[P_BL] * ld
+                   + mal * (c0 * c0 + c1 * c1 + c2 * c2))
+    # Gyroscopic term -w x I(l) w with I(l) = A[3:6, 3:6].
+    h0 = A[3, 3] * w0 + A[3, 4] * w1 + A[3, 5] * w2
+    h1 = A[4, 3] * w0 + A[4, 4] * w1 + A[4, 5] * w2
+    h2 = A[5, 3] * w0 + A[5, 4] * w1 + A[5, 5] * w2
+    b[3] -= w1 * h2 - w2 * h1
+    b[4] -= w2 * h0 - w0 * h2
+    b[5] -= w0 * h1 - w1 * h0
     dx = np.zeros(21)
-    if locked:
-        acc = np.linalg.solve(M[0:6, 0:6], rhs[0:6])
-    else:
-        acc = np.linalg.solve(M, rhs)
-        dx[13:17] = x[17:21]
-        dx[17:21] = acc[6:10]
+    if not locked:
+        # Schur complement of the arm block.
+        for j in range(4):
+            e = ARM_DIRS[j]
+            for r in range(3):
+                b[r] -= e[r] * rarm[j]
+                for c in range(3):
+                    A[r, c] -= ma * e[r] * e[c]
+    y = solve_spd(A, b, 6)
+    if not locked:
+        for j in range(4):
+            e = ARM_DIRS[j]
+            dx[13 + j] = x[17 + j]
+            dx[17 + j] = rarm[j] / ma - (e[0] * y[0] + e[1] * y[1] + e[2] * y[2])
     dx[0:3] = x[3:6]
-    dx[3:6] = R @ acc[0:3]
-    dx[6:10] = quat_derivative(q, om)
-    dx[10:13] = acc[3:6]
+    dx[3] = R[0, 0] * y[0] + R[0, 1] * y[1] + R[0, 2] * y[2]
+    dx[4] = R[1, 0] * y[0] + R[1, 1] * y[1] + R[1, 2] * y[2]
+    dx[5] = R[2, 0] * y[0] + R[2, 1] * y[1] + R[2, 2] * y[2]
+    quat_derivative_into(q, om, dx[6:10])
+    dx[10], dx[11], dx[12] = y[3], y[4], y[5]
     return dx
 
 
-@njit(cache=True)
+@kernel
 def energy_compliant(x, P):
     """Kinetic + gravitational + spring energy [J] (T + U of eq. 5, 7), contact energy excluded."""
     q = x[6:10]
@@ -113,10 +174,5 @@ def energy_compliant(x, P):
         vj = v + R @ (x[17 + j] * e + lj * cross(om, e))
         T += 0.5 * ma * (vj[0] * vj[0] + vj[1] * vj[1] + vj[2] * vj[2])
         pj = x[0:3] + lj * (R @ e)
-        U += ma * g * pj[2] + 0.5 * P[P_KL] * (L_minus(P, lj)) ** 2
+        U += ma * g * pj[2] + 0.5 * P[P_KL] * (P[P_L] - lj) ** 2
     return T + U
-
-
-@njit(cache=True)
-def L_minus(P, lj):
-    return P[P_L] - lj

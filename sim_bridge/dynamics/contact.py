@@ -21,10 +21,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from sim_bridge.dynamics._jit import kernel
 
 # Indices into the packed parameter vector (params.pack_params).
 P_MB, P_MA, P_I0, P_L, P_R0, P_CTAU, P_KL, P_BL, P_G, P_EPS, P_VEPS = 0, 1, 2, 11, 12, 13, 14, 15, 16, 17, 18
+# Whole-robot inertia at full arm length and its inverse (rigid model), 3x3 row-major each.
+P_ITOT, P_IINV = 20, 29
+N_PARAMS = 40
 
 ARM_DIRS = np.array(
     [[np.sqrt(0.5), np.sqrt(0.5), 0.0], [np.sqrt(0.5), -np.sqrt(0.5), 0.0],
@@ -50,7 +53,7 @@ class Contact:
     force_nwu_N: np.ndarray
 
 
-@njit(cache=True, fastmath=False)
+@kernel
 def quat_to_rot(q):
     """Rotation matrix (body -> world) of a unit quaternion q = (w, x, y, z)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -67,43 +70,58 @@ def quat_to_rot(q):
     return R
 
 
-@njit(cache=True)
+@kernel
 def cross(a, b):
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-@njit(cache=True)
+@kernel
 def cage_contact(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
-    """Contact of one cage with one wall.
+    """Contact of one cage with one wall (scalar code: this is the inner loop of the simulator).
 
     Returns (penetration d [m], f_n [N], force on robot (world) [N], contact point (world) [m],
     lever from the body origin in body frame [m]). d <= 0 means no contact (forces zero).
     """
-    n = wall[0:3]
-    zb = R[:, 2]
-    centre = pos + l_j * (R @ e_j)
-    pn = n - zb * (zb[0] * n[0] + zb[1] * n[1] + zb[2] * n[2])
-    s = np.sqrt(pn[0] * pn[0] + pn[1] * pn[1] + pn[2] * pn[2] + eps * eps)
-    point = centre + (r0 / s) * pn
-    d = n[0] * point[0] + n[1] * point[1] + n[2] * point[2] - wall[3]
-    lever_w = point - pos
-    lever_b = R.T @ lever_w
+    n0, n1, n2 = wall[0], wall[1], wall[2]
+    # Ring plane normal z_b = R e_z and the motor centre p + l_j R e_j (e_j has no z component).
+    z0, z1, z2 = R[0, 2], R[1, 2], R[2, 2]
+    c0 = pos[0] + l_j * (R[0, 0] * e_j[0] + R[0, 1] * e_j[1])
+    c1 = pos[1] + l_j * (R[1, 0] * e_j[0] + R[1, 1] * e_j[1])
+    c2 = pos[2] + l_j * (R[2, 0] * e_j[0] + R[2, 1] * e_j[1])
+    zn = z0 * n0 + z1 * n1 + z2 * n2
+    pn0, pn1, pn2 = n0 - z0 * zn, n1 - z1 * zn, n2 - z2 * zn
+    k = r0 / np.sqrt(pn0 * pn0 + pn1 * pn1 + pn2 * pn2 + eps * eps)
+    point = np.empty(3)
+    point[0], point[1], point[2] = c0 + k * pn0, c1 + k * pn1, c2 + k * pn2
+    d = n0 * point[0] + n1 * point[1] + n2 * point[2] - wall[3]
+    w0, w1, w2 = point[0] - pos[0], point[1] - pos[1], point[2] - pos[2]
+    lever_b = np.empty(3)
+    lever_b[0] = R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2
+    lever_b[1] = R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2
+    lever_b[2] = R[0, 2] * w0 + R[1, 2] * w1 + R[2, 2] * w2
     force = np.zeros(3)
     fn = 0.0
     if d > 0.0:
         # Material velocity of the cage point: body motion plus the arm's slide along e_j.
-        vc = vel + R @ (ldot_j * e_j + cross(omega_b, lever_b))
-        ddot = n[0] * vc[0] + n[1] * vc[1] + n[2] * vc[2]
+        b0 = ldot_j * e_j[0] + omega_b[1] * lever_b[2] - omega_b[2] * lever_b[1]
+        b1 = ldot_j * e_j[1] + omega_b[2] * lever_b[0] - omega_b[0] * lever_b[2]
+        b2 = ldot_j * e_j[2] + omega_b[0] * lever_b[1] - omega_b[1] * lever_b[0]
+        v0 = vel[0] + R[0, 0] * b0 + R[0, 1] * b1 + R[0, 2] * b2
+        v1 = vel[1] + R[1, 0] * b0 + R[1, 1] * b1 + R[1, 2] * b2
+        v2 = vel[2] + R[2, 0] * b0 + R[2, 1] * b1 + R[2, 2] * b2
+        ddot = n0 * v0 + n1 * v1 + n2 * v2
         fn = wall[4] * d ** wall[7] * (1.0 + 1.5 * wall[5] * ddot)
         if fn < 0.0:
             fn = 0.0
-        vt = vc - ddot * n
-        vt2 = vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2]
-        force = -fn * n - (wall[6] * fn / np.sqrt(vt2 + veps * veps)) * vt
+        t0, t1, t2 = v0 - ddot * n0, v1 - ddot * n1, v2 - ddot * n2
+        kf = wall[6] * fn / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + veps * veps)
+        force[0] = -fn * n0 - kf * t0
+        force[1] = -fn * n1 - kf * t1
+        force[2] = -fn * n2 - kf * t2
     return d, fn, force, point, lever_b
 
 
-@njit(cache=True)
+@kernel
 def contact_potential(d, wall):
     """Elastic energy stored in the wall at penetration d [J]: k_c d^(n+1) / (n+1)."""
     if d <= 0.0:

@@ -12,7 +12,7 @@ Model ids: RIGID (Newton-Euler), COMPLIANT (Euler-Lagrange), LOCKED (compliant, 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from sim_bridge.dynamics._jit import kernel
 
 from sim_bridge.dynamics.compliant import deriv_compliant
 from sim_bridge.dynamics.rigid import deriv_rigid
@@ -32,14 +32,14 @@ _B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
 _E1, _E3, _E4, _E5, _E6, _E7 = 71 / 57600, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40
 
 
-@njit(cache=True)
+@kernel
 def deriv(model, x, u, P, W):
     if model == RIGID:
         return deriv_rigid(x, u, P, W)
     return deriv_compliant(x, u, P, W, model == LOCKED)
 
 
-@njit(cache=True)
+@kernel
 def integrate(model, x0, u, dt, P, W, rtol, atol, h_max):
     """Advance x0 by dt [s] with constant rotor thrusts u [N].
 

@@ -1,58 +1,88 @@
 """External loads on the robot (rotor thrust and yaw reaction, cage contact), shared by both models.
 
-State layout (both models, flat float64 vector of 21, see integrate.py):
+State layout (both models, flat float64 vector of 21):
   x[0:3] p (world NWU, m), x[3:6] v (world, m/s), x[6:10] q_wxyz (body FLU -> world),
   x[10:13] omega (body FLU, rad/s), x[13:17] arm lengths l_j (m), x[17:21] arm rates (m/s).
 """
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from sim_bridge.dynamics._jit import kernel
 
-from sim_bridge.dynamics.contact import (
-    ARM_DIRS, P_CTAU, P_EPS, P_R0, P_VEPS, YAW_SIGNS, cage_contact, cross, quat_to_rot,
-)
+from sim_bridge.dynamics.contact import ARM_DIRS, P_CTAU, P_EPS, P_R0, P_VEPS, YAW_SIGNS, cage_contact
 
 
-@njit(cache=True)
-def external_loads(x, u, P, W, R):
-    """Loads other than gravity and the arm springs.
+@kernel
+def external_loads(x, u, P, W, R, F, tau, Q):
+    """Add the loads other than gravity and arm springs into F, tau, Q (zeroed by the caller).
 
-    Returns (F world [N], tau about the body origin in body frame [N m], Q_arm [N] = force on each
-    arm along its e_j). Thrust f_j acts along body z at the motor l_j e_j, and its yaw reaction
-    c_tau*sign_j*f_j about body z: together exactly eq. (10) (eq. (2) when l_j = L).
+    F world [N]; tau about the body origin, body frame [N m]; Q[j] [N] the force on arm j along e_j.
+    Thrust f_j acts along body z at the motor l_j e_j, its yaw reaction c_tau*sign_j*f_j about body z:
+    together exactly eq. (10) (eq. (2) when l_j = L). Contact forces act at the cage points.
     """
     pos = x[0:3]
     vel = x[3:6]
     om = x[10:13]
-    F = np.zeros(3)
-    tau = np.zeros(3)
-    Q = np.zeros(4)
-    zb = R[:, 2]
+    ctau = P[P_CTAU]
     for j in range(4):
         e = ARM_DIRS[j]
         lj = x[13 + j]
         fj = u[j]
-        F += fj * zb
-        # (l_j e_j) x (0, 0, f_j) in body frame, plus the rotor's reaction moment.
+        F[0] += fj * R[0, 2]
+        F[1] += fj * R[1, 2]
+        F[2] += fj * R[2, 2]
+        # (l_j e_j) x (0, 0, f_j), plus the rotor's reaction moment.
         tau[0] += lj * e[1] * fj
         tau[1] -= lj * e[0] * fj
-        tau[2] += P[P_CTAU] * YAW_SIGNS[j] * fj
+        tau[2] += ctau * YAW_SIGNS[j] * fj
         for w in range(W.shape[0]):
-            d, fn, fw, point, lever_b = cage_contact(
-                pos, vel, R, om, lj, x[17 + j], e, P[P_R0], P[P_EPS], P[P_VEPS], W[w]
-            )
+            d, fn, fw, point, r = cage_contact(pos, vel, R, om, lj, x[17 + j], e, P[P_R0], P[P_EPS], P[P_VEPS], W[w])
             if d > 0.0:
-                F += fw
-                fb = R.T @ fw
-                tau += cross(lever_b, fb)
-                Q[j] += e[0] * fb[0] + e[1] * fb[1] + e[2] * fb[2]
-    return F, tau, Q
+                F[0] += fw[0]
+                F[1] += fw[1]
+                F[2] += fw[2]
+                b0 = R[0, 0] * fw[0] + R[1, 0] * fw[1] + R[2, 0] * fw[2]
+                b1 = R[0, 1] * fw[0] + R[1, 1] * fw[1] + R[2, 1] * fw[2]
+                b2 = R[0, 2] * fw[0] + R[1, 2] * fw[1] + R[2, 2] * fw[2]
+                tau[0] += r[1] * b2 - r[2] * b1
+                tau[1] += r[2] * b0 - r[0] * b2
+                tau[2] += r[0] * b1 - r[1] * b0
+                Q[j] += e[0] * b0 + e[1] * b1 + e[2] * b2
 
 
-@njit(cache=True)
-def quat_derivative(q, om):
-    """dq/dt = 1/2 q (x) (0, omega_body), w-first."""
+@kernel
+def quat_derivative_into(q, om, out):
+    """out[0:4] = dq/dt = 1/2 q (x) (0, omega_body), w-first."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     a, b, c = om[0], om[1], om[2]
-    return 0.5 * np.array([-x * a - y * b - z * c, w * a + y * c - z * b, w * b + z * a - x * c, w * c + x * b - y * a])
+    out[0] = 0.5 * (-x * a - y * b - z * c)
+    out[1] = 0.5 * (w * a + y * c - z * b)
+    out[2] = 0.5 * (w * b + z * a - x * c)
+    out[3] = 0.5 * (w * c + x * b - y * a)
+
+
+@kernel
+def solve_spd(A, b, n):
+    """Solve A y = b for a symmetric positive definite n x n A (Cholesky, in place on copies)."""
+    Lm = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= Lm[i, k] * Lm[j, k]
+            if i == j:
+                Lm[i, i] = np.sqrt(s)
+            else:
+                Lm[i, j] = s / Lm[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= Lm[i, k] * y[k]
+        y[i] = s / Lm[i, i]
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= Lm[k, i] * y[k]
+        y[i] = s / Lm[i, i]
+    return y

@@ -11,8 +11,7 @@ Sources (docs/model.md has the full table and the reasoning):
 """
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -258,8 +257,8 @@ MAT_K_C_N_M = K_C_MAT_N_M
 
 
 def pack_params(p: RobotParams) -> np.ndarray:
-    """Flat float64 vector for the jitted models (layout in integrate.py: P_*)."""
-    out = np.zeros(20)
+    """Flat float64 vector for the jitted models (index names P_* in contact.py)."""
+    out = np.zeros(40)
     out[0] = p.body_mass_kg
     out[1] = p.arm_mass_kg
     out[2:11] = p.body_inertia_kg_m2.ravel()
@@ -271,6 +270,8 @@ def pack_params(p: RobotParams) -> np.ndarray:
     out[16] = p.gravity_m_s2
     out[17] = p.ring_eps
     out[18] = p.friction_v_eps_m_s
+    out[20:29] = p.inertia_kg_m2.ravel()
+    out[29:38] = np.linalg.inv(p.inertia_kg_m2).ravel()
     return out
 
 

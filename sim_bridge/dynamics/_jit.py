@@ -1,0 +1,46 @@
+"""`kernel`: numba's njit(cache=True) with a cache that cannot go stale across modules.
+
+numba keys a cached function by its own bytecode and its own file's timestamp only, so editing a
+callee in another module (contact.py) leaves callers (integrate.py) running the old compiled callee.
+We keep the cache in a directory named after a hash of every kernel source file: any edit to any of
+them starts a fresh cache. numba reads config.CACHE_DIR when a function is decorated, so it is set
+only around our own decorations and restored (other packages' numba code is unaffected).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+from numba import njit
+
+_HERE = Path(__file__).resolve().parent
+_KERNEL_FILES = ("_jit.py", "contact.py", "loads.py", "rigid.py", "compliant.py", "integrate.py")
+
+
+def _cache_dir() -> str | None:
+    h = hashlib.sha256(numba.__version__.encode())
+    for name in _KERNEL_FILES:
+        h.update((_HERE / name).read_bytes())
+    d = _HERE / "__pycache__" / f"numba-{h.hexdigest()[:16]}"
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return str(d) if os.access(d, os.W_OK) else None
+
+
+_CACHE_DIR = _cache_dir()
+
+
+def kernel(fn):
+    """Compile `fn` in nopython mode, cached under the source-hash directory when writable."""
+    if _CACHE_DIR is None:
+        return njit(cache=False)(fn)
+    old = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = _CACHE_DIR
+    try:
+        return njit(cache=True)(fn)
+    finally:
+        numba.config.CACHE_DIR = old
