@@ -46,9 +46,9 @@ def default_hall_pipeline(config: CompanionConfig):
 
 
 def default_imu_detector(config: CompanionConfig):
-    from companion.estimation.imu_impact import ImuImpactDetector
+    from companion.estimation.imu_impact import ImuImpactConfig, ImuImpactDetector
 
-    return ImuImpactDetector(None)
+    return ImuImpactDetector(ImuImpactConfig(mass_kg=config.vehicle.mass_kg))
 
 
 @dataclass
@@ -93,18 +93,26 @@ class CompanionCore:
         self._recovered_ok = False
         self.signals: dict[str, float | str] = {}
         self.impact_count = 0
+        self.last_adc: tuple[int, int, int, int] | None = None
+        self._last_thrust_N = 0.0
 
     # ---- inputs ---------------------------------------------------------------------------------
     def _detect(self, t_s: float, inputs: CoreInputs, warnings: list[str]) -> ImpactEvent | None:
-        q = self.vehicle.q_wxyz if self.vehicle is not None else (1.0, 0.0, 0.0, 0.0)
+        v = self.vehicle
+        q = v.q_wxyz if v is not None else (1.0, 0.0, 0.0, 0.0)
+        vel = v.vel_nwu_m_s if v is not None else None
+        pos = v.pos_nwu_m if v is not None else None
         hall_event = imu_event = None
         if self.hall is not None:
             for fr in inputs.hall:
-                self.arm_state, ev = self.hall.update(fr, q)
+                self.arm_state, ev = self.hall.update(fr, q, vel, pos)
                 self.last_hall_t_s = fr.t_s
+                self.last_adc = fr.frame.adc
                 hall_event = hall_event or ev
+        # the IMU sees thrust/mass along body z in free flight: the detector removes it
+        thrust_per_mass = self._last_thrust_N / self.cfg.vehicle.mass_kg
         for s in inputs.imu:
-            ev = self.imu.update(s, q) if self.imu is not None else None
+            ev = self.imu.update(s, q, thrust_per_mass, vel) if self.imu is not None else None
             imu_event = imu_event or ev
         if self.detector_kind == "hall":
             stale = self.last_hall_t_s is None or t_s - self.last_hall_t_s > self.cfg.recovery.hall_timeout_s
@@ -291,6 +299,7 @@ class CompanionCore:
         integrate = height > AIRBORNE_M and self.sup.phase is Phase.NOMINAL
         cmd = self.ctrl.update(self.vehicle, ref, dt, integrate=integrate)
         att = AttitudeTarget(t_s, cmd.q_wxyz, cmd.thrust_N)
+        self._last_thrust_N = cmd.thrust_N
         self._log_signals(t_s, ref, cmd)
         return self._finish(t_s, outputs, att, ref, impacts)
 
@@ -324,6 +333,9 @@ class CompanionCore:
         if cmd is not None:
             s.update({"thrust_N": cmd.thrust_N, "qd_w": cmd.q_wxyz[0], "qd_x": cmd.q_wxyz[1],
                       "qd_y": cmd.q_wxyz[2], "qd_z": cmd.q_wxyz[3]})
+        if self.last_adc is not None:
+            for j in range(4):
+                s[f"adc{j + 1}"] = self.last_adc[j]
         a = self.arm_state
         if a is not None:
             for j in range(4):

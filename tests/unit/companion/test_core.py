@@ -26,7 +26,7 @@ class FakeHall:
         self.plant = plant
         self.fired = False
 
-    def update(self, fr: StampedHallFrame, q):
+    def update(self, fr: StampedHallFrame, q, *rest):
         d = max(0.0, self.plant.pos[0] + 0.244 - self.plant.wall_x)
         state = ArmState(fr.t_s, (0.19 - d,) * 4, (0.0,) * 4, (d, d, 0.0, 0.0))
         if d > 0.005 and not self.fired:
@@ -37,7 +37,7 @@ class FakeHall:
 
 
 class FakeImu:
-    def update(self, s, q):
+    def update(self, s, q, *rest):
         return None
 
 

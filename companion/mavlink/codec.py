@@ -1,0 +1,213 @@
+"""Pure conversion between MAVLink messages (PX4's NED/FRD) and companion types (NWU/FLU, SI).
+
+No sockets: decoding reads fields of pymavlink message objects; encoding asks a pymavlink
+`MAVLink` protocol object to build (not send) a message, so the same code serves the UDP/serial
+link in flight and the in-memory bytes of lockstep. Frames change only through
+companion/mavlink/frames.py.
+
+Thrust model (must match the autopilot, see docs/mavlink.md): PX4's normalized collective thrust
+u in [0, 1] along body -z (FRD) is thrust_N = max_total_thrust_N * u. The companion's
+AttitudeTarget.thrust_N is divided by max_total_thrust_N and clipped to [0, 1].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.mavlink import frames
+from companion.types import AttitudeTarget, AutopilotStatus, ImuSample, PositionTarget, VehicleState
+
+# PX4 custom modes: custom_mode = main << 16 | sub << 24 (px4_custom_mode.h)
+PX4_MAIN = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6, "STABILIZED": 7}
+PX4_AUTO_SUB = {"READY": 1, "TAKEOFF": 2, "HOLD": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
+MODE_TO_MAIN_SUB = {
+    "MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ACRO": (5, 0), "OFFBOARD": (6, 0), "STABILIZED": (7, 0),
+    "TAKEOFF": (4, 2), "HOLD": (4, 3), "MISSION": (4, 4), "RTL": (4, 5), "LAND": (4, 6),
+}
+_MAIN_SUB_TO_MODE = {v: k for k, v in MODE_TO_MAIN_SUB.items()}
+
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_AUTOPILOT_INVALID = 8
+MAV_TYPE_GCS = 6
+MAV_LANDED_STATE_ON_GROUND = 1
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_FRAME_LOCAL_NED = 1
+
+# SET_ATTITUDE_TARGET type_mask bits
+ATT_IGNORE_BODY_RATES = 1 | 2 | 4
+ATT_IGNORE_THRUST = 64
+ATT_IGNORE_ATTITUDE = 128
+# SET_POSITION_TARGET_LOCAL_NED type_mask bits
+POS_IGNORE_POS = 1 | 2 | 4
+POS_IGNORE_VEL = 8 | 16 | 32
+POS_IGNORE_ACC = 64 | 128 | 256
+POS_IGNORE_YAW = 1024
+POS_IGNORE_YAW_RATE = 2048
+
+# Message ids the companion asks for at the telemetry rate (SET_MESSAGE_INTERVAL).
+STREAM_IDS = {"ATTITUDE_QUATERNION": 31, "LOCAL_POSITION_NED": 32, "HIGHRES_IMU": 105}
+SLOW_STREAM_IDS = {"EXTENDED_SYS_STATE": 245}
+
+
+def mode_name(custom_mode: int) -> str:
+    """PX4 mode name from HEARTBEAT.custom_mode ("UNKNOWN(main/sub)" if not a known PX4 mode)."""
+    main = (int(custom_mode) >> 16) & 0xFF
+    sub = (int(custom_mode) >> 24) & 0xFF
+    if main != 4:
+        sub = 0
+    return _MAIN_SUB_TO_MODE.get((main, sub), f"UNKNOWN({main}/{sub})")
+
+
+def set_mode_params(mode: str) -> tuple[float, float, float]:
+    """(param1, param2, param3) of MAV_CMD_DO_SET_MODE for a PX4 mode name."""
+    main, sub = MODE_TO_MAIN_SUB[mode]
+    return float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)
+
+
+def thrust_to_normalized(thrust_N: float, max_total_thrust_N: float) -> float:
+    """Collective thrust [N] -> PX4 normalized thrust in [0, 1] (linear model)."""
+    if not math.isfinite(thrust_N):
+        return 0.0
+    return float(min(max(thrust_N / max_total_thrust_N, 0.0), 1.0))
+
+
+def normalized_to_thrust(u: float, max_total_thrust_N: float) -> float:
+    return float(u) * max_total_thrust_N
+
+
+def is_autopilot_heartbeat(msg) -> bool:
+    return msg.get_type() == "HEARTBEAT" and msg.autopilot != MAV_AUTOPILOT_INVALID and msg.type != MAV_TYPE_GCS
+
+
+@dataclass
+class TelemetryState:
+    """Latest decoded telemetry; `update(t_s, msg)` folds one message in (t_s: host arrival time)."""
+
+    pos_ned: np.ndarray | None = None
+    vel_ned: np.ndarray | None = None
+    q_ned_frd: np.ndarray | None = None
+    omega_frd: np.ndarray | None = None
+    t_pose_s: float | None = None
+    t_att_s: float | None = None
+    armed: bool = False
+    mode: str = "UNKNOWN"
+    landed: bool = True
+    t_status_s: float | None = None
+    t_last_s: float | None = None  # any message from the autopilot
+
+    def update(self, t_s: float, msg) -> ImuSample | None:
+        """Fold `msg` in; returns an ImuSample for HIGHRES_IMU (the detectors want every one)."""
+        kind = msg.get_type()
+        self.t_last_s = t_s
+        if kind == "LOCAL_POSITION_NED":
+            self.pos_ned = np.array([msg.x, msg.y, msg.z], dtype=float)
+            self.vel_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+            self.t_pose_s = t_s
+        elif kind == "ATTITUDE_QUATERNION":
+            self.q_ned_frd = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)
+            self.omega_frd = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
+            self.t_att_s = t_s
+        elif kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
+            self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            self.mode = mode_name(msg.custom_mode)
+            self.t_status_s = t_s
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed = msg.landed_state == MAV_LANDED_STATE_ON_GROUND
+        elif kind == "HIGHRES_IMU":
+            return imu_from_highres(t_s, msg)
+        return None
+
+    def vehicle(self) -> VehicleState | None:
+        """VehicleState (NWU/FLU) stamped with the older of the pose and attitude arrival times."""
+        if self.pos_ned is None or self.q_ned_frd is None:
+            return None
+        return VehicleState(
+            t_s=min(self.t_pose_s, self.t_att_s),
+            pos_nwu_m=tuple(float(v) for v in frames.ned_to_nwu(self.pos_ned)),
+            vel_nwu_m_s=tuple(float(v) for v in frames.ned_to_nwu(self.vel_ned)),
+            q_wxyz=tuple(float(v) for v in frames.q_ned_frd_to_nwu_flu(self.q_ned_frd)),
+            omega_flu_rad_s=tuple(float(v) for v in frames.frd_to_flu(self.omega_frd)),
+        )
+
+    def status(self) -> AutopilotStatus | None:
+        if self.t_status_s is None:
+            return None
+        return AutopilotStatus(self.t_status_s, self.armed, self.mode, self.landed)
+
+
+def imu_from_highres(t_s: float, msg) -> ImuSample:
+    """HIGHRES_IMU (FRD, m/s^2, rad/s) -> ImuSample (FLU)."""
+    acc = frames.frd_to_flu([msg.xacc, msg.yacc, msg.zacc])
+    gyro = frames.frd_to_flu([msg.xgyro, msg.ygyro, msg.zgyro])
+    return ImuSample(t_s, tuple(float(v) for v in acc), tuple(float(v) for v in gyro))
+
+
+def _boot_ms(t_s: float) -> int:
+    return int(t_s * 1000.0) & 0xFFFFFFFF
+
+
+def encode_attitude_target(mav, att: AttitudeTarget, max_total_thrust_N: float, target_system: int,
+                           target_component: int):
+    """AttitudeTarget -> SET_ATTITUDE_TARGET (q body FRD -> local NED, normalized thrust)."""
+    q = frames.q_nwu_flu_to_ned_frd(att.q_wxyz)
+    q = q / np.linalg.norm(q)
+    mask = ATT_IGNORE_BODY_RATES
+    rates = (0.0, 0.0, 0.0)
+    if att.body_rate_flu_rad_s is not None:
+        mask = 0
+        rates = tuple(float(v) for v in frames.flu_to_frd(att.body_rate_flu_rad_s))
+    return mav.set_attitude_target_encode(
+        _boot_ms(att.t_s), target_system, target_component, mask,
+        [float(v) for v in q], rates[0], rates[1], rates[2],
+        thrust_to_normalized(att.thrust_N, max_total_thrust_N))
+
+
+def position_type_mask(pt: PositionTarget) -> int:
+    mask = 0
+    if pt.pos_nwu_m is None:
+        mask |= POS_IGNORE_POS
+    if pt.vel_nwu_m_s is None:
+        mask |= POS_IGNORE_VEL
+    if pt.acc_nwu_m_s2 is None:
+        mask |= POS_IGNORE_ACC
+    if pt.yaw_rad is None:
+        mask |= POS_IGNORE_YAW
+    return mask | POS_IGNORE_YAW_RATE
+
+
+def encode_position_target(mav, pt: PositionTarget, target_system: int, target_component: int):
+    """PositionTarget -> SET_POSITION_TARGET_LOCAL_NED (frame LOCAL_NED; unset fields masked out)."""
+    p = frames.nwu_to_ned(pt.pos_nwu_m) if pt.pos_nwu_m is not None else np.zeros(3)
+    v = frames.nwu_to_ned(pt.vel_nwu_m_s) if pt.vel_nwu_m_s is not None else np.zeros(3)
+    a = frames.nwu_to_ned(pt.acc_nwu_m_s2) if pt.acc_nwu_m_s2 is not None else np.zeros(3)
+    yaw = frames.yaw_nwu_to_ned(pt.yaw_rad) if pt.yaw_rad is not None else 0.0
+    return mav.set_position_target_local_ned_encode(
+        _boot_ms(pt.t_s), target_system, target_component, MAV_FRAME_LOCAL_NED, position_type_mask(pt),
+        *(float(x) for x in p), *(float(x) for x in v), *(float(x) for x in a), float(yaw), 0.0)
+
+
+def encode_set_mode(mav, mode: str, target_system: int, target_component: int, confirmation: int = 0):
+    p1, p2, p3 = set_mode_params(mode)
+    return mav.command_long_encode(target_system, target_component, MAV_CMD_DO_SET_MODE, confirmation,
+                                   p1, p2, p3, 0, 0, 0, 0)
+
+
+def encode_arm(mav, arm: bool, target_system: int, target_component: int, confirmation: int = 0):
+    return mav.command_long_encode(target_system, target_component, MAV_CMD_COMPONENT_ARM_DISARM, confirmation,
+                                   1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0)
+
+
+def encode_message_interval(mav, msg_id: int, rate_hz: float, target_system: int, target_component: int):
+    interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
+    return mav.command_long_encode(target_system, target_component, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                   float(msg_id), interval_us, 0, 0, 0, 0, 0)
+
+
+def encode_heartbeat(mav):
+    """The companion's own 1 Hz heartbeat: an onboard computer (MAV_TYPE_ONBOARD_CONTROLLER, no autopilot)."""
+    return mav.heartbeat_encode(18, MAV_AUTOPILOT_INVALID, 0, 0, 4)

@@ -1,0 +1,194 @@
+"""MAVLink transport to PX4 over pymavlink: connect by URL, wait for the autopilot, send, receive, log.
+
+URLs (the `--mavlink` option):
+  udpin://HOST:PORT        listen (PX4 SITL and `arq-sim serve` send to 127.0.0.1:14540)
+  udp://HOST:PORT          same as udpin (MAVSDK's old spelling)
+  udpout://HOST:PORT       send to HOST:PORT first
+  tcp://HOST:PORT          TCP client
+  serial:/dev/ttyS1:921600 serial port and baud (a TELEM port of the Pixhawk); serial:///dev/x:B too
+Bad URLs, ports that cannot be opened and an autopilot that never answers raise UserError naming
+the cause. The protocol logic (streams, commands, heartbeat) is in session.py; this module only
+moves bytes and writes the .tlog. `cli_link_check` is `arq-companion link-check`.
+"""
+from __future__ import annotations
+
+import os
+import re
+import time
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")  # PX4 speaks MAVLink 2 (signing needs it)
+
+from companion.errors import UserError  # noqa: E402
+
+_HOSTPORT = re.compile(r"^\[?([A-Za-z0-9_.:-]*?)\]?:(\d{1,5})$")
+
+
+@dataclass(frozen=True)
+class LinkUrl:
+    kind: str  # udpin | udpout | tcp | serial
+    device: str  # pymavlink device string
+    baud: int = 57600
+
+    def __str__(self) -> str:
+        return self.device
+
+
+def parse_url(url: str, option: str = "--mavlink") -> LinkUrl:
+    """Parse a MAVLink URL (see module docstring) or raise UserError naming `option`."""
+    if not isinstance(url, str) or not url:
+        raise UserError(f"{option}: empty URL")
+    m = re.match(r"^(udpin|udpout|udp|tcp)://(.*)$", url)
+    if m:
+        scheme, rest = m.groups()
+        hp = _HOSTPORT.match(rest)
+        if not hp or not 0 <= int(hp.group(2)) <= 65535:
+            raise UserError(f"{option}: expected {scheme}://HOST:PORT, got {url!r}")
+        host = hp.group(1) or ("0.0.0.0" if scheme in ("udpin", "udp") else "127.0.0.1")
+        kind = {"udp": "udpin"}.get(scheme, scheme)
+        return LinkUrl(kind, f"{kind}:{host}:{int(hp.group(2))}")
+    m = re.match(r"^serial:(?://)?(/[^:]+)(?::(\d+))?$", url)
+    if m:
+        baud = int(m.group(2) or 57600)
+        if not 50 <= baud <= 12_000_000:
+            raise UserError(f"{option}: serial baud rate {baud} is out of range")
+        return LinkUrl("serial", m.group(1), baud)
+    raise UserError(f"{option}: unsupported URL {url!r} (use udpin://HOST:PORT, udpout://HOST:PORT, "
+                    "tcp://HOST:PORT or serial:/dev/ttyX:BAUD)")
+
+
+class MavlinkTransport:
+    """A pymavlink connection plus the .tlog of both directions."""
+
+    def __init__(self, url: str, source_system: int, source_component: int, tlog=None,
+                 signing_key: bytes | None = None):
+        from pymavlink import mavutil
+
+        self.url = parse_url(url)
+        self.tlog = tlog
+        try:
+            if self.url.kind == "serial":
+                if not os.path.exists(self.url.device):
+                    raise UserError(f"--mavlink: serial port {self.url.device} does not exist")
+                self.conn = mavutil.mavlink_connection(self.url.device, baud=self.url.baud, source_system=source_system,
+                                                       source_component=source_component, autoreconnect=False)
+            else:
+                self.conn = mavutil.mavlink_connection(self.url.device, source_system=source_system,
+                                                       source_component=source_component)
+        except UserError:
+            raise
+        except Exception as exc:  # socket.gaierror, OSError (port in use, refused), SerialException
+            raise UserError(f"--mavlink: cannot open {url}: {exc}") from None
+        self.mav = self.conn.mav
+        if signing_key:
+            self.conn.setup_signing(signing_key, sign_outgoing=True)
+
+    def send(self, msg) -> None:
+        try:
+            self.mav.send(msg)
+        except OSError:
+            return  # udpin before the autopilot's first packet has no peer; tcp peer gone: link loss handles it
+        if self.tlog is not None:
+            self.tlog.write(time.time(), msg.get_msgbuf())
+
+    def recv(self, max_msgs: int = 200) -> list:
+        """Every message waiting now (non-blocking)."""
+        out = []
+        for _ in range(max_msgs):
+            try:
+                msg = self.conn.recv_msg()
+            except (OSError, ConnectionError):
+                break
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA":
+                continue
+            if self.tlog is not None:
+                self.tlog.write(time.time(), msg.get_msgbuf())
+            out.append(msg)
+        return out
+
+    def wait_autopilot(self, timeout_s: float, target_system: int | None = None):
+        """Block until an autopilot HEARTBEAT arrives (from target_system if given); UserError on timeout."""
+        from companion.mavlink.codec import is_autopilot_heartbeat
+
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for msg in self.recv():
+                if is_autopilot_heartbeat(msg) and (target_system is None or msg.get_srcSystem() == target_system):
+                    return msg
+            time.sleep(0.01)
+        raise UserError(f"--mavlink: no autopilot heartbeat on {self.url} within {timeout_s:g} s "
+                        "(is PX4/arq-sim running and sending to this address?)")
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except Exception:
+            pass
+
+
+# ---- arq-companion link-check --------------------------------------------------------------------
+def cli_link_check(args) -> int:
+    """Heartbeat, mode, armed state, health bits and measured stream rates; exit 0 if the link is usable."""
+    from companion.clitools import print_json
+    from companion.config import default_config
+    from companion.mavlink import codec
+    from companion.mavlink.session import OffboardSession
+
+    if not args.timeout > 0:
+        raise UserError(f"--timeout must be > 0, got {args.timeout}")
+    cfg = default_config()
+    tr = MavlinkTransport(args.mavlink, cfg.link.system_id, cfg.link.component_id)
+    try:
+        hb = tr.wait_autopilot(args.timeout)
+        sess = OffboardSession(tr.mav, cfg)
+        sess.ts, sess.tc = hb.get_srcSystem(), hb.get_srcComponent()
+        for m in sess.stream_requests():
+            tr.send(m)
+        counts: dict[str, int] = {}
+        sys_status = None
+        t0 = time.monotonic()
+        window = min(2.0, args.timeout)
+        while time.monotonic() - t0 < window:
+            now = time.monotonic()
+            for m in sess.due(now):
+                tr.send(m)
+            for msg in tr.recv():
+                if msg.get_srcSystem() != sess.ts:
+                    continue
+                counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+                sess.receive(now, msg)
+                if msg.get_type() == "SYS_STATUS":
+                    sys_status = msg
+            time.sleep(0.005)
+        rates = {k: round(counts.get(k, 0) / window, 1) for k in ("HEARTBEAT", *codec.STREAM_IDS, "SYS_STATUS")}
+        st = sess.tel.status()
+        health_ok = None
+        if sys_status is not None:
+            need = 0x1 | 0x2  # gyro, accel
+            health_ok = bool((sys_status.onboard_control_sensors_health & need) == need)
+        ok = all(rates[k] > 0 for k in codec.STREAM_IDS)
+        report = {
+            "url": args.mavlink,
+            "autopilot": {"system_id": hb.get_srcSystem(), "component_id": hb.get_srcComponent(),
+                          "type": int(hb.type), "autopilot": int(hb.autopilot),
+                          "mode": st.mode if st else codec.mode_name(hb.custom_mode),
+                          "armed": bool(st.armed) if st else False},
+            "rates_hz": rates,
+            "sensors_healthy": health_ok,
+            "ok": ok,
+        }
+    finally:
+        tr.close()
+    if args.json:
+        print_json(report)
+    else:
+        ap = report["autopilot"]
+        print(f"autopilot {ap['system_id']}/{ap['component_id']} type {ap['type']} autopilot {ap['autopilot']}: "
+              f"mode {ap['mode']}, {'armed' if ap['armed'] else 'disarmed'}")
+        for k, v in rates.items():
+            print(f"  {k:22s} {v:7.1f} Hz")
+        print(f"  sensors healthy: {health_ok}")
+        print("link OK" if ok else "link NOT OK: pose/attitude/IMU streams missing")
+    return 0 if ok else 1

@@ -1,0 +1,70 @@
+"""MAVLink URLs, opening errors, a heartbeat timeout, and the .tlog read back by pymavlink."""
+import socket
+import time
+
+import pytest
+
+from companion.cli import main
+from companion.errors import UserError
+from companion.logs import TlogWriter
+from companion.mavlink.link import MavlinkTransport, parse_url
+
+
+@pytest.mark.parametrize("url,device,baud", [
+    ("udpin://0.0.0.0:14540", "udpin:0.0.0.0:14540", 57600),
+    ("udp://:14540", "udpin:0.0.0.0:14540", 57600),
+    ("udpout://127.0.0.1:14580", "udpout:127.0.0.1:14580", 57600),
+    ("tcp://127.0.0.1:5760", "tcp:127.0.0.1:5760", 57600),
+    ("serial:/dev/ttyS1:921600", "/dev/ttyS1", 921600),
+    ("serial:///dev/ttyACM0:57600", "/dev/ttyACM0", 57600),
+])
+def test_parse_url(url, device, baud):
+    u = parse_url(url)
+    assert u.device == device and u.baud == baud
+
+
+@pytest.mark.parametrize("url", ["", "http://x:1", "udpin://nohostport", "udpin://h:99999", "serial:ttyS1",
+                                 "serial:/dev/ttyS1:0"])
+def test_bad_urls_name_the_option(url):
+    with pytest.raises(UserError, match="--mavlink"):
+        parse_url(url)
+
+
+def test_missing_serial_port():
+    with pytest.raises(UserError, match="does not exist"):
+        MavlinkTransport("serial:/dev/arq-no-such-port:921600", 1, 191)
+
+
+def test_port_in_use_is_a_user_error():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    try:
+        with pytest.raises(UserError, match="cannot open"):
+            MavlinkTransport(f"udpin://127.0.0.1:{port}", 1, 191)
+    finally:
+        s.close()
+
+
+def test_autopilot_never_answers_times_out_with_one_line(capsys):
+    rc = main(["link-check", "--mavlink", "udpin://127.0.0.1:0", "--timeout", "0.3"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "no autopilot heartbeat" in err and err.count("\n") == 1
+
+
+def test_tlog_is_readable_by_pymavlink(tmp_path):
+    from pymavlink import mavutil
+
+    path = tmp_path / "x.tlog"
+    log = TlogWriter(path)
+    tr = MavlinkTransport("udpout://127.0.0.1:9", 1, 191, tlog=log)  # discard port: nothing listens
+    for _ in range(3):
+        tr.send(tr.mav.heartbeat_encode(18, 8, 0, 0, 4))
+    tr.close()
+    log.close()
+    mlog = mavutil.mavlink_connection(str(path))
+    types = []
+    while (m := mlog.recv_match()) is not None:
+        types.append(m.get_type())
+        assert abs(m._timestamp - time.time()) < 60
+    assert types == ["HEARTBEAT"] * 3
