@@ -10,7 +10,7 @@ from pathlib import Path
 
 from companion.clitools import print_json
 from companion.errors import UserError
-from companion.hall.codec import ADC_REF_VOLTS, FrameDecoder, seq_delta, t_us_delta
+from companion.hall.codec import FrameDecoder, seq_delta, t_us_delta
 
 _CHUNK = 1 << 20
 
@@ -71,7 +71,9 @@ def cli_decode(args: argparse.Namespace) -> int:
         )
     if frames:
         print("first frames (seq, t_us, counts and volts of arms 1-4):")
+        from companion.hall.calibration import adc_to_volts  # the project's one counts -> volts rule
+
         for f in frames[:5]:
-            volts = " ".join(f"{a:4d} ({a * ADC_REF_VOLTS / 1024:.3f} V)" for a in f.adc)
+            volts = " ".join(f"{a:4d} ({v:.3f} V)" for a, v in zip(f.adc, adc_to_volts(f.adc)))
             print(f"  {f.seq:5d} {f.t_us:10d}  {volts}")
     return 0
