@@ -24,6 +24,10 @@ from companion.hall.codec import (
 )
 from companion.types import HallFrame
 
+# Deterministic (same examples every run, as the house rules want) and no per-example deadline on
+# the shared CI machine; the properties, not the timing, are under test.
+PROPERTY = settings(derandomize=True, deadline=None, max_examples=150)
+
 VECTORS = json.loads((Path(__file__).parents[4] / "tests" / "data" / "hall_vectors.json").read_text())
 
 
@@ -64,6 +68,7 @@ def test_crc_is_ibm_3740_with_its_check_value():
     assert _crc16_bitwise(b"123456789") == 0x29B1
 
 
+@PROPERTY
 @given(st.binary(max_size=64))
 def test_crc_matches_bitwise_reference(data):
     assert crc16(data) == _crc16_bitwise(data)
@@ -127,6 +132,7 @@ def test_seq_and_time_deltas_wrap():
 # --- decoder properties (hypothesis) ----------------------------------------------------------
 
 
+@PROPERTY
 @given(st.lists(frames_st, max_size=20), st.data())
 def test_any_chunking_gives_the_same_frames(frames, data):
     raw = _stream(frames)
@@ -151,7 +157,7 @@ def test_split_at_every_byte_boundary_and_byte_by_byte():
     assert [f for b in raw for f in dec.feed(bytes([b]))] == frames
 
 
-@settings(max_examples=200)
+@settings(PROPERTY, max_examples=300)
 @given(st.binary(max_size=2000))
 def test_random_bytes_never_raise_and_are_accounted_for(garbage):
     dec = FrameDecoder()
@@ -182,6 +188,7 @@ def test_random_sync_candidates_with_valid_reserved_bits_are_rejected_by_crc():
     assert dec.bad_frames >= 20_000 - 3
 
 
+@PROPERTY
 @given(st.lists(frames_st, min_size=1, max_size=12), st.binary(max_size=40), st.binary(max_size=40), st.data())
 def test_garbage_between_frames_loses_nothing_intact(frames, pre, post, data):
     # Garbage before, after and between frames: every frame is recovered, nothing is invented.
@@ -192,6 +199,7 @@ def test_garbage_between_frames_loses_nothing_intact(frames, pre, post, data):
     assert dec.frames_ok * FRAME_LEN + dec.bytes_skipped == len(raw)
 
 
+@PROPERTY
 @given(st.lists(frames_st, min_size=2, max_size=12), st.data())
 def test_truncated_frames_lose_only_themselves(frames, data):
     # Cut some frames short (a frame torn by a reset or a dropped USB packet).
@@ -208,6 +216,7 @@ def test_truncated_frames_lose_only_themselves(frames, data):
     assert got == expected
 
 
+@PROPERTY
 @given(st.lists(frames_st, min_size=1, max_size=12), st.data())
 def test_bit_flips_never_accept_a_damaged_frame(frames, data):
     raw = bytearray(_stream(frames))
@@ -231,6 +240,7 @@ def test_bit_flips_never_accept_a_damaged_frame(frames, data):
         assert all(any(g == f for g in got_iter) for f in intact)
 
 
+@PROPERTY
 @given(st.lists(frames_st, min_size=1, max_size=10), st.data())
 def test_duplicated_and_reordered_frames_decode_as_sent(frames, data):
     order = data.draw(st.lists(st.integers(0, len(frames) - 1), min_size=1, max_size=30))
@@ -240,6 +250,7 @@ def test_duplicated_and_reordered_frames_decode_as_sent(frames, data):
     assert dec.bad_frames == 0
 
 
+@PROPERTY
 @given(st.lists(frames_st, min_size=1, max_size=8), st.binary(min_size=1, max_size=60), st.data())
 def test_corruption_then_recovery_with_arbitrary_chunking(frames, burst, data):
     # A burst of garbage overwrites the middle of the stream; frames wholly outside it survive.
