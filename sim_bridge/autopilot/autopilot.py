@@ -1,0 +1,192 @@
+"""The emulated PX4 flight stack: commander + position/attitude/rate control + mixer.
+
+`Autopilot.update(t_s, estimate, arm_lengths_m)` is called at the control rate and returns the four
+rotor thrust commands [N] (the motor model lags and limits them). Setpoints and commands come in
+through the `cmd_*` / `set_*` methods (the MAVLink endpoint calls them, already converted to NWU/FLU).
+No I/O, no clock.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import qmath as qm
+from .airframe import Airframe
+from .attitude import AttitudeControl, AttitudeGains, RateControl, RateGains, torque_scale_Nm
+from .commander import CmdResult, Commander, CommanderConfig
+from .mixer import Mixer
+from .position import NAN, NAN3, PositionControl, PositionGains, TrajectorySetpoint, body_z_to_attitude
+from .sensors import Estimate
+
+
+@dataclass(frozen=True)
+class AutopilotConfig:
+    commander: CommanderConfig = field(default_factory=CommanderConfig)
+    position: PositionGains = field(default_factory=PositionGains)
+    attitude: AttitudeGains = field(default_factory=AttitudeGains)
+    rate: RateGains = field(default_factory=RateGains)
+    attitude_mode: str = "mixed"  # "mixed" (PX4, yaw weight) | "reduced" | "full"
+    #: eq. 10: allocate with the measured arm lengths (compliant robot); False = eq. 2 with L
+    mixer_uses_arm_lengths: bool = True
+
+
+@dataclass
+class OffboardSetpoint:
+    """The latest offboard setpoint, NWU/FLU. kind: 'trajectory' | 'attitude' | 'rates'."""
+
+    kind: str
+    t_s: float
+    trajectory: TrajectorySetpoint | None = None
+    q_wxyz: qm.Q | None = None
+    thrust_norm: float = 0.0
+    body_rates_flu_rad_s: qm.Vec | None = None  # finite components only are used
+
+
+class Autopilot:
+    def __init__(self, airframe: Airframe, config: AutopilotConfig = AutopilotConfig()):
+        self.af = airframe
+        self.cfg = config
+        self.commander = Commander(config.commander)
+        self.pos_ctl = PositionControl(airframe.hover_thrust_norm, config.position)
+        self.att_ctl = AttitudeControl(config.attitude, config.attitude_mode)
+        self.rate_ctl = RateControl(config.rate)
+        self.mixer = Mixer(airframe.c_tau_m, airframe.max_thrust_per_motor_N, airframe.arm_length_m)
+        self.torque_scale = torque_scale_Nm(airframe)
+        self.offboard: OffboardSetpoint | None = None
+        self._hold_sp: TrajectorySetpoint | None = None
+        self._last_t: float | None = None
+        self._saturated = False
+        self._vel_prev: qm.Vec | None = None
+        self._vel_dot = (0.0, 0.0, 0.0)
+        self._last_mode = self.commander.mode
+        self._last_armed = False
+        self._takeoff_z: float | None = None
+        # last outputs, for telemetry (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED)
+        self.q_sp: qm.Q = (1.0, 0.0, 0.0, 0.0)
+        self.thrust_sp_norm = 0.0
+        self.rate_sp: qm.Vec = (0.0, 0.0, 0.0)
+        self.traj_sp: TrajectorySetpoint = TrajectorySetpoint()
+        self.estimate: Estimate | None = None
+
+    # --- commands (return CmdResult, reason) -------------------------------------------------
+    def cmd_arm(self, t_s: float, arm: bool, force: bool = False) -> tuple[CmdResult, str]:
+        pos = self.estimate.pos_nwu_m if self.estimate else (0.0, 0.0, 0.0)
+        return self.commander.request_arm(t_s, arm, force, pos)
+
+    def cmd_set_mode(self, t_s: float, mode: str) -> tuple[CmdResult, str]:
+        return self.commander.request_mode(t_s, mode)
+
+    def cmd_takeoff(self, t_s: float, alt_above_home_m: float = NAN) -> tuple[CmdResult, str]:
+        if not self.commander.armed:
+            return CmdResult.TEMPORARILY_REJECTED, "Takeoff denied: disarmed"
+        if math.isfinite(alt_above_home_m) and alt_above_home_m <= 0.0:
+            return CmdResult.DENIED, f"Takeoff denied: altitude {alt_above_home_m} m is not above home"
+        alt = alt_above_home_m if math.isfinite(alt_above_home_m) else self.commander.cfg.takeoff_alt_m
+        home_z = self.commander.home_nwu_m[2] if self.commander.home_nwu_m else 0.0
+        res = self.commander.request_mode(t_s, "TAKEOFF")
+        if res[0] == CmdResult.ACCEPTED:
+            self._takeoff_z = home_z + alt
+        return res
+
+    def cmd_land(self, t_s: float) -> tuple[CmdResult, str]:
+        return self.commander.request_mode(t_s, "LAND")
+
+    def set_offboard(self, sp: OffboardSetpoint) -> None:
+        """A validated setpoint (the endpoint rejects NaN/garbage before calling this)."""
+        self.offboard = sp
+        self.commander.offboard_setpoint_received(sp.t_s)
+
+    # --- control cycle -----------------------------------------------------------------------
+    def update(self, t_s: float, est: Estimate, arm_lengths_m=None) -> list[float]:
+        """One control cycle; returns rotor thrust commands [N], shape (4,)."""
+        dt = 0.0 if self._last_t is None else t_s - self._last_t
+        self._last_t = t_s
+        self.estimate = est
+        cmdr = self.commander
+        if self._vel_prev is not None and dt > 0.0:
+            a = 1.0 - math.exp(-2.0 * math.pi * 5.0 * dt)  # PX4 MPC_VELD_LP 5 Hz
+            raw = qm.scale(qm.sub(est.vel_nwu_m_s, self._vel_prev), 1.0 / dt)
+            self._vel_dot = qm.add(self._vel_dot, qm.scale(qm.sub(raw, self._vel_dot), a))
+        self._vel_prev = est.vel_nwu_m_s
+        cmdr.update(t_s, est.pos_nwu_m, est.vel_nwu_m_s, est.valid)
+
+        if cmdr.mode != self._last_mode or (cmdr.armed and not self._last_armed):
+            self._on_mode_entry(cmdr.mode, est)
+        self._last_mode = cmdr.mode
+        if not cmdr.armed:
+            self._last_armed = False
+            self._reset_controllers()
+            return [0.0, 0.0, 0.0, 0.0]
+        self._last_armed = True
+
+        if self.cfg.mixer_uses_arm_lengths and arm_lengths_m is not None:
+            self.mixer.set_arm_lengths(arm_lengths_m)
+
+        rate_sp: qm.Vec | None = None
+        mode = cmdr.mode
+        if mode == "OFFBOARD" and self.offboard is not None and self.offboard.kind != "trajectory":
+            ob = self.offboard
+            thrust = ob.thrust_norm
+            if ob.kind == "attitude":
+                q_sp = ob.q_wxyz
+                yaw_ff = ob.body_rates_flu_rad_s[2] if ob.body_rates_flu_rad_s is not None else NAN
+                rate_sp = self.att_ctl.update(est.q_wxyz, q_sp, yaw_ff if math.isfinite(yaw_ff) else NAN)
+            else:  # body rates
+                q_sp = est.q_wxyz
+                r = ob.body_rates_flu_rad_s or (0.0, 0.0, 0.0)
+                rate_sp = tuple(x if math.isfinite(x) else 0.0 for x in r)  # type: ignore[assignment]
+            self.pos_ctl.reset()
+        else:
+            sp = self._trajectory_for_mode(mode, est)
+            self.traj_sp = sp
+            if cmdr.landed and not self._wants_climb(sp, est):
+                # PX4 keeps the motors at idle on the ground until a setpoint asks to climb
+                self._reset_controllers()
+                self.q_sp, self.thrust_sp_norm = est.q_wxyz, 0.0
+                return [0.0, 0.0, 0.0, 0.0]
+            body_z, thrust = self.pos_ctl.update(sp, est.pos_nwu_m, est.vel_nwu_m_s, self._vel_dot, dt)
+            yaw = sp.yaw_rad if math.isfinite(sp.yaw_rad) else qm.yaw_of(est.q_wxyz)
+            q_sp = body_z_to_attitude(body_z, yaw)
+            rate_sp = self.att_ctl.update(est.q_wxyz, q_sp, sp.yawrate_rad_s)
+            if mode == "TAKEOFF" and self._takeoff_z is not None and abs(est.pos_nwu_m[2] - self._takeoff_z) < 0.1:
+                cmdr.takeoff_complete(t_s)
+
+        self.q_sp, self.thrust_sp_norm, self.rate_sp = q_sp, thrust, rate_sp
+        torque_n = self.rate_ctl.update(rate_sp, est.omega_flu_rad_s, dt, cmdr.landed, self._saturated)
+        s = self.torque_scale
+        torque = (torque_n[0] * s[0], torque_n[1] * s[1], torque_n[2] * s[2])
+        f, self._saturated = self.mixer.mix(self.af.thrust_N_from_norm(thrust), torque)
+        return f
+
+    # --- helpers -----------------------------------------------------------------------------
+    def _reset_controllers(self) -> None:
+        self.pos_ctl.reset()
+        self.rate_ctl.reset()
+        self._saturated = False
+
+    def _on_mode_entry(self, mode: str, est: Estimate) -> None:
+        """Capture the hold point when entering a position-holding mode."""
+        p = est.pos_nwu_m
+        yaw = qm.yaw_of(est.q_wxyz)
+        self._hold_sp = TrajectorySetpoint(pos_nwu_m=p, yaw_rad=yaw)
+        if mode == "LAND":
+            self._hold_sp = TrajectorySetpoint(pos_nwu_m=(p[0], p[1], NAN), vel_nwu_m_s=(NAN, NAN, -self.commander.cfg.land_speed_m_s), yaw_rad=yaw)
+
+    def _trajectory_for_mode(self, mode: str, est: Estimate) -> TrajectorySetpoint:
+        if mode == "OFFBOARD" and self.offboard is not None and self.offboard.trajectory is not None:
+            return self.offboard.trajectory
+        if mode == "TAKEOFF" and self._takeoff_z is not None and self._hold_sp is not None:
+            hp = self._hold_sp.pos_nwu_m
+            return TrajectorySetpoint(pos_nwu_m=(hp[0], hp[1], self._takeoff_z), yaw_rad=self._hold_sp.yaw_rad)
+        if self._hold_sp is None:
+            self._on_mode_entry(mode, est)
+        return self._hold_sp  # type: ignore[return-value]
+
+    @staticmethod
+    def _wants_climb(sp: TrajectorySetpoint, est: Estimate) -> bool:
+        pz, vz, az = sp.pos_nwu_m[2], sp.vel_nwu_m_s[2], sp.acc_nwu_m_s2[2]
+        return (math.isfinite(pz) and pz > est.pos_nwu_m[2] + 0.05) or (math.isfinite(vz) and vz > 0.1) or (
+            math.isfinite(az) and az > 0.5
+        )

@@ -1,0 +1,230 @@
+"""Arming and flight-mode state machine with PX4's semantics (Commander + land detector).
+
+Pure: every call takes the time. It decides *what* the vehicle should do (mode, armed, failsafe);
+autopilot.py decides *how* (controllers). Results are MAVLink MAV_RESULT codes as PX4 answers them:
+a refused arm or mode change is TEMPORARILY_REJECTED, malformed parameters DENIED, unknown UNSUPPORTED.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+
+class CmdResult(IntEnum):
+    """MAV_RESULT values."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+
+
+#: PX4 custom mode encoding: name -> (main_mode, sub_mode); custom_mode = main << 16 | sub << 24
+PX4_MODES: dict[str, tuple[int, int]] = {
+    "MANUAL": (1, 0),
+    "ALTCTL": (2, 0),
+    "POSCTL": (3, 0),
+    "TAKEOFF": (4, 2),
+    "HOLD": (4, 3),
+    "LAND": (4, 6),
+    "OFFBOARD": (6, 0),
+    "STABILIZED": (7, 0),
+}
+#: Modes this emulator flies. The others exist in PX4 but need an RC stick input we do not have.
+FLYABLE_MODES = ("POSCTL", "HOLD", "TAKEOFF", "LAND", "OFFBOARD")
+
+
+def custom_mode_of(mode: str) -> int:
+    main, sub = PX4_MODES[mode]
+    return (main << 16) | (sub << 24)
+
+
+def mode_from_main_sub(main: int, sub: int) -> str | None:
+    for name, (m, s) in PX4_MODES.items():
+        if m == main and (s == sub or (m != 4 and sub == 0)):
+            return name
+    if main == 4 and sub == 0:
+        return None  # AUTO without a sub-mode is ambiguous: PX4 answers it as a no-op we refuse
+    return None
+
+
+@dataclass(frozen=True)
+class CommanderConfig:
+    """PX4 parameters that shape the state machine (names in comments)."""
+
+    offboard_loss_timeout_s: float = 1.0  # COM_OF_LOSS_T
+    offboard_min_rate_hz: float = 2.0  # a stream slower than this does not enable OFFBOARD
+    offboard_loss_action: str = "hold_then_land"  # "hold" | "land" | "hold_then_land" (COM_OBL_ACT)
+    failsafe_hold_s: float = 5.0  # how long "hold_then_land" holds before landing
+    disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT: armed on the ground without taking off
+    disarm_land_s: float = 2.0  # COM_DISARM_LAND: after landing
+    takeoff_alt_m: float = 2.5  # MIS_TAKEOFF_ALT
+    land_speed_m_s: float = 0.7  # MPC_LAND_SPEED
+    landed_height_m: float = 0.10  # land detector: height above home below which we may be landed
+    landed_speed_m_s: float = 0.3
+    landed_hold_s: float = 0.5  # maybe_landed must persist this long
+    in_air_height_m: float = 0.15
+
+    def __post_init__(self) -> None:
+        if self.offboard_loss_action not in ("hold", "land", "hold_then_land"):
+            raise ValueError(f"offboard_loss_action must be hold|land|hold_then_land, got {self.offboard_loss_action!r}")
+
+
+@dataclass
+class Event:
+    """One line of the autopilot's log (also sent as STATUSTEXT)."""
+
+    t_s: float
+    severity: int  # MAV_SEVERITY: 3 error, 4 warning, 6 info
+    text: str
+
+
+@dataclass
+class Commander:
+    cfg: CommanderConfig = field(default_factory=CommanderConfig)
+    armed: bool = False
+    mode: str = "POSCTL"
+    landed: bool = True
+    failsafe: bool = False
+    home_nwu_m: tuple[float, float, float] | None = None
+    events: list[Event] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._armed_at_s = -math.inf
+        self._has_flown = False
+        self._landed_since_s: float | None = 0.0
+        self._maybe_landed_since_s: float | None = None
+        self._sp_times: list[float] = []  # recent offboard setpoint arrival times
+        self._last_sp_s = -math.inf
+        self._failsafe_since_s = -math.inf
+        self.mode_changed_at_s = 0.0
+        self.estimate_valid = False
+
+    # --- logging -----------------------------------------------------------------------------
+    def log(self, t_s: float, severity: int, text: str) -> None:
+        self.events.append(Event(t_s, severity, text))
+        if len(self.events) > 1000:
+            del self.events[:500]
+
+    # --- offboard signal ---------------------------------------------------------------------
+    def offboard_setpoint_received(self, t_s: float) -> None:
+        self._last_sp_s = t_s
+        self._sp_times.append(t_s)
+        if len(self._sp_times) > 8:
+            del self._sp_times[:-8]
+
+    def offboard_signal_ok(self, t_s: float) -> bool:
+        """Fresh (within COM_OF_LOSS_T) and streaming faster than offboard_min_rate_hz."""
+        if t_s - self._last_sp_s > self.cfg.offboard_loss_timeout_s:
+            return False
+        recent = [s for s in self._sp_times if t_s - s <= 1.0]
+        return len(recent) >= 2 and (len(recent) - 1) / max(recent[-1] - recent[0], 1e-6) > self.cfg.offboard_min_rate_hz
+
+    # --- commands ----------------------------------------------------------------------------
+    def _set_mode(self, t_s: float, mode: str, why: str) -> None:
+        if mode != self.mode:
+            self.log(t_s, 6, f"mode {self.mode} -> {mode} ({why})")
+            self.mode = mode
+            self.mode_changed_at_s = t_s
+
+    def request_mode(self, t_s: float, mode: str) -> tuple[CmdResult, str]:
+        if mode not in FLYABLE_MODES:
+            return CmdResult.TEMPORARILY_REJECTED, f"mode {mode} needs manual control input, not emulated"
+        if mode == "OFFBOARD" and not self.offboard_signal_ok(t_s):
+            return CmdResult.TEMPORARILY_REJECTED, "OFFBOARD refused: no offboard setpoint stream (> 2 Hz, < 1 s old)"
+        if mode in ("TAKEOFF",) and not self.armed:
+            return CmdResult.TEMPORARILY_REJECTED, "TAKEOFF refused: disarmed"
+        if not self.estimate_valid:
+            return CmdResult.TEMPORARILY_REJECTED, f"{mode} refused: no valid local position"
+        self.failsafe = False
+        self._set_mode(t_s, mode, "commanded")
+        return CmdResult.ACCEPTED, ""
+
+    def request_arm(self, t_s: float, arm: bool, force: bool, pos_nwu_m) -> tuple[CmdResult, str]:
+        if arm:
+            if self.armed:
+                return CmdResult.ACCEPTED, ""
+            if not self.estimate_valid and not force:
+                return CmdResult.TEMPORARILY_REJECTED, "Arming denied: no valid local position estimate"
+            if self.mode == "LAND" and not force:
+                return CmdResult.TEMPORARILY_REJECTED, "Arming denied: vehicle in LAND"
+            if self.mode == "OFFBOARD" and not self.offboard_signal_ok(t_s) and not force:
+                return CmdResult.TEMPORARILY_REJECTED, "Arming denied: OFFBOARD without setpoint stream"
+            if not self.landed and not force:
+                return CmdResult.TEMPORARILY_REJECTED, "Arming denied: not landed"
+            self.armed = True
+            self._armed_at_s = t_s
+            self._has_flown = False
+            self._landed_since_s = t_s
+            self.home_nwu_m = tuple(float(x) for x in pos_nwu_m)
+            self.log(t_s, 6, "Armed by external command")
+            return CmdResult.ACCEPTED, ""
+        if not self.armed:
+            return CmdResult.ACCEPTED, ""
+        if not self.landed and not force:
+            return CmdResult.TEMPORARILY_REJECTED, "Disarming denied: not landed"
+        self.disarm(t_s, "external command" + (" (forced)" if force else ""))
+        return CmdResult.ACCEPTED, ""
+
+    def disarm(self, t_s: float, why: str) -> None:
+        if self.armed:
+            self.armed = False
+            self.log(t_s, 6, f"Disarmed by {why}")
+        self.failsafe = False
+        if self.mode in ("LAND", "TAKEOFF"):
+            self._set_mode(t_s, "HOLD", "disarmed")
+
+    # --- periodic ----------------------------------------------------------------------------
+    def update(self, t_s: float, pos_nwu_m, vel_nwu_m_s, estimate_valid: bool) -> None:
+        """Land detector, offboard-loss failsafe, auto-disarm. Call every control cycle."""
+        self.estimate_valid = estimate_valid
+        c = self.cfg
+        ref_z = self.home_nwu_m[2] if self.home_nwu_m is not None else None
+        if ref_z is None:
+            ref_z = float(pos_nwu_m[2])
+            self.home_nwu_m = tuple(float(x) for x in pos_nwu_m)
+        h = float(pos_nwu_m[2]) - ref_z
+        speed = math.sqrt(sum(float(v) ** 2 for v in vel_nwu_m_s))
+        if self.landed:
+            if h > c.in_air_height_m:
+                self.landed = False
+                self._has_flown = True
+                self._landed_since_s = None
+                self.log(t_s, 6, "Takeoff detected")
+        else:
+            if h < c.landed_height_m and speed < c.landed_speed_m_s:
+                if self._maybe_landed_since_s is None:
+                    self._maybe_landed_since_s = t_s
+                elif t_s - self._maybe_landed_since_s >= c.landed_hold_s:
+                    self.landed = True
+                    self._landed_since_s = t_s
+                    self._maybe_landed_since_s = None
+                    self.log(t_s, 6, "Landing detected")
+            else:
+                self._maybe_landed_since_s = None
+
+        if self.armed and self.mode == "OFFBOARD" and not self.offboard_signal_ok(t_s):
+            self.failsafe = True
+            self._failsafe_since_s = t_s
+            act = c.offboard_loss_action
+            self.log(t_s, 4, f"Failsafe: offboard signal lost (no setpoint for {c.offboard_loss_timeout_s:.1f} s), action {act}")
+            self._set_mode(t_s, "LAND" if act == "land" else "HOLD", "offboard loss")
+        if self.failsafe and self.mode == "HOLD" and c.offboard_loss_action == "hold_then_land":
+            if t_s - self._failsafe_since_s >= c.failsafe_hold_s:
+                self._set_mode(t_s, "LAND", "failsafe hold time elapsed")
+        if self.armed and self.mode == "TAKEOFF" and self.home_nwu_m is not None:
+            pass  # completion is decided by the autopilot (it knows the target)
+
+        if self.armed and self.landed and self._landed_since_s is not None:
+            limit = c.disarm_land_s if self._has_flown else c.disarm_preflight_s
+            if t_s - max(self._landed_since_s, self._armed_at_s) >= limit:
+                self.disarm(t_s, "auto disarm on ground" + (" after landing" if self._has_flown else " (no takeoff)"))
+
+    def takeoff_complete(self, t_s: float) -> None:
+        self._set_mode(t_s, "HOLD", "takeoff complete")
+
+    @property
+    def custom_mode(self) -> int:
+        return custom_mode_of(self.mode)

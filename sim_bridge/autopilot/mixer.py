@@ -1,0 +1,113 @@
+"""Control allocation for the X quadrotor (eq. 2; eq. 10 with measured arm lengths) and the motors.
+
+Wrench convention: (f_T [N] along body +z, tau_x, tau_y, tau_z [N m] about body FLU axes).
+Rotor j sits at l_j * e_j (e_j of companion.types.ARM_DIRS_FLU); its thrust f_j [N] acts along +z;
+its drag torque is -/+ c_tau f_j about z (signs of eq. 2: rotors 1, 3 give -c_tau, 2, 4 give +c_tau).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SQRT1_2 = math.sqrt(0.5)
+_YAW_SIGNS = np.array([-1.0, 1.0, -1.0, 1.0])
+
+
+def effectiveness(arm_lengths_m, c_tau_m: float) -> np.ndarray:
+    """The 4x4 matrix B of eq. 10 (eq. 2 when all arm lengths equal L): wrench = B @ rotor_thrusts_N.
+
+    Row 2 (roll) is l_j* times the y component sign of e_j, row 3 (pitch) minus the x sign:
+    tau = sum_j (l_j e_j) x (0, 0, f_j).
+    """
+    l1, l2, l3, l4 = (float(x) * SQRT1_2 for x in arm_lengths_m)
+    return np.array(
+        [
+            [1.0, 1.0, 1.0, 1.0],
+            [l1, -l2, -l3, l4],
+            [-l1, -l2, l3, l4],
+            (c_tau_m * _YAW_SIGNS).tolist(),
+        ]
+    )
+
+
+class Mixer:
+    """Wrench -> four rotor thrusts [N] within [0, max_thrust_per_motor_N], PX4-style priorities.
+
+    As PX4's sequential desaturation: roll/pitch first (scaled down only if they alone exceed the
+    motor range), collective shifted to fit, yaw added last and cut to what still fits.
+    """
+
+    def __init__(self, c_tau_m: float, max_thrust_per_motor_N: float, arm_length_m: float):
+        self.c_tau_m = float(c_tau_m)
+        self.f_max_N = float(max_thrust_per_motor_N)
+        self._cached_lengths: tuple[float, ...] | None = None
+        self._inv = np.eye(4)
+        self.set_arm_lengths((arm_length_m,) * 4)
+
+    def set_arm_lengths(self, arm_lengths_m) -> None:
+        """Use eq. 10 with these lengths (call with the measured lengths each cycle for ARQ)."""
+        key = tuple(round(float(x), 6) for x in arm_lengths_m)
+        if key != self._cached_lengths:
+            self._inv = np.linalg.inv(effectiveness(key, self.c_tau_m))
+            self._cols = [self._inv[:, c].tolist() for c in range(4)]
+            self._cached_lengths = key
+
+    def mix(self, thrust_N: float, torque_flu_Nm) -> tuple[list[float], bool]:
+        """Returns (rotor thrusts [N], arms 1..4; saturated flag). Plain floats: runs at the control rate."""
+        ct_, cx, cy, cz = self._cols
+        fmax = self.f_max_N
+        tx, ty, tz = float(torque_flu_Nm[0]), float(torque_flu_Nm[1]), float(torque_flu_Nm[2])
+        saturated = False
+        rp = [cx[i] * tx + cy[i] * ty for i in range(4)]
+        span = max(rp) - min(rp)
+        if span > fmax:  # roll/pitch alone exceed the range: keep their direction, scale magnitude
+            k = fmax / span
+            rp = [x * k for x in rp]
+            saturated = True
+        f = [rp[i] + ct_[i] * thrust_N for i in range(4)]
+        # Shift collective (along the collective column, ~uniform) so roll/pitch fit.
+        ct = sum(ct_) / 4.0
+        hi, lo = max(f), min(f)
+        if hi > fmax:
+            d = (hi - fmax) / ct
+            f = [f[i] - ct_[i] * d for i in range(4)]
+            saturated = True
+        elif lo < 0.0:
+            d = lo / ct
+            f = [f[i] - ct_[i] * d for i in range(4)]
+            saturated = True
+        # Yaw last: largest k in [0, 1] with f + k*yaw inside [0, fmax].
+        yaw = [cz[i] * tz for i in range(4)]
+        k = 1.0
+        for fi, yi in zip(f, yaw):
+            if yi > 0.0 and fi + yi > fmax:
+                k = min(k, max(0.0, (fmax - fi) / yi))
+            elif yi < 0.0 and fi + yi < 0.0:
+                k = min(k, max(0.0, -fi / yi))
+        if k < 1.0:
+            saturated = True
+        out = [min(fmax, max(0.0, f[i] + k * yaw[i])) for i in range(4)]
+        return out, saturated
+
+
+class MotorModel:
+    """First-order lag per rotor (exact discretization) and thrust limits [0, f_max] in newtons."""
+
+    def __init__(self, time_constant_s: float, max_thrust_per_motor_N: float):
+        self.tau_s = float(time_constant_s)
+        self.f_max_N = float(max_thrust_per_motor_N)
+        self.reset()
+
+    def reset(self) -> None:
+        self.thrust_N = [0.0, 0.0, 0.0, 0.0]
+        self._dt = -1.0
+        self._alpha = 0.0
+
+    def step(self, command_N, dt_s: float) -> list[float]:
+        """Advance by dt_s towards `command_N` (clipped to the limits); returns the rotor thrusts [N]."""
+        if dt_s != self._dt:
+            self._dt, self._alpha = dt_s, 1.0 - math.exp(-dt_s / self.tau_s)
+        a, fmax = self._alpha, self.f_max_N
+        self.thrust_N = [f + a * (min(fmax, max(0.0, float(c))) - f) for f, c in zip(self.thrust_N, command_N)]
+        return list(self.thrust_N)

@@ -1,0 +1,251 @@
+"""The simulated world: dynamics + motors + IMU + mocap estimator + emulated PX4 + emulated Nano.
+
+One pure object (time is its own simulation time, advanced by `step`), shared by the two shells:
+`sim_bridge/serve.py` (real time, UDP, pty) and `sim_bridge/lockstep.py` (in process, as fast as it
+goes). Per physics step, at sim time t (state at t):
+
+1. on a control tick: IMU sample and estimate at t, autopilot -> rotor thrust commands;
+   the emulated Nano samples the arm lengths up to t (frames at its own 1 kHz clock);
+2. the motor model lags/limits the commands over [t, t+dt];
+3. the dynamics integrates [t, t+dt] with those thrusts;
+4. the MAVLink endpoint emits whatever is due by t+dt.
+
+Frames: world NWU, body FLU. Ground truth (`truth()`) is exact, the telemetry is what PX4 reports.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.errors import UserError
+
+from .autopilot import Airframe, Autopilot, AutopilotConfig, ImuConfig, ImuModel, MocapConfig, MocapEstimator
+from .autopilot.mixer import MotorModel
+from .mavlink_server import Px4Endpoint
+
+DEFAULT_WALL_X_M = 2.75
+
+
+def default_walls(wall_x_m: float | None = DEFAULT_WALL_X_M):
+    """The floor (z = 0) and, unless wall_x_m is None, the paper's wall normal to +x at wall_x_m."""
+    from .dynamics import Wall, floor
+
+    walls = [floor()]
+    if wall_x_m is not None:
+        walls.append(Wall((1.0, 0.0, 0.0), float(wall_x_m), name="wall"))
+    return walls
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    robot: str = "arq"  # "arq" (compliant arms, Hall sensors) | "quad" (rigid)
+    walls: tuple | None = None  # sim_bridge.dynamics.Wall objects; None = default_walls()
+    physics_hz: int = 1000
+    control_hz: int = 500  # PX4's rate loop; must divide physics_hz
+    seed: int = 0
+    start_pos_nwu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start_yaw_rad: float = 0.0
+    autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
+    imu: ImuConfig = field(default_factory=ImuConfig)
+    mocap: MocapConfig = field(default_factory=MocapConfig)
+    hall_noise_volts: float = 0.005
+    links: dict | None = None  # {link_id: "onboard"|"normal"}; None = companion + gcs
+    signing_key: bytes | None = None
+    params: object | None = None  # RobotParams override (a user's own robot)
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth at `t_s` (world NWU, body FLU)."""
+
+    t_s: float
+    state: object  # sim_bridge.dynamics.State
+    pos_nwu_m: tuple[float, float, float]
+    vel_nwu_m_s: tuple[float, float, float]
+    q_wxyz: tuple[float, float, float, float]
+    omega_flu_rad_s: tuple[float, float, float]
+    arm_length_m: tuple[float, float, float, float]
+    rotor_thrusts_N: tuple[float, float, float, float]
+    contacts: list  # sim_bridge.dynamics.Contact, at t_s
+    first_contact_t_s: float | None  # first touch of any non-floor wall
+    first_contact_by_wall_t_s: dict[str, float]
+    max_body_accel_m_s2: float  # max |a| of the main body so far (mean over each physics step)
+    max_body_accel_after_contact_m_s2: float
+    imu_saturated_count: int
+    mode: str
+    armed: bool
+
+
+class World:
+    """See module docstring. `step()` advances one physics step; `advance(dt_s)` several."""
+
+    def __init__(self, cfg: WorldConfig = WorldConfig()):
+        from .dynamics import ARQ, QUAD, make_robot
+
+        if cfg.robot not in ("arq", "quad"):
+            raise UserError(f"robot must be 'arq' or 'quad', got {cfg.robot!r}")
+        if not (isinstance(cfg.physics_hz, int) and isinstance(cfg.control_hz, int)) or cfg.physics_hz <= 0 or cfg.control_hz <= 0:
+            raise UserError(f"physics_hz and control_hz must be positive integers, got {cfg.physics_hz!r}, {cfg.control_hz!r}")
+        if cfg.physics_hz % cfg.control_hz:
+            raise UserError(f"physics_hz={cfg.physics_hz} must be an integer multiple of control_hz={cfg.control_hz}")
+        self.cfg = cfg
+        params = cfg.params if cfg.params is not None else (ARQ if cfg.robot == "arq" else QUAD)
+        self.params = params
+        walls = list(cfg.walls) if cfg.walls is not None else default_walls()
+        self.walls = walls
+        self.robot = make_robot(params, walls=walls)
+        self.dt_s = 1.0 / cfg.physics_hz
+        self._ctrl_div = cfg.physics_hz // cfg.control_hz
+        self.k = 0  # physics steps taken; t_s = k * dt_s exactly (no float drift)
+        q0 = (math.cos(0.5 * cfg.start_yaw_rad), 0.0, 0.0, math.sin(0.5 * cfg.start_yaw_rad))
+        self.state = self.robot.initial_state(pos_nwu_m=cfg.start_pos_nwu_m, q_wxyz=q0)
+        self.airframe = Airframe.from_params(params)
+        self.autopilot = Autopilot(self.airframe, cfg.autopilot)
+        ss = np.random.SeedSequence(cfg.seed)
+        r_imu, r_mocap, r_hall = (np.random.default_rng(s) for s in ss.spawn(3))
+        self.imu = ImuModel(cfg.imu, r_imu)
+        self.estimator = MocapEstimator(cfg.mocap, r_mocap)
+        self.motors = MotorModel(self.airframe.motor_time_constant_s, self.airframe.max_thrust_per_motor_N)
+        self.endpoint = Px4Endpoint(self.autopilot, links=cfg.links, signing_key=cfg.signing_key)
+        self.hall = None
+        if params.compliant:
+            from .hall_emulator import HallEmulator
+
+            self.hall = HallEmulator(noise_volts=cfg.hall_noise_volts, seed=int(r_hall.integers(2**31)))
+        self._cmd_N = [0.0, 0.0, 0.0, 0.0]
+        self._thrust_N = [0.0, 0.0, 0.0, 0.0]
+        self._accel = (0.0, 0.0, 0.0)
+        self._hall_buf = bytearray()
+        self._mav_out: dict[str, bytearray] = {lid: bytearray() for lid in self.endpoint.links}
+        self._max_acc = 0.0
+        self._max_acc_after = 0.0
+        self._first_contact: dict[str, float] = {}
+        self._imu_sat = 0
+        self._wall_geom = [(np.asarray(w.normal_nwu), float(w.offset_m), w.name) for w in walls]
+        self._reach_m = float(params.arm_length_m) * 1.2 + float(params.cage_radius_m)
+
+    @property
+    def t_s(self) -> float:
+        return self.k * self.dt_s
+
+    # --- stepping ----------------------------------------------------------------------------
+    def step(self) -> None:
+        t = self.t_s
+        s = self.state
+        if self.k % self._ctrl_div == 0:
+            self._control(t, s)
+        thrust = self.motors.step(self._cmd_N, self.dt_s)
+        v0 = s.x[3:6].copy()
+        s = self.robot.step(s, thrust, self.dt_s)
+        self.state = s
+        self._thrust_N = thrust
+        self.k += 1
+        a = (s.x[3:6] - v0) / self.dt_s
+        self._accel = (float(a[0]), float(a[1]), float(a[2]))
+        amag = float(math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]))
+        self._max_acc = max(self._max_acc, amag)
+        self._track_contacts(s)
+        if self._first_contact_any() is not None:
+            self._max_acc_after = max(self._max_acc_after, amag)
+        for lid, data in self.endpoint.poll(self.t_s):
+            self._mav_out[lid] += data
+
+    def advance(self, dt_s: float) -> None:
+        """Advance by dt_s [s], which must be a whole number of physics steps."""
+        n = self.steps_for(dt_s)
+        for _ in range(n):
+            self.step()
+
+    def steps_for(self, dt_s: float) -> int:
+        if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s >= 0):
+            raise UserError(f"dt_s must be a finite number >= 0, got {dt_s!r}")
+        n = round(dt_s * self.cfg.physics_hz)
+        if abs(n - dt_s * self.cfg.physics_hz) > 1e-6:
+            raise UserError(f"dt_s={dt_s} is not a whole number of physics steps (1/{self.cfg.physics_hz} s)")
+        return int(n)
+
+    def _control(self, t: float, s) -> None:
+        x = s.x
+        imu = self.imu.sample(t, x[6:10], self._accel, x[10:13])
+        if self.imu.saturated:
+            self._imu_sat += 1
+        est = self.estimator.update(t, x[0:3], x[3:6], x[6:10], imu)
+        self.endpoint.update_sensors(imu)
+        lengths = x[13:17] if self.params.compliant else None
+        self._cmd_N = self.autopilot.update(t, est, lengths)
+        if self.hall is not None:
+            self._hall_buf += self.hall.sample_bytes(t, x[13:17])
+
+    def _track_contacts(self, s) -> None:
+        x = s.x
+        p = x[0:3]
+        for n, off, name in self._wall_geom:
+            if name in self._first_contact:
+                continue
+            # cheap bound first: the robot's reach is arm + cage radius around the body origin
+            if float(n @ p) - off < -self._reach_m:
+                continue
+            for c in self.robot.contacts(s):
+                wname = self.walls[c.wall_index].name
+                if wname not in self._first_contact:
+                    self._first_contact[wname] = self.t_s
+            break
+
+    def _first_contact_any(self) -> float | None:
+        ts = [t for name, t in self._first_contact.items() if name != "floor"]
+        return min(ts) if ts else None
+
+    # --- I/O buffers (the shells move these bytes) -------------------------------------------
+    def mavlink_in(self, data: bytes, link_id: str = "companion") -> None:
+        self.endpoint.receive(self.t_s, data, link_id)
+
+    def take_mavlink(self, link_id: str = "companion") -> bytes:
+        buf = self._mav_out[link_id]
+        out = bytes(buf)
+        buf.clear()
+        return out
+
+    def take_hall(self) -> bytes:
+        out = bytes(self._hall_buf)
+        self._hall_buf.clear()
+        return out
+
+    # --- ground truth ------------------------------------------------------------------------
+    def truth(self) -> Truth:
+        s = self.state
+        x = s.x
+        c = self.autopilot.commander
+        return Truth(
+            t_s=self.t_s,
+            state=s,
+            pos_nwu_m=tuple(x[0:3].tolist()),
+            vel_nwu_m_s=tuple(x[3:6].tolist()),
+            q_wxyz=tuple(x[6:10].tolist()),
+            omega_flu_rad_s=tuple(x[10:13].tolist()),
+            arm_length_m=tuple(x[13:17].tolist()),
+            rotor_thrusts_N=tuple(float(f) for f in self._thrust_N),
+            contacts=self.robot.contacts(s),
+            first_contact_t_s=self._first_contact_any(),
+            first_contact_by_wall_t_s=dict(self._first_contact),
+            max_body_accel_m_s2=self._max_acc,
+            max_body_accel_after_contact_m_s2=self._max_acc_after,
+            imu_saturated_count=self._imu_sat,
+            mode=c.mode,
+            armed=c.armed,
+        )
+
+    def truth_row(self) -> list[float]:
+        """One flat ground-truth log row (see TRUTH_COLUMNS)."""
+        x = self.state.x
+        c = self.autopilot.commander
+        return [self.t_s, *x[0:3].tolist(), *x[3:6].tolist(), *x[6:10].tolist(), *x[10:13].tolist(),
+                *x[13:17].tolist(), *[float(f) for f in self._thrust_N], float(c.armed)]
+
+
+TRUTH_COLUMNS = (
+    ["t_s", "x_nwu_m", "y_nwu_m", "z_nwu_m", "vx_nwu_m_s", "vy_nwu_m_s", "vz_nwu_m_s", "qw", "qx", "qy", "qz",
+     "wx_flu_rad_s", "wy_flu_rad_s", "wz_flu_rad_s", "l1_m", "l2_m", "l3_m", "l4_m", "f1_N", "f2_N", "f3_N", "f4_N", "armed"]
+)
+
