@@ -30,5 +30,6 @@ def fw_build(fw_tools, tmp_path_factory) -> dict[str, Path]:
         "firmware": fwsim.build_firmware(d / "obj"),
         "harness": fwsim.build_harness(d),
         "vector_check": fwsim.build_vector_check(d),
+        "vector_check_host": fwsim.build_vector_check_host(d),
         "dir": d,
     }

@@ -69,6 +69,17 @@ def build_vector_check(outdir: Path) -> Path:
     return elf
 
 
+def build_vector_check_host(outdir: Path) -> Path:
+    """The same vectors through hall_protocol.h's portable branch, compiled for this machine.
+
+    Call after build_vector_check (which writes hall_vectors.h into outdir).
+    """
+    exe = outdir / "vector_check_host"
+    _run(["cc", "-O2", "-std=c11", "-Wall", "-Wextra", "-Werror", f"-I{outdir}", f"-I{FIRMWARE_DIR}", "-o", str(exe),
+          str(HERE / "vector_check_host.c")])
+    return exe
+
+
 @dataclass(frozen=True)
 class SimRun:
     """What the firmware did in simavr: UART bytes with their emission cycles, and ADC conversion starts."""

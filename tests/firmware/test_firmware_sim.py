@@ -47,6 +47,12 @@ def test_firmware_encoder_matches_shared_vectors(fw_build, tmp_path):
     assert int.from_bytes(sim.uart[len(expected) :], "little") == 0x29B1  # CRC check value on the AVR
 
 
+def test_portable_header_branch_matches_shared_vectors(fw_build):
+    out = subprocess.run([str(fw_build["vector_check_host"])], capture_output=True, text=True, check=True).stdout.split()
+    vectors = json.loads(fwsim.VECTORS_JSON.read_text())["frames"]
+    assert out == [v["hex"] for v in vectors] + ["29b1"]
+
+
 def test_constant_inputs_decode_exactly(const_run):
     frames, dec = decode_all(const_run.uart)
     assert dec.bad_frames == 0
