@@ -279,3 +279,13 @@ def test_trailing_sync_byte_is_held_not_skipped():
     assert dec.feed(b"\x00\x01" + raw[:1]) == []
     assert (dec.bytes_skipped, dec.pending) == (2, 1)
     assert dec.feed(raw[1:]) == [HallFrame(1, 2, (3, 4, 5, 6))]
+
+
+def test_protocol_doc_lists_the_shared_vectors():
+    # docs/protocol.md copies the vectors; keep the copy honest.
+    doc = (Path(__file__).parents[4] / "docs" / "protocol.md").read_text()
+    for vec in VECTORS["frames"] + VECTORS["invalid_frames"]:
+        assert f"`{vec['hex']}`" in doc, vec["name"]
+    for vec in VECTORS["frames"]:
+        row = f"| {vec['seq']} | {vec['t_us']} | {', '.join(map(str, vec['adc']))} | `{vec['hex']}` |"
+        assert row in doc, vec["name"]
