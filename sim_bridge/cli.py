@@ -21,12 +21,14 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="slider experiments of Section V-A (Table III, Fig. 6-7)")
     v.add_argument("--json", action="store_true", help="print one JSON object")
     v.add_argument("--plots", metavar="DIR", help="write Fig. 6/7-like PNGs into DIR")
+    v.add_argument("--arms", type=int, choices=[1, 2], default=1, help="cages touching the wall head-on (docs/model.md)")
     add_handler(v, "sim_bridge.scenarios.validation:cli_validate")
 
     s = sub.add_parser("impact-sweep", help="peak body acceleration vs wall speed (Fig. 8)")
     s.add_argument("--speeds", type=_speeds, default=[1, 2, 3, 4, 5, 6], help="comma-separated m/s")
     s.add_argument("--json", action="store_true")
     s.add_argument("--plots", metavar="DIR")
+    s.add_argument("--arms", type=int, choices=[1, 2], default=1, help="cages touching the wall head-on")
     add_handler(s, "sim_bridge.scenarios.validation:cli_impact_sweep")
 
     sv = sub.add_parser("serve", help="emulated PX4 + Nano + physics in real time")
@@ -35,6 +37,13 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--gcs", default="udp://127.0.0.1:14550", help="second link for a ground station ('none' to disable)")
     sv.add_argument("--wall-x", type=float, default=2.75, help="wall plane x = WALL_X (NWU, m)")
     sv.add_argument("--hall-link", metavar="PATH", help="symlink to the emulated Nano's pty")
+    sv.add_argument("--walls", metavar="FILE", help="TOML file of wall planes (replaces --wall-x; docs/mavlink.md)")
+    sv.add_argument("--mavlink-bind", default="udp://127.0.0.1:14580", help="local address of the companion link (port 0: any)")
+    sv.add_argument("--gcs-bind", default="udp://127.0.0.1:18570", help="local address of the GCS link (port 0: any)")
+    sv.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing: 32-byte key file (raw or 64 hex chars)")
+    sv.add_argument("--truth-log", metavar="FILE", help="write ground truth (CSV, 100 Hz) to FILE")
+    sv.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    sv.add_argument("--seed", type=int, default=0)
     add_handler(sv, "sim_bridge.serve:cli_serve")
 
     e = sub.add_parser("experiment", help="flight experiments of Section V-B/V-C in lockstep")

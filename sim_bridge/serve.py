@@ -1,0 +1,342 @@
+"""`arq-sim serve`: the World in real time, PX4's MAVLink on UDP, the Nano's bytes on a pty.
+
+The imperative shell around sim_bridge.world.World (all protocol logic lives in the socket-free
+Px4Endpoint). Like PX4 SITL, each link binds a local UDP port (default 14580 for the companion,
+18570 for the ground station), sends to the configured remote address (default 14540 / 14550) and,
+as soon as a client replies, answers that client's address instead.
+
+Pacing: the sim clock follows time.monotonic(); physics steps are run as their wall time comes
+(catching up if the process was late), UDP input is read between steps and handled at the current
+sim time. `pacing_stats` records how far behind wall time each step ran (benchmarks/serve_timing.py).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import select
+import socket
+import sys
+import time
+import tomllib
+from dataclasses import dataclass, field
+from urllib.parse import urlparse
+
+from companion.errors import UserError
+
+from .world import TRUTH_COLUMNS, World, WorldConfig, default_walls
+
+TRUTH_LOG_HZ = 100.0
+_WALL_KEYS = {"normal_nwu", "offset_m", "k_c_N_m", "c_a", "mu", "exponent", "name"}
+
+
+def parse_udp_url(url: str, what: str) -> tuple[str, int]:
+    """'udp://host:port' (also udpout:// / udpin://) -> (host, port). UserError naming `what` otherwise."""
+    u = urlparse(url)
+    if u.scheme not in ("udp", "udpout", "udpin") or not u.hostname or u.port is None:
+        raise UserError(f"{what} must look like udp://HOST:PORT, got {url!r}")
+    try:
+        host = socket.gethostbyname(u.hostname)
+    except OSError as exc:
+        raise UserError(f"{what}: cannot resolve host {u.hostname!r} ({exc})")
+    return host, int(u.port)
+
+
+def load_walls(path: str):
+    """Walls from a TOML file: optional `floor = true|false` and [[wall]] tables (docs/mavlink.md)."""
+    from .dynamics import Wall, floor
+
+    try:
+        with open(path, "rb") as f:
+            doc = tomllib.load(f)
+    except FileNotFoundError:
+        raise UserError(f"--walls file {path!r} not found")
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise UserError(f"--walls file {path!r}: {exc}")
+    unknown = set(doc) - {"floor", "wall"}
+    if unknown:
+        raise UserError(f"--walls file {path!r}: unknown key(s) {sorted(unknown)} (expected 'floor', [[wall]])")
+    walls = []
+    if doc.get("floor", True) is True:
+        walls.append(floor())
+    elif doc.get("floor") is not False:
+        raise UserError(f"--walls file {path!r}: 'floor' must be true or false")
+    entries = doc.get("wall", [])
+    if not isinstance(entries, list):
+        raise UserError(f"--walls file {path!r}: 'wall' must be an array of tables ([[wall]])")
+    for i, w in enumerate(entries):
+        bad = set(w) - _WALL_KEYS
+        if bad:
+            raise UserError(f"--walls file {path!r}: wall[{i}] has unknown key(s) {sorted(bad)}")
+        for key in ("normal_nwu", "offset_m"):
+            if key not in w:
+                raise UserError(f"--walls file {path!r}: wall[{i}] needs '{key}'")
+        kw = dict(w)
+        kw.setdefault("name", f"wall{i}")
+        try:
+            kw["normal_nwu"] = tuple(float(x) for x in kw["normal_nwu"])
+            walls.append(Wall(**kw))
+        except UserError as exc:
+            raise UserError(f"--walls file {path!r}: wall[{i}]: {exc}")
+        except (TypeError, ValueError) as exc:
+            raise UserError(f"--walls file {path!r}: wall[{i}]: {exc}")
+    return walls
+
+
+def load_signing_key(path: str) -> bytes:
+    try:
+        raw = open(path, "rb").read()
+    except OSError as exc:
+        raise UserError(f"--signing-key {path!r}: {exc.strerror or exc}")
+    if len(raw) == 32:
+        return raw
+    text = raw.strip()
+    try:
+        key = bytes.fromhex(text.decode("ascii"))
+    except (ValueError, UnicodeDecodeError):
+        key = b""
+    if len(key) != 32:
+        raise UserError(f"--signing-key {path!r} must hold 32 raw bytes or 64 hex characters")
+    return key
+
+
+@dataclass
+class PacingStats:
+    """Lag of each physics step behind wall time [s] and how many steps ran."""
+
+    lags_s: list[float] = field(default_factory=list)
+    steps: int = 0
+    max_lag_s: float = 0.0
+    rx_datagrams: int = 0
+
+    def record(self, lag_s: float) -> None:
+        self.steps += 1
+        if lag_s > self.max_lag_s:
+            self.max_lag_s = lag_s
+        if len(self.lags_s) < 2_000_000:
+            self.lags_s.append(lag_s)
+
+
+class UdpLink:
+    """One PX4-style UDP link: bound locally, talks to the last peer that wrote to it."""
+
+    def __init__(self, link_id: str, bind: tuple[str, int], remote: tuple[str, int], what: str):
+        self.id = link_id
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind(bind)
+        except OSError as exc:
+            self.sock.close()
+            raise UserError(f"{what} {bind[0]}:{bind[1]}: cannot bind ({exc.strerror or exc}); port in use?")
+        self.sock.setblocking(False)
+        self.remote = remote
+        self.local = self.sock.getsockname()
+
+    def send(self, data: bytes) -> None:
+        try:
+            self.sock.sendto(data, self.remote)
+        except OSError:
+            pass  # nobody listening (ICMP port unreachable) or buffer full: PX4 drops too
+
+    def recv_all(self) -> list[bytes]:
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:  # e.g. ECONNREFUSED surfaced from an earlier send
+                continue
+            self.remote = addr  # answer whoever talks to us (PX4 SITL behaviour)
+            out.append(data)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class Server:
+    """The running emulator. `run(duration_s)` paces World steps to the wall clock."""
+
+    def __init__(self, world: World, links: dict[str, UdpLink], hall_port=None, truth_log_path: str | None = None,
+                 log_stream=sys.stderr, clock=time.monotonic):
+        self.world = world
+        self.links = links
+        self.hall_port = hall_port
+        self.clock = clock
+        self.stats = PacingStats()
+        self.log_stream = log_stream
+        self._log_seen = 0
+        self._ev_seen = 0
+        self._truth_file = None
+        self._truth_writer = None
+        self._truth_every = max(1, round(world.cfg.physics_hz / TRUTH_LOG_HZ))
+        if truth_log_path:
+            try:
+                self._truth_file = open(truth_log_path, "w", newline="")
+            except OSError as exc:
+                raise UserError(f"--truth-log {truth_log_path!r}: {exc.strerror or exc}")
+            self._truth_writer = csv.writer(self._truth_file)
+            self._truth_writer.writerow(TRUTH_COLUMNS)
+        self._stop = False
+
+    def stop(self) -> None:
+        self._stop = True
+
+    def _pump_in(self) -> None:
+        for lid, link in self.links.items():
+            for data in link.recv_all():
+                self.stats.rx_datagrams += 1
+                self.world.mavlink_in(data, lid)
+
+    def _pump_out(self) -> None:
+        for lid, link in self.links.items():
+            data = self.world.take_mavlink(lid)
+            if data:
+                link.send(data)
+        if self.hall_port is not None:
+            hb = self.world.take_hall()
+            if hb:
+                self.hall_port.write(hb)
+
+    def _print_logs(self) -> None:
+        if self.log_stream is None:
+            return
+        elog = self.world.endpoint.log
+        if self._log_seen > len(elog):
+            self._log_seen = 0
+        for e in elog[self._log_seen:]:
+            print(f"[{e.t_s:9.3f}] mavlink/{e.link_id}: {e.text}", file=self.log_stream)
+        self._log_seen = len(elog)
+        evs = self.world.autopilot.commander.events
+        if self._ev_seen > len(evs):
+            self._ev_seen = 0
+        for e in evs[self._ev_seen:]:
+            print(f"[{e.t_s:9.3f}] px4: {e.text}", file=self.log_stream)
+        self._ev_seen = len(evs)
+        try:
+            self.log_stream.flush()
+        except (OSError, ValueError):
+            pass
+
+    def run(self, duration_s: float | None = None) -> None:
+        w = self.world
+        dt = w.dt_s
+        t0 = self.clock() - w.t_s
+        socks = [l.sock for l in self.links.values()]
+        last_print = 0.0
+        while not self._stop and (duration_s is None or w.t_s < duration_s - 1e-9):
+            now = self.clock() - t0
+            next_step = w.t_s + dt  # wall time at which the state at w.t_s + dt is due
+            if now < next_step:
+                # wait for input or the next step, whichever comes first
+                r, _, _ = select.select(socks, [], [], max(0.0, next_step - now))
+                if r:
+                    self._pump_in()
+                continue
+            # run every step whose time has come (catch up), reading input in between
+            n = 0
+            while w.t_s + dt <= (self.clock() - t0) + 1e-9 and n < 50:
+                self._pump_in()
+                w.step()
+                self.stats.record((self.clock() - t0) - w.t_s)
+                if self._truth_writer is not None and w.k % self._truth_every == 0:
+                    self._truth_writer.writerow([f"{v:.6g}" for v in w.truth_row()])
+                self._pump_out()
+                n += 1
+                if duration_s is not None and w.t_s >= duration_s - 1e-9:
+                    break
+            if now - last_print > 0.2:
+                self._print_logs()
+                last_print = now
+        self._print_logs()
+
+    def close(self) -> None:
+        for link in self.links.values():
+            link.close()
+        if self.hall_port is not None:
+            self.hall_port.close()
+        if self._truth_file is not None:
+            self._truth_file.close()
+
+
+def build_server(args: argparse.Namespace, log_stream=sys.stderr) -> Server:
+    """Validate the arguments, open sockets and the pty. UserError (one line) on bad input."""
+    if args.walls:
+        walls = load_walls(args.walls)
+    else:
+        if not math.isfinite(args.wall_x):
+            raise UserError(f"--wall-x must be finite, got {args.wall_x!r}")
+        walls = default_walls(args.wall_x)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise UserError(f"--duration must be a number > 0, got {args.duration!r}")
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    comp_remote = parse_udp_url(args.mavlink, "--mavlink")
+    comp_bind = parse_udp_url(args.mavlink_bind, "--mavlink-bind")
+    gcs = None if str(args.gcs).lower() == "none" else (parse_udp_url(args.gcs_bind, "--gcs-bind"), parse_udp_url(args.gcs, "--gcs"))
+    if args.hall_link and args.robot == "arq":
+        parent = os.path.dirname(os.path.abspath(args.hall_link))
+        if not os.path.isdir(parent):
+            raise UserError(f"--hall-link {args.hall_link!r}: directory {parent!r} does not exist")
+        if os.path.exists(args.hall_link) and not os.path.islink(args.hall_link):
+            raise UserError(f"--hall-link {args.hall_link!r} exists and is not a symlink")
+    link_profiles = {"companion": "onboard"}
+    if gcs is not None:
+        link_profiles["gcs"] = "normal"
+    world = World(WorldConfig(robot=args.robot, walls=tuple(walls), seed=args.seed, links=link_profiles, signing_key=key))
+    links: dict[str, UdpLink] = {}
+    hall_port = None
+    try:
+        links["companion"] = UdpLink("companion", comp_bind, comp_remote, "--mavlink-bind")
+        if gcs is not None:
+            links["gcs"] = UdpLink("gcs", gcs[0], gcs[1], "--gcs-bind")
+        if world.hall is not None:
+            from .hall_emulator import PtyHallPort
+
+            try:
+                hall_port = PtyHallPort(link_path=args.hall_link)
+            except (OSError, FileExistsError) as exc:
+                raise UserError(f"--hall-link {args.hall_link!r}: {exc}")
+        return Server(world, links, hall_port, args.truth_log, log_stream=log_stream)
+    except BaseException:
+        for l in links.values():
+            l.close()
+        if hall_port is not None:
+            hall_port.close()
+        raise
+
+
+def cli_serve(args: argparse.Namespace) -> int:
+    import signal
+
+    server = build_server(args)
+    w = server.world
+    lines = [f"arq-sim serve: robot {args.robot}, physics {w.cfg.physics_hz} Hz, walls: "
+             + ", ".join(f"{x.name} n={tuple(round(c, 3) for c in x.normal_nwu)} d={x.offset_m:g} m" for x in w.walls)]
+    for lid, link in server.links.items():
+        lines.append(f"  MAVLink {lid}: local udp://{link.local[0]}:{link.local[1]} -> udp://{link.remote[0]}:{link.remote[1]}")
+    if server.hall_port is not None:
+        lines.append(f"  Hall (emulated Nano) pty: {server.hall_port.path}"
+                     + (f" (link {args.hall_link})" if args.hall_link else ""))
+    else:
+        lines.append("  Hall: none (the rigid robot has no Hall sensors)")
+    if args.truth_log:
+        lines.append(f"  ground truth log: {args.truth_log}")
+    print("\n".join(lines), flush=True)
+
+    def _term(signum, frame):
+        server.stop()
+
+    signal.signal(signal.SIGTERM, _term)
+    try:
+        server.run(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+    st = server.stats
+    lags = sorted(st.lags_s)
+    p99 = lags[int(0.99 * (len(lags) - 1))] * 1e3 if lags else 0.0
+    print(f"arq-sim serve: stopped at t={w.t_s:.3f} s, {st.steps} steps, lag p99 {p99:.2f} ms, max {st.max_lag_s * 1e3:.2f} ms",
+          flush=True)
+    return 0
