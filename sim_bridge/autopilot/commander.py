@@ -55,7 +55,6 @@ class CommanderConfig:
     """PX4 parameters that shape the state machine (names in comments)."""
 
     offboard_loss_timeout_s: float = 1.0  # COM_OF_LOSS_T
-    offboard_min_rate_hz: float = 2.0  # a stream slower than this does not enable OFFBOARD
     offboard_loss_action: str = "hold_then_land"  # "hold" | "land" | "hold_then_land" (COM_OBL_ACT)
     failsafe_hold_s: float = 5.0  # how long "hold_then_land" holds before landing
     disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT: armed on the ground without taking off
@@ -96,7 +95,6 @@ class Commander:
         self._has_flown = False
         self._landed_since_s: float | None = 0.0
         self._maybe_landed_since_s: float | None = None
-        self._sp_times: list[float] = []  # recent offboard setpoint arrival times
         self._last_sp_s = -math.inf
         self._failsafe_since_s = -math.inf
         self.mode_changed_at_s = 0.0
@@ -111,16 +109,15 @@ class Commander:
     # --- offboard signal ---------------------------------------------------------------------
     def offboard_setpoint_received(self, t_s: float) -> None:
         self._last_sp_s = t_s
-        self._sp_times.append(t_s)
-        if len(self._sp_times) > 8:
-            del self._sp_times[:-8]
 
     def offboard_signal_ok(self, t_s: float) -> bool:
-        """Fresh (within COM_OF_LOSS_T) and streaming faster than offboard_min_rate_hz."""
-        if t_s - self._last_sp_s > self.cfg.offboard_loss_timeout_s:
-            return False
-        recent = [s for s in self._sp_times if t_s - s <= 1.0]
-        return len(recent) >= 2 and (len(recent) - 1) / max(recent[-1] - recent[0], 1e-6) > self.cfg.offboard_min_rate_hz
+        """A setpoint arrived within COM_OF_LOSS_T.
+
+        PX4's docs ask for a stream above 2 Hz before switching; what Commander enforces is this
+        freshness (MAVSDK's offboard.start() relies on it: one setpoint, then the mode change).
+        Losing the stream is detected by the same timeout.
+        """
+        return t_s - self._last_sp_s <= self.cfg.offboard_loss_timeout_s
 
     # --- commands ----------------------------------------------------------------------------
     def _set_mode(self, t_s: float, mode: str, why: str) -> None:
@@ -133,7 +130,7 @@ class Commander:
         if mode not in FLYABLE_MODES:
             return CmdResult.TEMPORARILY_REJECTED, f"mode {mode} needs manual control input, not emulated"
         if mode == "OFFBOARD" and not self.offboard_signal_ok(t_s):
-            return CmdResult.TEMPORARILY_REJECTED, "OFFBOARD refused: no offboard setpoint stream (> 2 Hz, < 1 s old)"
+            return CmdResult.TEMPORARILY_REJECTED, f"OFFBOARD refused: no offboard setpoint in the last {self.cfg.offboard_loss_timeout_s:g} s"
         if mode in ("TAKEOFF",) and not self.armed:
             return CmdResult.TEMPORARILY_REJECTED, "TAKEOFF refused: disarmed"
         if not self.estimate_valid:
