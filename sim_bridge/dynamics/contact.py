@@ -1,13 +1,19 @@
 """Cage-wall contact (Section III-C, generalized to any planes and several cages at once).
 
 Geometry: each cage is a ring of radius r0 in the body x-y plane, centred on the motor at
-c_j = p + l_j R e_j. Against a plane with unit normal n (pointing into the obstacle) the ring's
-deepest point is c_j + r0 P n / |P n|, with P = I - z_b z_b^T the projection onto the ring plane
-(z_b = R e_z). A ring parallel to the plane (a level robot on a floor) is degenerate: every point is
-equally deep. We regularize the direction, u = P n / sqrt(|P n|^2 + eps^2): for tilts well above eps
-(rad) it is the exact extreme point; for a ring lying flat the point moves continuously to the ring
-centre, which is where the resultant of a flat ring's distributed load sits. The penetration is
-taken at that same point, so force, point and depth stay consistent and continuous.
+c_j = p + l_j R e_j. Against a plane with unit normal n (pointing into the obstacle) the ring reaches
+n.c_j + r0 s, s = |P n|, P = I - z_b z_b^T the projection onto the ring plane (z_b = R e_z), at the
+extreme point c_j + r0 P n / s. A ring parallel to the plane (a level robot on a floor, s = 0) is
+degenerate: every point is equally deep and the extreme point is undefined. We smooth the support
+function instead of the point:
+    d = n.c_j + r0 phi(s) - offset,   phi(s) = (sqrt(s^2 + eps^2) - eps) / (sqrt(1 + eps^2) - eps),
+exact at s = 0 and s = 1 (a level robot against a vertical wall) and within r0 eps / 2 in between.
+The force acts at the point whose virtual displacement is the gradient of d,
+    p_c = c_j + r0 P n / ((sqrt(1 + eps^2) - eps) sqrt(s^2 + eps^2)),
+which tends to the exact extreme point for tilts >> eps rad and moves continuously to the ring
+centre (where a flat ring's distributed load acts) as the ring lies flat. Because d_dot equals
+n . (material velocity of p_c), the elastic force is exactly conservative: no energy is gained as
+a tilted robot rocks on its cages (a force at a point that is not the gradient point would do so).
 
 Force (Hunt-Crossley): d = n.p_c - offset, d_dot = n.v_c (> 0 while compressing), with v_c the
 velocity of the cage's material point at p_c; f_n = max(0, k_c d^n (1 + 1.5 c_a d_dot)), i.e.
@@ -90,10 +96,12 @@ def cage_contact(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
     c2 = pos[2] + l_j * (R[2, 0] * e_j[0] + R[2, 1] * e_j[1])
     zn = z0 * n0 + z1 * n1 + z2 * n2
     pn0, pn1, pn2 = n0 - z0 * zn, n1 - z1 * zn, n2 - z2 * zn
-    k = r0 / np.sqrt(pn0 * pn0 + pn1 * pn1 + pn2 * pn2 + eps * eps)
+    root = np.sqrt(pn0 * pn0 + pn1 * pn1 + pn2 * pn2 + eps * eps)
+    cn = np.sqrt(1.0 + eps * eps) - eps
+    k = r0 / (cn * root)
     point = np.empty(3)
     point[0], point[1], point[2] = c0 + k * pn0, c1 + k * pn1, c2 + k * pn2
-    d = n0 * point[0] + n1 * point[1] + n2 * point[2] - wall[3]
+    d = n0 * c0 + n1 * c1 + n2 * c2 + r0 * (root - eps) / cn - wall[3]
     w0, w1, w2 = point[0] - pos[0], point[1] - pos[1], point[2] - pos[2]
     lever_b = np.empty(3)
     lever_b[0] = R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2
@@ -127,3 +135,17 @@ def contact_potential(d, wall):
     if d <= 0.0:
         return 0.0
     return wall[4] * d ** (wall[7] + 1.0) / (wall[7] + 1.0)
+
+
+@kernel
+def max_penetration(x, P, W):
+    """Deepest penetration [m] of any cage into any wall (negative: clearance of the closest one)."""
+    R = quat_to_rot(x[6:10])
+    best = -1e300
+    for j in range(4):
+        for w in range(W.shape[0]):
+            d, fn, fw, point, r = cage_contact(x[0:3], x[3:6], R, x[10:13], x[13 + j], x[17 + j], ARM_DIRS[j],
+                                               P[P_R0], P[P_EPS], P[P_VEPS], W[w])
+            if d > best:
+                best = d
+    return best

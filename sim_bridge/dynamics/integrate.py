@@ -4,7 +4,10 @@ Why adaptive: the contact (Hunt-Crossley, k_c = 2e5 N/m on a 0.05 kg arm: ~800 r
 heavily damped arms (b_l/m_a = 1800 1/s) are stiff only while they act; an embedded error estimate
 takes ~30 us steps through an impact and ~1 ms steps in free flight without a hand-made contact
 detector. The Hunt-Crossley force grows as d^1.5 from zero, so it is continuously differentiable
-at touch-down and the error control sees the onset. The quaternion is renormalized after each
+at touch-down, but a long step that starts in free flight can jump over the onset with a small
+error estimate; so a step in which any cage touches or leaves a wall is accepted only if it is no
+longer than H_EVENT (otherwise it is retried at H_EVENT): the contact's start and end are resolved
+to ~20 us (0.1 mm of travel at 6 m/s). The quaternion is renormalized after each
 accepted step (a projection; the error it removes is of the order of the tolerance).
 
 Model ids: RIGID (Newton-Euler), COMPLIANT (Euler-Lagrange), LOCKED (compliant, arms held).
@@ -15,10 +18,12 @@ import numpy as np
 from sim_bridge.dynamics._jit import kernel
 
 from sim_bridge.dynamics.compliant import deriv_compliant
+from sim_bridge.dynamics.contact import max_penetration
 from sim_bridge.dynamics.rigid import deriv_rigid
 
 RIGID, COMPLIANT, LOCKED = 0, 1, 2
 N_STATE = 21
+H_EVENT = 2e-5
 
 # Dormand-Prince coefficients.
 _C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
@@ -52,6 +57,7 @@ def integrate(model, x0, u, dt, P, W, rtol, atol, h_max):
     k1 = deriv(model, x, u, P, W)
     n_acc = 0
     n_rej = 0
+    touching = W.shape[0] > 0 and max_penetration(x, P, W) > 0.0
     while t < dt * (1.0 - 1e-12):
         if t + h > dt:
             h = dt - t
@@ -68,11 +74,18 @@ def integrate(model, x0, u, dt, P, W, rtol, atol, h_max):
             sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
             s += (err[i] / sc) ** 2
         en = np.sqrt(s / N_STATE)
+        if en <= 1.0 and h > H_EVENT and W.shape[0] > 0:
+            if (max_penetration(xn, P, W) > 0.0) != touching:
+                n_rej += 1
+                h = H_EVENT
+                continue
         if en <= 1.0 or h < 1e-12:
             t += h
             nq = np.sqrt(xn[6] ** 2 + xn[7] ** 2 + xn[8] ** 2 + xn[9] ** 2)
             xn[6:10] /= nq
             x = xn
+            if W.shape[0] > 0:
+                touching = max_penetration(x, P, W) > 0.0
             k1 = deriv(model, x, u, P, W) if nq != 1.0 else k7
             n_acc += 1
             fac = 5.0 if en < 1e-10 else min(5.0, max(0.2, 0.9 * en ** -0.2))

@@ -103,7 +103,7 @@ class RobotParams:
     b_l_N_s_m: float = B_L_N_S_M
     gravity_m_s2: float = GRAVITY_M_S2
     #: Contact regularization (docs/model.md): ring-tilt scale and friction velocity scale.
-    ring_eps: float = 0.02
+    ring_eps: float = 0.01
     friction_v_eps_m_s: float = 0.01
 
     def __post_init__(self) -> None:
@@ -201,9 +201,19 @@ class Wall:
         return replace(self, **changes)
 
 
-def floor(k_c_N_m: float = K_C_WALL_N_M, c_a: float = 0.2, mu: float = MU) -> Wall:
-    """The ground plane z = 0 (free space above)."""
-    return Wall((0.0, 0.0, -1.0), 0.0, k_c_N_m=k_c_N_m, c_a=c_a, mu=mu, name="floor")
+#: c_a of the rigid wall identified from Quad's physical COR 0.526 at 1.85 m/s (one cage; see
+#: scenarios.validation.calibrate_c_a): the default for floors, which Table II does not cover.
+C_A_WALL_DEFAULT = 0.468
+
+
+def floor(k_c_N_m: float = K_C_WALL_N_M, c_a: float = C_A_WALL_DEFAULT, mu: float = MU, z_m: float = 0.0) -> Wall:
+    """The ground plane z = z_m (free space above), by default as hard as the paper's wall.
+
+    Hunt-Crossley damping vanishes with the penetration, so a robot bouncing on a floor settles in
+    a few seconds (ring-down of the ~23 Hz contact mode, damping ratio ~2 %); start a robot that is
+    meant to sit on the ground with Robot.resting_state.
+    """
+    return Wall((0.0, 0.0, -1.0), -float(z_m), k_c_N_m=k_c_N_m, c_a=c_a, mu=mu, name="floor")
 
 
 def _flying(name: str, compliant: bool) -> RobotParams:

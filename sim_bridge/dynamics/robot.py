@@ -13,7 +13,7 @@ from companion.errors import UserError, require_finite, require_positive
 from companion.types import ARM_DIRS_FLU
 from sim_bridge.dynamics import integrate as _int
 from sim_bridge.dynamics.compliant import energy_compliant
-from sim_bridge.dynamics.contact import Contact, cage_contact, contact_potential, quat_to_rot
+from sim_bridge.dynamics.contact import Contact, cage_contact, contact_potential, max_penetration, quat_to_rot
 from sim_bridge.dynamics.params import RobotParams, Wall, pack_params, pack_walls
 
 
@@ -121,6 +121,23 @@ class Robot:
         require_finite("t_s", t_s)
         return State(float(t_s), x)
 
+    def resting_state(self, wall_index: int = 0, pos_xy_m=(0.0, 0.0), yaw_rad: float = 0.0, t_s: float = 0.0) -> State:
+        """Level robot in static equilibrium on the floor walls[wall_index] (normal (0, 0, -1)).
+
+        The four cages share the weight: each sinks d = (m g / (4 k_c))^(1/n) into the floor, and the
+        regularized ring contact (contact.py) puts the load under the motors' centres.
+        """
+        if not 0 <= wall_index < len(self.walls):
+            raise UserError(f"wall_index {wall_index} is out of range ({len(self.walls)} walls)")
+        w = self.walls[wall_index]
+        if not np.allclose(w.normal_nwu, (0.0, 0.0, -1.0), atol=1e-9):
+            raise UserError(f"walls[{wall_index}] ({w.name}) is not a floor: normal_nwu must be (0, 0, -1)")
+        p = self.params
+        d = (p.mass_kg * p.gravity_m_s2 / (4.0 * w.k_c_N_m)) ** (1.0 / w.exponent)
+        z = -w.offset_m - d
+        q = (float(np.cos(yaw_rad / 2.0)), 0.0, 0.0, float(np.sin(yaw_rad / 2.0)))
+        return self.initial_state(pos_nwu_m=(float(pos_xy_m[0]), float(pos_xy_m[1]), z), q_wxyz=q, t_s=t_s)
+
     def _u(self, rotor_thrusts_N) -> np.ndarray:
         u = np.asarray(rotor_thrusts_N, dtype=float)
         if u.shape != (4,):
@@ -166,6 +183,12 @@ class Robot:
                 if d > 0.0:
                     out.append(Contact(w, j + 1, float(d), point.copy(), float(fn), fw.copy()))
         return out
+
+    def penetration_m(self, s: State) -> float:
+        """Deepest cage penetration into any wall [m]; negative is the clearance (-inf without walls)."""
+        if not self.walls:
+            return float("-inf")
+        return float(max_penetration(s.x, self._P, self._W))
 
     def energy_J(self, s: State) -> float:
         """Mechanical energy [J]: kinetic + gravity + arm springs + elastic energy stored in walls."""

@@ -1,0 +1,113 @@
+"""Contact: closed-form Hunt-Crossley COR, a calm floor, several cages and walls at once, never pulling."""
+import numpy as np
+import pytest
+
+from sim_bridge.dynamics import ARQ, QUAD, QUAD_SLIDER, Wall, floor, make_robot
+from sim_bridge.scenarios.validation import calibrate_c_a, hunt_crossley_cor, run_impact, surface
+
+
+@pytest.mark.parametrize("c_a,v0", [(0.05, 0.1), (0.2, 0.1), (0.4682, 1.85)])
+def test_rigid_cor_matches_closed_form(c_a, v0):
+    run = run_impact(QUAD_SLIDER, surface("wall", c_a), v0, record=False, dt_s=1e-3)
+    assert run.cor == pytest.approx(hunt_crossley_cor(c_a, v0), abs=2e-6)
+
+
+def test_low_speed_limit_of_hunt_crossley():
+    # e = 1 - c_a v0 + O((c_a v0)^2): the classic Hunt-Crossley damping-restitution relation.
+    for x in (1e-3, 3e-3, 1e-2):
+        e = hunt_crossley_cor(0.1, x / 0.1)
+        assert abs(e - (1.0 - x)) < x * x
+    run = run_impact(QUAD_SLIDER, surface("wall", 0.1), 0.05, record=False, dt_s=1e-3)
+    assert run.cor == pytest.approx(1.0 - 0.1 * 0.05, abs=(0.1 * 0.05) ** 2)
+
+
+def test_calibration_inverts_the_closed_form():
+    c_a = calibrate_c_a(QUAD_SLIDER, surface("wall", 0.1), 0.526)
+    assert hunt_crossley_cor(c_a, 1.85) == pytest.approx(0.526, abs=1e-5)
+
+
+@pytest.mark.parametrize("params", [ARQ, QUAD])
+def test_robot_resting_on_a_floor_is_calm(params):
+    robot = make_robot(params, walls=[floor()])
+    s = robot.resting_state()
+    zero = np.zeros(4)
+    e0 = robot.energy_J(s)
+    zs, vmax = [], 0.0
+    for _ in range(2000):  # 2 s at 1 kHz
+        s = robot.step(s, zero, 1e-3)
+        zs.append(s.x[2])
+        vmax = max(vmax, np.linalg.norm(s.x[3:6]), np.linalg.norm(s.x[10:13]), np.abs(s.x[17:21]).max())
+    assert vmax < 1e-8
+    assert np.ptp(zs) < 1e-10
+    assert robot.energy_J(s) <= e0 + 1e-12
+    # All four cages carry the weight, under the motors.
+    cs = robot.contacts(s)
+    assert sorted(c.arm for c in cs) == [1, 2, 3, 4]
+    np.testing.assert_allclose(sum(c.force_nwu_N for c in cs), [0, 0, params.mass_kg * 9.81], atol=1e-6)
+    np.testing.assert_allclose(s.q_wxyz, [1, 0, 0, 0], atol=1e-12)
+
+
+@pytest.mark.parametrize("params", [ARQ, QUAD])
+def test_drop_on_floor_settles_without_energy_gain(params):
+    robot = make_robot(params, walls=[floor()])
+    s = robot.initial_state(pos_nwu_m=(0.0, 0.0, 0.01), q_wxyz=(1.0, 0.01, -0.02, 0.0))
+    zero = np.zeros(4)
+    e_prev = robot.energy_J(s)
+    for _ in range(4000):  # fall 1 cm slightly tilted, 1 kHz steps
+        s = robot.step(s, zero, 1e-3)
+        e = robot.energy_J(s)
+        assert e <= e_prev + 1e-9
+        e_prev = e
+    assert np.linalg.norm(s.x[3:6]) < 1e-3 and np.linalg.norm(s.x[10:13]) < 1e-2
+    rest = robot.resting_state()
+    assert s.x[2] == pytest.approx(rest.x[2], abs=1e-5)
+    assert abs(s.R[2, 2] - 1.0) < 1e-6  # it ends level, on four cages
+
+
+def test_corner_two_walls_and_several_cages():
+    walls = [Wall((1.0, 0.0, 0.0), 0.5, c_a=0.3, mu=0.5), Wall((0.0, -1.0, 0.0), 0.5, c_a=0.3, mu=0.5)]
+    robot = make_robot(ARQ.with_(gravity_m_s2=0.0), walls=walls)
+    s = robot.initial_state(vel_nwu_m_s=(2.0, -2.0, 0.0))
+    zero = np.zeros(4)
+    seen = set()
+    e_prev = robot.energy_J(s)
+    for _ in range(400):
+        s = robot.step(s, zero, 5e-4)
+        cs = robot.contacts(s)
+        for c in cs:
+            seen.add((c.wall_index, c.arm))
+            n = np.asarray(walls[c.wall_index].normal_nwu)
+            assert c.normal_force_N >= 0.0
+            assert float(c.force_nwu_N @ n) <= 1e-12  # pushes out of the wall, never pulls
+        e = robot.energy_J(s)
+        assert e <= e_prev + 1e-7
+        e_prev = e
+    assert {w for w, _ in seen} == {0, 1}
+    assert len(seen) >= 3
+    # It bounced out of the corner.
+    assert s.x[3] < 0.0 and s.x[4] > 0.0
+
+
+def test_elastic_frictionless_contact_conserves_energy():
+    wall = [Wall((1.0, 0.0, 0.0), 0.5, c_a=0.0, mu=0.0)]
+    robot = make_robot(ARQ.with_(gravity_m_s2=0.0, b_l_N_s_m=0.0), walls=wall, rtol=1e-10, atol=1e-12)
+    s = robot.initial_state(vel_nwu_m_s=(2.0, 0.3, 0.0), q_wxyz=(0.98, 0.05, 0.1, 0.15))
+    e0 = robot.energy_J(s)
+    touched = False
+    for _ in range(300):
+        s = robot.step(s, np.zeros(4), 1e-3)
+        touched = touched or bool(robot.contacts(s))
+    assert touched
+    assert s.x[3] < 0.0
+    assert abs(robot.energy_J(s) - e0) / e0 < 1e-6
+
+
+def test_friction_opposes_sliding():
+    # A cage pressed on the floor while the robot slides west: friction points east, magnitude mu f_n.
+    robot = make_robot(QUAD, walls=[floor(mu=0.8)])
+    s = robot.initial_state(pos_nwu_m=(0.0, 0.0, -0.002), vel_nwu_m_s=(0.0, 1.0, 0.0))
+    cs = robot.contacts(s)
+    assert len(cs) == 4
+    for c in cs:
+        assert c.force_nwu_N[1] < 0.0
+        assert abs(c.force_nwu_N[1]) == pytest.approx(0.8 * c.normal_force_N, rel=1e-3)
