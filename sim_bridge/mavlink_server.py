@@ -687,7 +687,9 @@ class Px4Endpoint:
     def _sys_status(self, link, t_s):
         c = self.ap.commander
         est_ok = self.ap.estimate is not None and self.ap.estimate.valid
-        health = SENSORS_PRESENT
+        # Subsystems we do not have are reported healthy-but-absent (no geofence: MAVProxy would
+        # otherwise announce a "fence breach" on every connect).
+        health = SENSORS_PRESENT | M.MAV_SYS_STATUS_GEOFENCE
         if not est_ok:
             health &= ~(M.MAV_SYS_STATUS_SENSOR_VISION_POSITION | M.MAV_SYS_STATUS_PREARM_CHECK)
         if not c.landed and not c.armed:

@@ -297,6 +297,7 @@ def build_server(args: argparse.Namespace, log_stream=sys.stderr) -> Server:
                 hall_port = PtyHallPort(link_path=args.hall_link)
             except (OSError, FileExistsError) as exc:
                 raise UserError(f"--hall-link {args.hall_link!r}: {exc}")
+        world.warm_up()
         return Server(world, links, hall_port, args.truth_log, log_stream=log_stream)
     except BaseException:
         for l in links.values():

@@ -131,6 +131,12 @@ class World:
         return self.k * self.dt_s
 
     # --- stepping ----------------------------------------------------------------------------
+    def warm_up(self) -> None:
+        """Load/compile the jitted dynamics without changing any state (call before a real-time run:
+        the first integration otherwise costs ~1 s of wall time)."""
+        self.robot.step(self.state, [0.0, 0.0, 0.0, 0.0], self.dt_s)
+        self.robot.contacts(self.state)
+
     def step(self) -> None:
         t = self.t_s
         s = self.state
