@@ -24,13 +24,14 @@ from companion.types import N_ARMS
 class ArmFilterConfig:
     """Tuning of the arm filter (docs/hall.md: rationale).
 
-    accel_psd_m2_s3: q, spectral density of the white acceleration driving l_j. 0.4 gives a ~100 Hz
-        position bandwidth at free length with the default sensor noise: four times above the arm's
-        slow pole (k_l, b_l, m_a) and fast enough for 5 ms detection.
+    accel_psd_m2_s3: q, spectral density of the white acceleration driving l_j. 0.05 gives a ~60 Hz
+        position bandwidth at free length with 5 mV sensor noise ((q / (r dt))^(1/4)); a sweep on the
+        compliant dynamics (docs/hall.md) found 0.02-0.05 best for detection latency: lower q lags
+        the contact, higher q lets more rate noise into the damper force b_l * dl/dt.
     init_length_sigma_m, init_rate_sigma_m_s: 1-sigma of the prior at (re)start, around free length, rest.
     """
 
-    accel_psd_m2_s3: float = 0.4
+    accel_psd_m2_s3: float = 0.05
     init_length_sigma_m: float = 5e-3
     init_rate_sigma_m_s: float = 0.5
 

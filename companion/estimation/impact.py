@@ -1,27 +1,39 @@
 """Hall-based impact detection and characterization, from the filtered arm states (no I/O, no clock).
 
 Force per arm (eq. 6, Kelvin-Voigt): f_j = k_l * delta_j + b_l * ddelta_j/dt, delta_j = L - l_j, along
--e_j (positive when the arm is pushed in). In free flight |f_j| stays at a few newtons (the 50 g arm's
-inertia); a contact pushes the arm in at the approach speed, and the damper alone gives b_l * v = 90 N
-at 1 m/s within the first millisecond.
+-e_j (positive when the arm is pushed in).
 
-Detection: some healthy arm has f_j > force_threshold_N and delta_j > min_deflection_m on
-confirm_frames consecutive frames. After an event the detector re-arms only when every arm force has
-stayed below rearm_force_N for rearm_time_s (one collision gives one event).
+What the arms feel (measured on sim_bridge.dynamics, docs/hall.md):
+- In free flight almost nothing: rotor thrust is perpendicular to the arms, and a body acceleration a
+  loads arm j by -m_a a.e_j, equal and opposite on opposite arms (e_3 = -e_1, e_4 = -e_2).
+- In a wall contact the cage pushes its arm in, but only the axial share of the contact force goes
+  through the spring-damper (the joint takes the rest rigidly), so the arms move little (1-4 mm at
+  1-6 m/s) and the force builds over milliseconds; the decelerating body also pushes the opposite arms
+  in by inertia.
+Hence the statistics, all free of the body's inertial loads:
+  pair forces  g_13 = f_1 + f_3, g_24 = f_2 + f_4 (the contact's axial force on the loaded arm of each pair)
+  total        S = g_13 + g_24 = sum_j f_j
+Detection: S - S_base > max(min_threshold_N, k_sigma * sigma_S) on confirm_frames consecutive frames.
+S_base and sigma_S are slow running estimates (time constant noise_tau_s) of the offset (calibration
+error, Hall drift with temperature, sustained yaw-rate loads) and of the noise of S, frozen during a
+contact: the threshold follows the real sensor noise instead of a number tuned on one robot. After an
+event the detector re-arms once S - S_base stayed below rearm_fraction * threshold for rearm_time_s.
 
 Direction (unit vector, centre -> contact, as ImpactEvent documents):
-- Hall only: the arm forces bound the contact normal to the arms that carry them; the estimate is
-  normalize(sum_j f_j e_j / (e_j . n)) iterated to a fixed point, i.e. the force-weighted normal of
-  the contacted arms (exact for a one-arm contact along the arm and a symmetric two-arm contact).
+- Hall only: per pair the arm with the larger force is the loaded one, carrying g along -e_j; the
+  normal n solves n || sum g_j e_j / (e_j . n) (fixed point; exact for a contact on one arm's axis
+  and for a symmetric two-arm contact). It lies in the body xy plane: the arms cannot see pitch, and
+  a one-arm contact reads as along that arm (up to 45 deg yaw error).
 - With the vehicle velocity: a robot hits what it flies into, so the approach direction in the body
-  frame is the prior; it is kept if it lies within the contacted arms' normal cone (+-45 deg in yaw
-  about the loaded arms) and otherwise projected onto the cone's edge. Pitch comes from the velocity
-  alone (the arms lie in the body xy plane and cannot see it). docs/hall.md gives the errors of both.
-Magnitude: contact normal force sum_j f_j / (e_j . n) (each arm measures only its axial share).
-Speed: approach speed along n from the velocity if given, else from the arm compression rates.
+  frame is the prior, kept if it lies within the loaded arms' normal cone (+-45 deg in yaw about a
+  single loaded arm, the sector between two) and otherwise projected onto the cone's edge.
+Magnitude: contact normal force sum g_j / (e_j . n). Speed: the largest approach speed along n of
+the velocities of the last prior_window_s (the pre-impact speed; the contact only slows the robot);
+0 (unknown) without velocity: the arm rates at detection are a small fraction of it.
 """
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass
 
@@ -34,24 +46,34 @@ _ARM_YAW = [math.atan2(e[1], e[0]) for e in _E]  # 45, -45, -135, 135 deg
 
 @dataclass(frozen=True)
 class ImpactConfig:
-    """Detector parameters (SI units). k_l, b_l: Table II. Thresholds: docs/hall.md."""
+    """Detector parameters (SI units). k_l, b_l: Table II. Threshold rationale: docs/hall.md."""
 
     k_l_N_m: float = 5.0e3
     b_l_N_s_m: float = 90.0
-    force_threshold_N: float = 20.0
-    min_deflection_m: float = 0.5e-3
-    confirm_frames: int = 2
-    #: Arms carrying more than this share of the largest arm force count as in contact.
+    #: Threshold on S - S_base in noise standard deviations (Gaussian tail ~1e-9 per frame).
+    k_sigma: float = 6.0
+    #: Floor of the threshold [N] (keeps a quantization-only, noise-free channel from firing on 1 count).
+    min_threshold_N: float = 3.0
+    #: Prior noise of S [N] until the running estimate has seen data (1.4 N at 5 mV, q = 0.05).
+    sigma_prior_N: float = 1.5
+    #: Time constant of the running offset and noise estimates [s].
+    noise_tau_s: float = 2.0
+    confirm_frames: int = 1
+    #: Arm pairs whose force exceeds this share of the largest pair force count as in contact.
     contact_share: float = 0.25
-    rearm_force_N: float = 5.0
+    rearm_fraction: float = 0.5
     rearm_time_s: float = 0.3
     #: Below this speed the velocity prior is ignored [m/s].
     min_prior_speed_m_s: float = 0.3
+    #: The velocity prior is the one this long before detection [s] (the contact has already slowed
+    #: the robot by then); the speed is the largest approach speed within the window.
+    prior_window_s: float = 0.02
     #: Cage radius r_0 [m] (Table I: 0.11), for the contact point.
     cage_radius_m: float = 0.11
 
     def __post_init__(self) -> None:
-        for name in ("k_l_N_m", "b_l_N_s_m", "force_threshold_N", "rearm_time_s", "cage_radius_m"):
+        for name in ("k_l_N_m", "b_l_N_s_m", "k_sigma", "min_threshold_N", "sigma_prior_N", "noise_tau_s",
+                     "rearm_time_s", "cage_radius_m"):
             require_positive(name, getattr(self, name))
         if self.confirm_frames < 1:
             raise ValueError("confirm_frames must be >= 1")
@@ -136,30 +158,50 @@ class HallImpactDetector:
 
     def __init__(self, config: ImpactConfig | None = None) -> None:
         self.cfg = config or ImpactConfig()
+        self.last_forces_N: list[float] = [0.0] * N_ARMS
+        #: Running offset and variance of S, and the last detection statistic S - S_base [N].
+        self.s_base_N = 0.0
+        self.s_var_N2 = self.cfg.sigma_prior_N**2
+        self.last_stat_N = 0.0
+        self._vel_hist: collections.deque = collections.deque(maxlen=256)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the contact state (after a filter restart); the noise estimates are kept."""
         self._count = 0
         self._armed = True
         self._quiet_since: float | None = None
-        self.last_forces_N: list[float] = [0.0] * N_ARMS
+        self._t_prev: float | None = None
+        if hasattr(self, "_vel_hist"):
+            self._vel_hist.clear()
 
-    def reset(self) -> None:
-        self._count = 0
-        self._armed = True
-        self._quiet_since = None
+    @property
+    def threshold_N(self) -> float:
+        """Current detection threshold on S - S_base [N]."""
+        return max(self.cfg.min_threshold_N, self.cfg.k_sigma * math.sqrt(self.s_var_N2))
 
     def update(self, arm: ArmState, q_wxyz, vel_nwu_m_s=None, pos_nwu_m=None) -> ImpactEvent | None:
         cfg = self.cfg
-        f = arm_forces_N(arm, cfg)
-        healthy = [j for j in range(N_ARMS) if not arm.faulty[j]]
-        for j in range(N_ARMS):
-            if arm.faulty[j]:
-                f[j] = 0.0
+        k, b = cfg.k_l_N_m, cfg.b_l_N_s_m
+        faulty = arm.faulty
+        d, r = arm.deflection_m, arm.rate_m_s
+        f = [0.0 if faulty[j] else k * d[j] - b * r[j] for j in range(N_ARMS)]
         self.last_forces_N = f
+        if vel_nwu_m_s is not None:
+            hist = self._vel_hist
+            hist.append((arm.t_s, vel_nwu_m_s))
+            while hist and arm.t_s - hist[0][0] > self.cfg.prior_window_s:
+                hist.popleft()
         if arm.stale:
             self._count = 0
             return None
-        fmax = max((f[j] for j in healthy), default=0.0)
+        dt = 0.0 if self._t_prev is None else min(max(arm.t_s - self._t_prev, 0.0), 0.1)
+        self._t_prev = arm.t_s
+        z = f[0] + f[1] + f[2] + f[3] - self.s_base_N
+        self.last_stat_N = z
+        thr = self.threshold_N
         if not self._armed:
-            if fmax < cfg.rearm_force_N:
+            if z < cfg.rearm_fraction * thr:
                 if self._quiet_since is None:
                     self._quiet_since = arm.t_s
                 elif arm.t_s - self._quiet_since >= cfg.rearm_time_s:
@@ -168,35 +210,48 @@ class HallImpactDetector:
             else:
                 self._quiet_since = None
             return None
-        hit = any(f[j] > cfg.force_threshold_N and arm.deflection_m[j] > cfg.min_deflection_m for j in healthy)
-        self._count = self._count + 1 if hit else 0
-        if self._count < cfg.confirm_frames:
+        if z > thr:
+            self._count += 1
+            if self._count >= cfg.confirm_frames:
+                self._count = 0
+                self._armed = False
+                self._quiet_since = None
+                return self._characterize(arm, f, q_wxyz, vel_nwu_m_s, pos_nwu_m)
             return None
         self._count = 0
-        self._armed = False
-        self._quiet_since = None
-        return self._characterize(arm, f, healthy, q_wxyz, vel_nwu_m_s, pos_nwu_m)
+        # Quiet frame: track the offset and the noise (each sample clipped so outliers cannot inflate it).
+        a = dt / cfg.noise_tau_s if dt > 0 else 0.0
+        self.s_base_N += a * z
+        zc = min(z * z, thr * thr)
+        self.s_var_N2 += a * (zc - self.s_var_N2)
+        return None
 
-    def _characterize(self, arm, f, healthy, q_wxyz, vel_nwu_m_s, pos_nwu_m) -> ImpactEvent:
+    def _characterize(self, arm, f, q_wxyz, vel_nwu_m_s, pos_nwu_m) -> ImpactEvent:
         cfg = self.cfg
-        fmax = max(f[j] for j in healthy)
-        arms = [j for j in healthy if f[j] > cfg.contact_share * fmax and f[j] > 0.0]
-        n = hall_direction_flu(f, arms)
-        speed = 0.0
-        if vel_nwu_m_s is not None:
-            v_flu = quat_rotate_inv(q_wxyz, vel_nwu_m_s)
+        # Per opposite pair: the inertial loads cancel in the sum; the larger arm force marks the loaded arm.
+        pairs = []
+        for a, b in ((0, 2), (1, 3)):
+            g = f[a] + f[b]
+            pairs.append((g, a if f[a] >= f[b] else b))
+        gmax = max(g for g, _ in pairs)
+        loaded = [(g, j) for g, j in pairs if g > 0.0 and g >= cfg.contact_share * gmax]
+        arms = [j for _, j in loaded]
+        force_on = [0.0] * N_ARMS
+        for g, j in loaded:
+            force_on[j] = g
+        n = hall_direction_flu(force_on, arms)
+        vels = [v for _, v in self._vel_hist] if vel_nwu_m_s is not None else []
+        if vels:
+            v_flu = quat_rotate_inv(q_wxyz, vels[0])  # the oldest in the window: before the contact
             u = _unit(v_flu)
             if u is not None and math.sqrt(sum(c * c for c in v_flu)) >= cfg.min_prior_speed_m_s:
-                n = _unit(constrain_to_arm_cone(u, arms, f)) or n
+                n = _unit(constrain_to_arm_cone(u, arms, force_on)) or n
         cos = [max(_E[j][0] * n[0] + _E[j][1] * n[1] + _E[j][2] * n[2], 0.3) for j in arms]
-        force = sum(f[j] / c for j, c in zip(arms, cos))
+        force = sum(force_on[j] / c for j, c in zip(arms, cos))
         n_nwu = _unit(quat_rotate(q_wxyz, n)) or n
-        if vel_nwu_m_s is not None:
-            speed = max(0.0, sum(float(vel_nwu_m_s[i]) * n_nwu[i] for i in range(3)))
-        else:
-            # The tip stops on the obstacle, so the body closes at ddelta_j/dt * (e_j . n).
-            speed = max((-arm.rate_m_s[j]) * c for j, c in zip(arms, cos))
-            speed = max(speed, 0.0)
+        speed = 0.0
+        for v in vels:
+            speed = max(speed, sum(float(v[i]) * n_nwu[i] for i in range(3)))
         contact = None
         if pos_nwu_m is not None:
             # Mean of the loaded cages' extreme points in the direction n.
@@ -212,7 +267,7 @@ class HallImpactDetector:
             source=ImpactSource.HALL,
             direction_flu=tuple(n),
             direction_nwu=tuple(n_nwu),
-            arms=tuple(j + 1 for j in arms),
+            arms=tuple(sorted(j + 1 for j in arms)),
             force_N=float(force),
             speed_m_s=float(speed),
             contact_pos_nwu_m=contact,

@@ -51,16 +51,28 @@ def test_two_arm_impact_detected_once_within_5_ms(speed):
     assert ev.arms == (1, 2)
     assert angle_deg(ev.direction_flu, (1, 0, 0)) < 2.0  # noise makes the two arm forces differ slightly
     assert ev.force_N > 20.0
-    # Hall-only speed: the filtered rate 2-3 ms into the contact, a lower bound (docs/hall.md).
-    assert 0.2 < ev.speed_m_s < speed
+    assert ev.speed_m_s == 0.0  # unknown without the vehicle velocity
 
 
-def test_no_detection_from_noise_and_inertial_deflection():
-    # 0.3 mm, 3 Hz arm motion ~ the 50 g arm under 20 m/s^2 manoeuvres, plus 5 mV sensor noise, 20 s.
-    prof = lambda t: [L - 3e-4 * math.sin(2 * math.pi * 3 * t + j) for j in range(4)]
-    events, states, _ = run(prof, t_end=20.0, seed=11)
+def test_no_detection_from_noise_inertial_loads_and_drift():
+    # Body accelerations load opposite arms oppositely (here 1 mm, ~7x what the 60 s free flight of
+    # benchmarks/hall_pipeline.py shows); a slow common drift (Hall quiescent voltage with temperature)
+    # of 0.6 mm over 20 s; 5 mV sensor noise. None of it is a contact.
+    def prof(t):
+        a, b = 1e-3 * math.sin(2 * math.pi * 2 * t), 1e-3 * math.cos(2 * math.pi * 3 * t)
+        drift = 0.6e-3 * t / 20.0
+        return [L - drift - a, L - drift - b, L - drift + a, L - drift + b]
+
+    events, states, pipe = run(prof, t_end=20.0, seed=11)
     assert events == []
     assert len(states) == 20001
+    assert 6.0 < pipe.detector.threshold_N < 12.0  # 6 sigma of the measured noise, not the loads
+
+
+def test_noise_threshold_follows_the_sensor_noise():
+    quiet = run(lambda t: [L] * 4, t_end=10.0, emu=HallEmulator(seed=1, noise_volts=0.002))[2].detector.threshold_N
+    noisy = run(lambda t: [L] * 4, t_end=10.0, emu=HallEmulator(seed=1, noise_volts=0.01))[2].detector.threshold_N
+    assert noisy > 1.5 * quiet
 
 
 def test_single_arm_direction_hall_only_and_with_velocity_prior():

@@ -52,7 +52,7 @@ def test_calibrate_over_socket_recovers_the_emulator_calibration(tmp_path, capsy
             while not stop.is_set():
                 t += 0.01
                 c.sendall(emu.sample_bytes(t, [0.19] * 4))
-                stop.wait(0.002)
+                stop.wait(0.01)  # ~real time, so little queues up in the socket
         except OSError:
             pass
         c.close()
@@ -70,7 +70,7 @@ def test_calibrate_over_socket_recovers_the_emulator_calibration(tmp_path, capsy
     real_collect = tools._collect
 
     def collect(link, n, timeout_s=3.0):
-        out = real_collect(link, 50)  # let the new length settle, discard
+        out = real_collect(link, 100)  # let the new length settle, discard
         out = real_collect(link, n)
         state["i"] += 1
         return out

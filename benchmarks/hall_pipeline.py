@@ -1,0 +1,243 @@
+"""Hall chain figures: per-frame cost, detection latency and direction error on the compliant dynamics,
+false detections in aggressive free flight. Prints numbers; asserts nothing (tests do that).
+
+    .venv/bin/python benchmarks/hall_pipeline.py [--quick]
+
+Impacts: sim_bridge.dynamics ARQ (compliant, Euler-Lagrange) against a rigid wall x = D (k_c 2e5),
+hover thrust, initial velocity along the wall normal, body yawed/pitched; the emulated Nano samples
+the true arm lengths at 1 kHz (5 mV noise, 10-bit), frames are stamped at sample time + their
+180 us wire time; latency = event stamp - first ground-truth contact (robot.contacts).
+Free flight: the same dynamics flown by a small controller of this script (SE(3) position loop of
+companion.control.se3 + a PD attitude loop + the eq. 2 mixer) along a 1 m circle of period pi s and
+step setpoints, 60 s in all, sensor noise on.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from companion.estimation.pipeline import HallPipeline, PipelineConfig  # noqa: E402
+from companion.hall.codec import BAUD, FRAME_LEN  # noqa: E402
+from companion.types import ARM_DIRS_FLU, StampedHallFrame  # noqa: E402
+from sim_bridge.hall_emulator import HallEmulator  # noqa: E402
+
+WIRE_S = FRAME_LEN * 10 / BAUD
+
+
+def q_yaw_pitch(yaw_rad, pitch_rad):
+    cy, sy, cp, sp = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2), math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
+    return (cy * cp, -sy * sp, cy * sp, sy * cp)  # q_yaw * q_pitch
+
+
+def angle_deg(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return math.degrees(math.acos(float(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
+
+
+def bench_cost(n=20000):
+    emu = HallEmulator(seed=0)
+    emu.sample(0.0, [0.19] * 4)
+    frames = emu.sample(n * 1e-3, [0.19] * 4)
+    pipe = HallPipeline()
+    stamped = [StampedHallFrame(i * 1e-3, f) for i, f in enumerate(frames)]
+    q = (1.0, 0.0, 0.0, 0.0)
+    t0 = time.perf_counter()
+    for sf in stamped:
+        pipe.update(sf, q)
+    return (time.perf_counter() - t0) / len(stamped) * 1e6
+
+
+def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, approach_deg=0.0):
+    """One wall impact; approach_deg tilts the velocity away from the wall normal (in world yaw)."""
+    from sim_bridge.dynamics import ARQ, Wall, make_robot
+
+    D = 1.0
+    robot = make_robot(ARQ, walls=[Wall((1, 0, 0), D)])
+    # Body rotated so the wall normal appears at yaw `yaw_deg` in the body frame: body yaw = -yaw_deg.
+    q = q_yaw_pitch(math.radians(-yaw_deg), math.radians(pitch_deg))
+    R = robot.initial_state(q_wxyz=q).R
+    # Start 3-5 mm (random phase vs the Nano clock) before the extreme cage point reaches the wall.
+    reach = 0.0
+    for e in ARM_DIRS_FLU:
+        c = R @ (0.19 * e)
+        z_b = R[:, 2]
+        pn = np.array([1.0, 0, 0]) - z_b * z_b[0]
+        reach = max(reach, c[0] + 0.11 * np.linalg.norm(pn))
+    rng = np.random.default_rng(seed)
+    x0 = D - reach - speed * rng.uniform(0.010, 0.011)  # contact 10-11 ms in (random Nano phase)
+    a = math.radians(approach_deg)
+    v0 = (speed * math.cos(a), speed * math.sin(a), 0.0)
+    s = robot.initial_state(pos_nwu_m=(x0, 0, 1), vel_nwu_m_s=v0, q_wxyz=q)
+    thrust = [robot.params.mass_kg * 9.81 / 4] * 4
+    emu = HallEmulator(seed=seed, noise_volts=noise_volts)
+    cfg = PipelineConfig(noise_volts=noise_volts)
+    pipes = {"hall_only": HallPipeline(config=cfg), "with_velocity": HallPipeline(config=cfg)}
+    t_contact = None
+    events = {}
+    imu_err = float("nan")
+    sat = 16 * 9.81  # Pixhawk 4 Mini accelerometer range per axis
+    # 1 s of flight before the approach (arms at rest): the pipeline is warm and its noise estimate settled.
+    t_pre = 1.0
+    for f in emu.sample(0.0, s.arm_length_m) + emu.sample(t_pre, s.arm_length_m):
+        sf = StampedHallFrame(emu.sample_time_s(f.seq) + WIRE_S, f)
+        for p in pipes.values():
+            p.update(sf, q, v0)
+    t = t_pre
+    while t < t_pre + 0.05 and len(events) < 2:
+        s = robot.step(s, thrust, dt_s)
+        t = t_pre + s.t_s
+        if t_contact is None and robot.contacts(s):
+            t_contact = t - dt_s / 2  # onset inside this step
+        for f in emu.sample(t, s.arm_length_m):
+            sf = StampedHallFrame(emu.sample_time_s(f.seq) + WIRE_S, f)
+            for name, p in pipes.items():
+                vel = s.vel_nwu_m_s if name == "with_velocity" else None
+                _, ev = p.update(sf, tuple(s.q_wxyz), vel)
+                if ev is not None and name not in events:
+                    events[name] = ev
+                    if name == "hall_only":  # the accelerometer at the same instant, clipped to its range
+                        sf_b = np.clip(robot.specific_force_flu_m_s2(s, thrust), -sat, sat)
+                        sf_b[2] -= sum(thrust) / robot.params.mass_kg
+                        imu_err = angle_deg(s.R @ (-sf_b), (1, 0, 0))
+    out = {}
+    for name, ev in events.items():
+        out[name] = ((ev.t_s - t_contact) * 1e3 if t_contact is not None else float("nan"),
+                     angle_deg(ev.direction_nwu, (1, 0, 0)), ev.arms, ev.speed_m_s)
+    out["imu_err_deg"] = imu_err
+    return out
+
+
+class FreeFlight:
+    """Compliant ARQ flown by SE(3) position control + PD attitude + eq. 2 mixer (benchmark-only)."""
+
+    def __init__(self):
+        from companion.control.se3 import SE3Controller, SE3Gains
+        from sim_bridge.dynamics import ARQ, make_robot
+
+        self.robot = make_robot(ARQ)
+        m = self.robot.params.mass_kg
+        self.ctrl = SE3Controller(m, SE3Gains(kx_N_m=8.0 * m, kv_N_s_m=4.0 * m, max_thrust_N=4 * m * 9.81))
+        Lx = 0.19 / math.sqrt(2)
+        ct = 0.016
+        self.mix_inv = np.linalg.inv(np.array([[1, 1, 1, 1], [Lx, -Lx, -Lx, Lx], [-Lx, -Lx, Lx, Lx], [-ct, ct, -ct, ct]]))
+        self.J = np.diag([0.0100, 0.0116, 0.0197])
+
+    def thrusts(self, s, ref):
+        from companion.control.se3 import quat_to_matrix
+        from companion.types import VehicleState
+
+        vs = VehicleState(s.t_s, tuple(s.pos_nwu_m), tuple(s.vel_nwu_m_s), tuple(s.q_wxyz), tuple(s.omega_flu_rad_s))
+        cmd = self.ctrl.update(vs, ref, 1e-3)
+        R, Rd = s.R, quat_to_matrix(cmd.q_wxyz)
+        E = 0.5 * (Rd.T @ R - R.T @ Rd)
+        e_R = np.array([E[2, 1], E[0, 2], E[1, 0]])
+        w = s.omega_flu_rad_s
+        tau = self.J @ (-400.0 * e_R - 40.0 * w)
+        u = self.mix_inv @ np.array([cmd.thrust_N, *tau])
+        return np.clip(u, 0.0, 12.0)
+
+
+def free_flight(duration_s=60.0, seed=1):
+    from companion.control.trajectory import Circle, StepSetpoints
+    from companion.types import FlatOutput
+
+    ff = FreeFlight()
+    s = ff.robot.initial_state(pos_nwu_m=(1.0, 0.0, 1.0))
+    emu = HallEmulator(seed=seed)
+    pipe = HallPipeline()
+    for f in emu.sample(0.0, s.arm_length_m):
+        pipe.update(StampedHallFrame(WIRE_S, f), tuple(s.q_wxyz))
+    w = 2.0  # period pi s
+    half = duration_s / 2
+
+    def ref(t):
+        if t < half:  # 1 m circle at period pi s: 2 m/s, 4 m/s^2
+            return FlatOutput((math.cos(w * t), math.sin(w * t), 1.0), (-w * math.sin(w * t), w * math.cos(w * t), 0.0),
+                              (-w * w * math.cos(w * t), -w * w * math.sin(w * t), 0.0))
+        k = int((t - half) / 2.5) % 4  # step setpoints every 2.5 s
+        return FlatOutput(((0, 0, 1), (0, 0, 2), (1, 0, 2), (1, 1, 2))[k])
+
+    false, max_f, max_d = 0, 0.0, 0.0
+    err2, n_err = 0.0, 0
+    t = 0.0
+    while t < duration_s:
+        r = ref(t)
+        if t < half and t > 2.0:
+            err2 += float(np.sum((s.pos_nwu_m - np.asarray(r.pos_nwu_m)) ** 2))
+            n_err += 1
+        u = ff.thrusts(s, r)
+        s = ff.robot.step(s, u, 1e-3)
+        t = s.t_s
+        for f in emu.sample(t, s.arm_length_m):
+            st, ev = pipe.update(StampedHallFrame(emu.sample_time_s(f.seq) + WIRE_S, f), tuple(s.q_wxyz), s.vel_nwu_m_s)
+            false += ev is not None
+            max_f = max(max_f, max(pipe.detector.last_forces_N))
+        max_d = max(max_d, float(np.max(np.abs(0.19 - s.arm_length_m))))
+    return false, max_f, max_d, math.sqrt(err2 / max(n_err, 1)), pipe.detector.threshold_N
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="fewer cases, 10 s of free flight")
+    ap.add_argument("--noise", type=float, default=0.005, help="sensor noise [V rms] (default 0.005)")
+    args = ap.parse_args()
+    print(f"filter + detector per frame: {bench_cost():.1f} us (target <= 50 us)")
+    phases = 2 if args.quick else 5
+    print(f"\nwall impacts at yaw 0, pitch 0, sensor noise {args.noise * 1e3:.1f} mV: latency from first contact "
+          f"[ms] over {phases} Nano clock phases")
+    worst = 0.0
+    for v in ([1, 3, 6] if args.quick else [1, 2, 3, 4, 5, 6]):
+        lats, spd = [], []
+        for k in range(phases):
+            r = impact_case(v, 0, 0, seed=100 * v + k, noise_volts=args.noise)
+            lats.append(r["hall_only"][0] if "hall_only" in r else float("inf"))
+            spd.append(r["with_velocity"][3] if "with_velocity" in r else float("nan"))
+        worst = max(worst, max(lats))
+        print(f"  {v:3.1f} m/s: median {np.median(lats):5.2f}  max {max(lats):5.2f}   speed estimate {np.mean(spd):.2f} m/s")
+    print(f"  worst latency {worst:.2f} ms (target <= 5)")
+    print("\ndirection error [deg] at 2 m/s, wall normal at (yaw, pitch) in the body frame, approach along the normal:\n"
+          "  hall only / with velocity prior / accelerometer at the detection instant")
+    yaws = (0, 20, 45) if args.quick else (0, 15, 30, 45)
+    pitches = (-45, 0, 30) if args.quick else (-45, -30, -15, 0, 15, 30)
+    print("  yaw\\pitch " + " ".join(f"{p:>17d}" for p in pitches))
+    e_h, e_v, e_i, lat_d = [], [], [], []
+    for i, y in enumerate(yaws):
+        cells = []
+        for j, p in enumerate(pitches):
+            r = impact_case(2.0, y, p, seed=1000 + 10 * i + j, noise_volts=args.noise)
+            if "hall_only" not in r:
+                cells.append(f"{'missed':>17}")
+                e_h.append(float("inf"))
+                continue
+            e_h.append(r["hall_only"][1])
+            e_v.append(r["with_velocity"][1])
+            e_i.append(r["imu_err_deg"])
+            lat_d.append(r["hall_only"][0])
+            cells.append(f"{r['hall_only'][1]:5.1f}/{r['with_velocity'][1]:5.1f}/{r['imu_err_deg']:5.1f}")
+        print(f"  {y:9d} " + " ".join(cells))
+    print(f"  max error: hall only {max(e_h):.1f} deg, with velocity prior {max(e_v):.1f} deg, accelerometer "
+          f"{max(e_i):.1f} deg (target <= 10); latency in these cases max {max(lat_d):.2f} ms")
+    print("\noblique approach (velocity off the wall normal), 2 m/s, wall normal at yaw 20 / pitch 0 in the body:")
+    for a in (10, 20, 30):
+        r = impact_case(2.0, 20, 0, seed=2000 + a, noise_volts=args.noise, approach_deg=a)
+        if "hall_only" in r:
+            print(f"  approach {a:2d} deg off normal: hall only {r['hall_only'][1]:5.1f}, velocity prior "
+                  f"{r['with_velocity'][1]:5.1f}, accelerometer {r['imu_err_deg']:5.1f} deg")
+    dur = 10.0 if args.quick else 60.0
+    t0 = time.perf_counter()
+    false, max_f, max_d, rms_err, thr = free_flight(dur)
+    print(f"\nfree flight {dur:.0f} s (circle period pi s, then steps): false detections {false}, "
+          f"largest arm force {max_f:.1f} N, largest true |deflection| {max_d * 1e3:.3f} mm, "
+          f"circle tracking rms {rms_err:.3f} m, final threshold {thr:.1f} N ({time.perf_counter() - t0:.0f} s wall)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
