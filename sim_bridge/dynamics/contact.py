@@ -82,11 +82,12 @@ def cross(a, b):
 
 
 @kernel
-def cage_contact(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
-    """Contact of one cage with one wall (scalar code: this is the inner loop of the simulator).
+def cage_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
+    """Contact of one cage with one wall, allocation-free (the simulator's inner loop).
 
-    Returns (penetration d [m], f_n [N], force on robot (world) [N], contact point (world) [m],
-    lever from the body origin in body frame [m]). d <= 0 means no contact (forces zero).
+    Returns (d [m], f_n [N], force on the robot (world, 3 floats) [N], contact point (world, 3) [m],
+    lever from the body origin in the body frame (3) [m]) as 11 floats; d <= 0: no contact, zeros
+    (and when the cage is more than 5 cm away, d is only an upper bound of the true negative value).
     """
     n0, n1, n2 = wall[0], wall[1], wall[2]
     # Ring plane normal z_b = R e_z and the motor centre p + l_j R e_j (e_j has no z component).
@@ -94,39 +95,45 @@ def cage_contact(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
     c0 = pos[0] + l_j * (R[0, 0] * e_j[0] + R[0, 1] * e_j[1])
     c1 = pos[1] + l_j * (R[1, 0] * e_j[0] + R[1, 1] * e_j[1])
     c2 = pos[2] + l_j * (R[2, 0] * e_j[0] + R[2, 1] * e_j[1])
+    dc = n0 * c0 + n1 * c1 + n2 * c2 - wall[3]
+    if dc + r0 < -0.05:
+        # Far from the wall (phi <= 1): skip the ring geometry; the value is only a clearance bound.
+        return dc + r0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     zn = z0 * n0 + z1 * n1 + z2 * n2
     pn0, pn1, pn2 = n0 - z0 * zn, n1 - z1 * zn, n2 - z2 * zn
     root = np.sqrt(pn0 * pn0 + pn1 * pn1 + pn2 * pn2 + eps * eps)
     cn = np.sqrt(1.0 + eps * eps) - eps
+    d = dc + r0 * (root - eps) / cn
+    if d <= 0.0:
+        return d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     k = r0 / (cn * root)
-    point = np.empty(3)
-    point[0], point[1], point[2] = c0 + k * pn0, c1 + k * pn1, c2 + k * pn2
-    d = n0 * c0 + n1 * c1 + n2 * c2 + r0 * (root - eps) / cn - wall[3]
-    w0, w1, w2 = point[0] - pos[0], point[1] - pos[1], point[2] - pos[2]
-    lever_b = np.empty(3)
-    lever_b[0] = R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2
-    lever_b[1] = R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2
-    lever_b[2] = R[0, 2] * w0 + R[1, 2] * w1 + R[2, 2] * w2
-    force = np.zeros(3)
-    fn = 0.0
-    if d > 0.0:
-        # Material velocity of the cage point: body motion plus the arm's slide along e_j.
-        b0 = ldot_j * e_j[0] + omega_b[1] * lever_b[2] - omega_b[2] * lever_b[1]
-        b1 = ldot_j * e_j[1] + omega_b[2] * lever_b[0] - omega_b[0] * lever_b[2]
-        b2 = ldot_j * e_j[2] + omega_b[0] * lever_b[1] - omega_b[1] * lever_b[0]
-        v0 = vel[0] + R[0, 0] * b0 + R[0, 1] * b1 + R[0, 2] * b2
-        v1 = vel[1] + R[1, 0] * b0 + R[1, 1] * b1 + R[1, 2] * b2
-        v2 = vel[2] + R[2, 0] * b0 + R[2, 1] * b1 + R[2, 2] * b2
-        ddot = n0 * v0 + n1 * v1 + n2 * v2
-        fn = wall[4] * d ** wall[7] * (1.0 + 1.5 * wall[5] * ddot)
-        if fn < 0.0:
-            fn = 0.0
-        t0, t1, t2 = v0 - ddot * n0, v1 - ddot * n1, v2 - ddot * n2
-        kf = wall[6] * fn / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + veps * veps)
-        force[0] = -fn * n0 - kf * t0
-        force[1] = -fn * n1 - kf * t1
-        force[2] = -fn * n2 - kf * t2
-    return d, fn, force, point, lever_b
+    q0, q1, q2 = c0 + k * pn0, c1 + k * pn1, c2 + k * pn2
+    w0, w1, w2 = q0 - pos[0], q1 - pos[1], q2 - pos[2]
+    r0b = R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2
+    r1b = R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2
+    r2b = R[0, 2] * w0 + R[1, 2] * w1 + R[2, 2] * w2
+    # Material velocity of the cage point: body motion plus the arm's slide along e_j.
+    b0 = ldot_j * e_j[0] + omega_b[1] * r2b - omega_b[2] * r1b
+    b1 = ldot_j * e_j[1] + omega_b[2] * r0b - omega_b[0] * r2b
+    b2 = ldot_j * e_j[2] + omega_b[0] * r1b - omega_b[1] * r0b
+    v0 = vel[0] + R[0, 0] * b0 + R[0, 1] * b1 + R[0, 2] * b2
+    v1 = vel[1] + R[1, 0] * b0 + R[1, 1] * b1 + R[1, 2] * b2
+    v2 = vel[2] + R[2, 0] * b0 + R[2, 1] * b1 + R[2, 2] * b2
+    ddot = n0 * v0 + n1 * v1 + n2 * v2
+    fn = wall[4] * d ** wall[7] * (1.0 + 1.5 * wall[5] * ddot)
+    if fn < 0.0:
+        fn = 0.0
+    t0, t1, t2 = v0 - ddot * n0, v1 - ddot * n1, v2 - ddot * n2
+    kf = wall[6] * fn / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + veps * veps)
+    return d, fn, -fn * n0 - kf * t0, -fn * n1 - kf * t1, -fn * n2 - kf * t2, q0, q1, q2, r0b, r1b, r2b
+
+
+@kernel
+def cage_contact(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
+    """cage_contact_scalar with arrays: (d, f_n, force (3,), point (3,), lever_b (3,)); for ground truth."""
+    d, fn, f0, f1, f2, q0, q1, q2, r0b, r1b, r2b = cage_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j,
+                                                                       r0, eps, veps, wall)
+    return d, fn, np.array([f0, f1, f2]), np.array([q0, q1, q2]), np.array([r0b, r1b, r2b])
 
 
 @kernel
@@ -144,8 +151,8 @@ def max_penetration(x, P, W):
     best = -1e300
     for j in range(4):
         for w in range(W.shape[0]):
-            d, fn, fw, point, r = cage_contact(x[0:3], x[3:6], R, x[10:13], x[13 + j], x[17 + j], ARM_DIRS[j],
-                                               P[P_R0], P[P_EPS], P[P_VEPS], W[w])
+            d = cage_contact_scalar(x[0:3], x[3:6], R, x[10:13], x[13 + j], x[17 + j], ARM_DIRS[j],
+                                    P[P_R0], P[P_EPS], P[P_VEPS], W[w])[0]
             if d > best:
                 best = d
     return best

@@ -7,8 +7,9 @@ detector. The Hunt-Crossley force grows as d^1.5 from zero, so it is continuousl
 at touch-down, but a long step that starts in free flight can jump over the onset with a small
 error estimate; so a step in which any cage touches or leaves a wall is accepted only if it is no
 longer than H_EVENT (otherwise it is retried at H_EVENT): the contact's start and end are resolved
-to ~20 us (0.1 mm of travel at 6 m/s). The quaternion is renormalized after each
-accepted step (a projection; the error it removes is of the order of the tolerance).
+to ~20 us (0.1 mm of travel at 6 m/s). The quaternion is renormalized at the end of each call (a
+projection; the drift it removes is of the order of the tolerance), so the last stage of a step is
+the first of the next (FSAL) and a free-flight step costs six model evaluations.
 
 Model ids: RIGID (Newton-Euler), COMPLIANT (Euler-Lagrange), LOCKED (compliant, arms held).
 """
@@ -48,49 +49,67 @@ def deriv(model, x, u, P, W):
 def integrate(model, x0, u, dt, P, W, rtol, atol, h_max):
     """Advance x0 by dt [s] with constant rotor thrusts u [N].
 
-    Returns (x1, number of accepted steps, number of rejected steps). The first trial step is
-    min(dt, h_max), so the result depends only on the arguments (deterministic).
+    Returns (x1, number of accepted steps, number of rejected steps); (x0, -1, 0) if u is not finite.
+    The first trial step is min(dt, h_max), so the result depends only on the arguments.
     """
+    for j in range(u.shape[0]):
+        if not np.isfinite(u[j]):
+            return x0.copy(), -1, 0
     x = x0.copy()
     t = 0.0
     h = min(dt, h_max)
     k1 = deriv(model, x, u, P, W)
     n_acc = 0
     n_rej = 0
-    touching = W.shape[0] > 0 and max_penetration(x, P, W) > 0.0
+    has_walls = W.shape[0] > 0
+    touching = has_walls and max_penetration(x, P, W) > 0.0
+    y = np.empty(N_STATE)
+    xn = np.empty(N_STATE)
     while t < dt * (1.0 - 1e-12):
         if t + h > dt:
             h = dt - t
-        k2 = deriv(model, x + h * _A21 * k1, u, P, W)
-        k3 = deriv(model, x + h * (_A31 * k1 + _A32 * k2), u, P, W)
-        k4 = deriv(model, x + h * (_A41 * k1 + _A42 * k2 + _A43 * k3), u, P, W)
-        k5 = deriv(model, x + h * (_A51 * k1 + _A52 * k2 + _A53 * k3 + _A54 * k4), u, P, W)
-        k6 = deriv(model, x + h * (_A61 * k1 + _A62 * k2 + _A63 * k3 + _A64 * k4 + _A65 * k5), u, P, W)
-        xn = x + h * (_B1 * k1 + _B3 * k3 + _B4 * k4 + _B5 * k5 + _B6 * k6)
+        # Stages written as loops into one buffer: no temporaries in the inner loop.
+        for i in range(N_STATE):
+            y[i] = x[i] + h * _A21 * k1[i]
+        k2 = deriv(model, y, u, P, W)
+        for i in range(N_STATE):
+            y[i] = x[i] + h * (_A31 * k1[i] + _A32 * k2[i])
+        k3 = deriv(model, y, u, P, W)
+        for i in range(N_STATE):
+            y[i] = x[i] + h * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i])
+        k4 = deriv(model, y, u, P, W)
+        for i in range(N_STATE):
+            y[i] = x[i] + h * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i])
+        k5 = deriv(model, y, u, P, W)
+        for i in range(N_STATE):
+            y[i] = x[i] + h * (_A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i] + _A65 * k5[i])
+        k6 = deriv(model, y, u, P, W)
+        for i in range(N_STATE):
+            xn[i] = x[i] + h * (_B1 * k1[i] + _B3 * k3[i] + _B4 * k4[i] + _B5 * k5[i] + _B6 * k6[i])
         k7 = deriv(model, xn, u, P, W)
-        err = h * (_E1 * k1 + _E3 * k3 + _E4 * k4 + _E5 * k5 + _E6 * k6 + _E7 * k7)
         s = 0.0
         for i in range(N_STATE):
+            err = h * (_E1 * k1[i] + _E3 * k3[i] + _E4 * k4[i] + _E5 * k5[i] + _E6 * k6[i] + _E7 * k7[i])
             sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
-            s += (err[i] / sc) ** 2
+            s += (err / sc) ** 2
         en = np.sqrt(s / N_STATE)
-        if en <= 1.0 and h > H_EVENT and W.shape[0] > 0:
+        if en <= 1.0 and h > H_EVENT and has_walls:
             if (max_penetration(xn, P, W) > 0.0) != touching:
                 n_rej += 1
                 h = H_EVENT
                 continue
         if en <= 1.0 or h < 1e-12:
             t += h
-            nq = np.sqrt(xn[6] ** 2 + xn[7] ** 2 + xn[8] ** 2 + xn[9] ** 2)
-            xn[6:10] /= nq
-            x = xn
-            if W.shape[0] > 0:
+            x, xn = xn, x
+            if has_walls:
                 touching = max_penetration(x, P, W) > 0.0
-            k1 = deriv(model, x, u, P, W) if nq != 1.0 else k7
+            k1 = k7
             n_acc += 1
             fac = 5.0 if en < 1e-10 else min(5.0, max(0.2, 0.9 * en ** -0.2))
             h = min(h * fac, h_max)
         else:
             n_rej += 1
             h *= max(0.2, 0.9 * en ** -0.2)
+    nq = np.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
+    x[6:10] /= nq
     return x, n_acc, n_rej

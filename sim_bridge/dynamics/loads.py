@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from sim_bridge.dynamics._jit import kernel
 
-from sim_bridge.dynamics.contact import ARM_DIRS, P_CTAU, P_EPS, P_R0, P_VEPS, YAW_SIGNS, cage_contact
+from sim_bridge.dynamics.contact import ARM_DIRS, P_CTAU, P_EPS, P_R0, P_VEPS, YAW_SIGNS, cage_contact_scalar
 
 
 @kernel
@@ -36,17 +36,18 @@ def external_loads(x, u, P, W, R, F, tau, Q):
         tau[1] -= lj * e[0] * fj
         tau[2] += ctau * YAW_SIGNS[j] * fj
         for w in range(W.shape[0]):
-            d, fn, fw, point, r = cage_contact(pos, vel, R, om, lj, x[17 + j], e, P[P_R0], P[P_EPS], P[P_VEPS], W[w])
+            d, fn, f0, f1, f2, _, _, _, r0, r1, r2 = cage_contact_scalar(pos, vel, R, om, lj, x[17 + j], e, P[P_R0],
+                                                                          P[P_EPS], P[P_VEPS], W[w])
             if d > 0.0:
-                F[0] += fw[0]
-                F[1] += fw[1]
-                F[2] += fw[2]
-                b0 = R[0, 0] * fw[0] + R[1, 0] * fw[1] + R[2, 0] * fw[2]
-                b1 = R[0, 1] * fw[0] + R[1, 1] * fw[1] + R[2, 1] * fw[2]
-                b2 = R[0, 2] * fw[0] + R[1, 2] * fw[1] + R[2, 2] * fw[2]
-                tau[0] += r[1] * b2 - r[2] * b1
-                tau[1] += r[2] * b0 - r[0] * b2
-                tau[2] += r[0] * b1 - r[1] * b0
+                F[0] += f0
+                F[1] += f1
+                F[2] += f2
+                b0 = R[0, 0] * f0 + R[1, 0] * f1 + R[2, 0] * f2
+                b1 = R[0, 1] * f0 + R[1, 1] * f1 + R[2, 1] * f2
+                b2 = R[0, 2] * f0 + R[1, 2] * f1 + R[2, 2] * f2
+                tau[0] += r1 * b2 - r2 * b1
+                tau[1] += r2 * b0 - r0 * b2
+                tau[2] += r0 * b1 - r1 * b0
                 Q[j] += e[0] * b0 + e[1] * b1 + e[2] * b2
 
 

@@ -138,13 +138,19 @@ class Robot:
         q = (float(np.cos(yaw_rad / 2.0)), 0.0, 0.0, float(np.sin(yaw_rad / 2.0)))
         return self.initial_state(pos_nwu_m=(float(pos_xy_m[0]), float(pos_xy_m[1]), z), q_wxyz=q, t_s=t_s)
 
-    def _u(self, rotor_thrusts_N) -> np.ndarray:
-        u = np.asarray(rotor_thrusts_N, dtype=float)
+    def _u(self, rotor_thrusts_N, check_finite: bool = True) -> np.ndarray:
+        u = rotor_thrusts_N
+        if not (type(u) is np.ndarray and u.dtype == np.float64):
+            u = np.asarray(u, dtype=float)
         if u.shape != (4,):
             raise UserError(f"rotor_thrusts_N must have 4 values (arms 1..4), got shape {u.shape}")
-        if not np.all(np.isfinite(u)):
-            raise UserError(f"rotor_thrusts_N must be finite, got {u.tolist()}")
+        if check_finite and not np.isfinite(u).all():
+            self._bad_u(u)
         return u
+
+    @staticmethod
+    def _bad_u(u) -> None:
+        raise UserError(f"rotor_thrusts_N must be finite, got {np.asarray(u).tolist()}")
 
     # -- dynamics ------------------------------------------------------------------------------
     def derivative(self, s: State, rotor_thrusts_N) -> np.ndarray:
@@ -155,8 +161,10 @@ class Robot:
         """Advance by dt_s [s] holding the rotor thrusts [N] (arm order 1..4); adaptive substeps."""
         if not (dt_s > 0.0 and np.isfinite(dt_s)):
             raise UserError(f"dt_s must be a finite number > 0, got {dt_s!r}")
-        x1, _, _ = _int.integrate(self._id, s.x, self._u(rotor_thrusts_N), float(dt_s), self._P, self._W,
-                                  self.rtol, self.atol, self.h_max_s)
+        u = self._u(rotor_thrusts_N, check_finite=False)  # the kernel checks (cheaper than numpy here)
+        x1, n_acc, _ = _int.integrate(self._id, s.x, u, float(dt_s), self._P, self._W, self.rtol, self.atol, self.h_max_s)
+        if n_acc < 0:
+            self._bad_u(u)
         return State(s.t_s + float(dt_s), x1)
 
     def accel_nwu_m_s2(self, s: State, rotor_thrusts_N) -> np.ndarray:
@@ -185,7 +193,10 @@ class Robot:
         return out
 
     def penetration_m(self, s: State) -> float:
-        """Deepest cage penetration into any wall [m]; negative is the clearance (-inf without walls)."""
+        """Deepest cage penetration into any wall [m]; negative: no contact (-inf without walls).
+
+        Negative values are exact down to -5 cm; below that they are an upper bound of the depth.
+        """
         if not self.walls:
             return float("-inf")
         return float(max_penetration(s.x, self._P, self._W))

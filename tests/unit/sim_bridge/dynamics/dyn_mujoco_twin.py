@@ -14,7 +14,7 @@ from sim_bridge.dynamics import RobotParams
 ARM_OWN_INERTIA = np.array([2e-6, 3e-6, 4e-6])
 
 
-def mjcf(p: RobotParams, dt_s: float, with_wall_x_m: float | None = None) -> str:
+def mjcf(p: RobotParams, dt_s: float, with_wall_x_m: float | None = None, integrator: str = "RK4") -> str:
     i_body = np.diag(p.body_inertia_kg_m2) - 4 * ARM_OWN_INERTIA
     arms = []
     for j, e in enumerate(ARM_DIRS_FLU):
@@ -36,7 +36,7 @@ def mjcf(p: RobotParams, dt_s: float, with_wall_x_m: float | None = None) -> str
         flags = ""
     return f"""
 <mujoco>
-  <option timestep="{dt_s}" integrator="RK4" gravity="0 0 {-p.gravity_m_s2}">{flags}</option>
+  <option timestep="{dt_s}" integrator="{integrator}" gravity="0 0 {-p.gravity_m_s2}">{flags}</option>
   <worldbody>
     {wall}
     <body name="main" pos="0 0 0">
