@@ -70,8 +70,8 @@ class ImpactRun:
     extra: dict = field(default_factory=dict)
 
     def metrics(self) -> dict:
-        return {"cor": self.cor, "a_max_m_s2": self.a_max_m_s2, "deformation_mm": self.deformation_mm,
-                "contact_time_s": self.contact_time_s}
+        return {"cor": float(self.cor), "a_max_m_s2": float(self.a_max_m_s2),
+                "deformation_mm": float(self.deformation_mm), "contact_time_s": float(self.contact_time_s)}
 
 
 def slider_attitude(arms_in_contact: int) -> tuple[float, float, float, float]:
