@@ -41,8 +41,8 @@ class VehicleConfig:
     """Physical vehicle as the companion sees it (weigh the robot; measure the thrust)."""
 
     robot: str = _choice("arq", ("arq", "quad"), "arq: Hall-based impact detection; quad: IMU-based")
-    mass_kg: float = _num(1.334, 0.05, 20.0, "kg", "take-off mass including battery")
-    max_total_thrust_N: float = _num(26.16, 1.0, 500.0, "N", "collective thrust at normalized thrust 1.0")
+    mass_kg: float = _num(1.408, 0.05, 20.0, "kg", "take-off mass including battery")
+    max_total_thrust_N: float = _num(23.68, 1.0, 500.0, "N", "collective thrust at normalized thrust 1.0")
     arm_length_m: float = _num(0.19, 0.01, 2.0, "m", "free arm length L")
 
 
@@ -57,8 +57,11 @@ class ControlConfig:
     rate_hz: float = _num(250.0, 20.0, 1000.0, "Hz", "control loop rate")
     kx_N_m: float = _num(14.0, 0.0, 500.0, "N/m", "position gain")
     kv_N_s_m: float = _num(7.0, 0.0, 200.0, "N s/m", "velocity gain")
-    ki_N_m_s: float = _num(2.0, 0.0, 100.0, "N/(m s)", "integral gain (mass/thrust-model mismatch)")
+    ki_N_m_s: float = _num(1.0, 0.0, 100.0, "N/(m s)", "integral gain (mass/thrust-model mismatch)")
     integral_limit_N: float = _num(2.0, 0.0, 50.0, "N", "anti-windup clamp on the integral force")
+    integral_zone_m: float = _num(0.2, 0.0, 10.0, "m", "integrate only within this distance of the reference")
+    acc_lookahead_s: float = _num(0.15, 0.0, 0.5, "s", "feed the reference acceleration forward this early: "
+                                  "the autopilot's attitude time constant, ~1/MC_PITCH_P = 1/6.5 s")
     max_tilt_deg: float = _num(75.0, 5.0, 89.0, "deg", "commanded tilt limit (vertical force has priority)")
     min_thrust_N: float = _num(0.5, 0.0, 50.0, "N", "lowest collective thrust commanded in flight")
     max_thrust_fraction: float = _num(0.95, 0.1, 1.0, "1", "highest collective thrust, fraction of max_total_thrust_N")
@@ -91,14 +94,15 @@ class MissionConfig:
 
     takeoff_alt_m: float = _num(1.0, 0.2, 20.0, "m", "hover altitude above the start point")
     takeoff_speed_m_s: float = _num(0.5, 0.05, 5.0, "m/s", "climb speed")
-    hover_s: float = _num(3.0, 0.0, 600.0, "s", "hover before the mission and after a recovery")
+    settle_s: float = _num(2.0, 0.0, 600.0, "s", "hover after take-off, before the mission")
+    hover_s: float = _num(3.0, 0.0, 600.0, "s", "hover after the mission or a recovery, before landing")
     land_speed_m_s: float = _num(0.4, 0.05, 3.0, "m/s", "descent speed")
     wall_speed_m_s: float = _num(2.0, 0.1, 6.0, "m/s", "approach speed at the planned contact")
     wall_pitch_deg: float = _num(0.0, -60.0, 60.0, "deg", "pitch at contact (+ nose down, accelerating)")
     wall_plan_x_m: float = _num(2.5, 0.3, 50.0, "m", "where the offline plan expects contact (centre x); "
                                 "the plan continues past it, the supervisor never uses it")
     wall_accel_m_s2: float = _num(4.0, 0.5, 15.0, "m/s^2", "run-up acceleration")
-    wall_lead_s: float = _num(0.2, 0.0, 1.0, "s", "contact acceleration starts this long before the plan point")
+    wall_lead_s: float = _num(0.3, 0.0, 1.0, "s", "contact acceleration blended in over this long before the plan point")
     wall_timeout_s: float = _num(4.0, 0.5, 60.0, "s", "after the plan point without impact: stop, hover, land")
     step_interval_s: float = _num(5.0, 1.0, 60.0, "s", "Section V-C: setpoints every interval")
     circle_radius_m: float = _num(1.0, 0.1, 10.0, "m", "Section V-C circle radius")
@@ -144,11 +148,12 @@ class CompanionConfig:
         return "hall" if self.vehicle.robot == "arq" else "imu"
 
 
-#: Vehicle defaults per robot. Masses: Table I without battery plus the battery mass the simulator
-#: documents (docs/model.md); thrust: Table I maximum payload + mass, i.e. (m + payload) g.
+#: Vehicle defaults per robot, as a lab would measure them: Table I mass without battery plus a
+#: 0.374 kg battery (the value docs/model.md infers from the hover flight times), and the maximum
+#: collective thrust from Table I: (mass without battery + maximum payload) g.
 ROBOT_DEFAULTS: dict[str, dict[str, float]] = {
-    "arq": {"mass_kg": 1.334, "max_total_thrust_N": (1.334 + 1.38) * 9.81},
-    "quad": {"mass_kg": 1.144, "max_total_thrust_N": (1.144 + 1.64) * 9.81},
+    "arq": {"mass_kg": 1.034 + 0.374, "max_total_thrust_N": (1.034 + 1.38) * 9.81},
+    "quad": {"mass_kg": 0.844 + 0.374, "max_total_thrust_N": (0.844 + 1.64) * 9.81},
 }
 
 _SECTION_TYPES = {

@@ -22,6 +22,7 @@ from typing import Any, Callable
 import numpy as np
 
 from companion.config import CompanionConfig
+from companion.errors import UserError
 from companion.control.recovery import Phase, RecoveryParams, RecoverySupervisor
 from companion.control.se3 import SE3Controller, gains_from_config, pitch_of, tilt_of, yaw_of
 from companion.control.trajectory import Circle, Hover, MinJerk, StepSetpoints, WallApproach
@@ -70,7 +71,6 @@ class CompanionCore:
                  hall_pipeline: Any = None, imu_detector: Any = None,
                  hall_pipeline_factory: Callable | None = None, imu_detector_factory: Callable | None = None):
         if mission not in MISSIONS:
-            from companion.errors import UserError
             raise UserError(f"--mission must be one of {', '.join(MISSIONS)}, got {mission!r}")
         self.cfg = config
         self.mission_name = mission
@@ -166,10 +166,27 @@ class CompanionCore:
                 self.m.queue.append(_CircleFactory(tuple(centre), r, period, mc.circle_laps))
                 self.m.queue.append(_HoldFactory(mc.hover_s))
 
+    def _check_plan(self, here: np.ndarray) -> str | None:
+        """Refuse, before take-off, a wall plan that does not fit between the start and the plan point."""
+        if self.mission_name != "wall":
+            return None
+        mc = self.cfg.mission
+        try:
+            WallApproach(0.0, tuple(here), mc.wall_plan_x_m, mc.wall_speed_m_s, mc.wall_pitch_deg,
+                         accel_m_s2=mc.wall_accel_m_s2, lead_s=mc.wall_lead_s)
+        except UserError as exc:
+            return str(exc)
+        return None
+
     def _next_mission_ref(self, t_s: float, here_ref: FlatOutput):
         if not self.m.queue:
             return None
-        return self.m.queue.pop(0).build(t_s, here_ref)
+        try:
+            return self.m.queue.pop(0).build(t_s, here_ref)
+        except UserError as exc:  # never raise in flight: skip the rest of the mission, hover and land
+            self.m.failure = str(exc)
+            self.m.queue = []
+            return None
 
     def _mission_reference(self, t_s: float, outputs: dict) -> FlatOutput | None:
         """Advance the mission stages and return the nominal reference (None: no setpoint this cycle)."""
@@ -181,6 +198,11 @@ class CompanionCore:
         if m.stage == "wait":
             m.origin_nwu_m = here.copy()
             self._yaw0 = yaw_of(v.q_wxyz)
+            problem = self._check_plan(here)
+            if problem:
+                m.failure = problem  # before arming: nothing has flown
+                self._enter("done", t_s)
+                return None
             self._enter("prestream", t_s, Hover(tuple(here), self._yaw0))
             return None
         if m.stage == "prestream":
@@ -203,12 +225,16 @@ class CompanionCore:
             return None
         if m.stage == "takeoff":
             if t_s >= m.ref.end_time():
-                self._enter("hover_pre", t_s, _Timed(Hover(m.ref.update(t_s).pos_nwu_m, yaw0), t_s, mc.hover_s))
+                self._enter("hover_pre", t_s, _Timed(Hover(m.ref.update(t_s).pos_nwu_m, yaw0), t_s, mc.settle_s))
         elif m.stage == "hover_pre":
             if t_s >= m.ref.end_time():
                 self._build_mission(t_s, here)
                 nxt = self._next_mission_ref(t_s, m.ref.update(t_s))
-                self._enter("mission", t_s, nxt)
+                if nxt is None:
+                    outputs["warnings"].append(f"mission not flown: {m.failure}; landing")
+                    self._enter("hover_post", t_s, _Timed(Hover(m.ref.update(t_s).pos_nwu_m, yaw0), t_s, 0.0))
+                else:
+                    self._enter("mission", t_s, nxt)
         elif m.stage == "mission":
             end = m.ref.end_time()
             if isinstance(m.ref, WallApproach):
@@ -243,7 +269,14 @@ class CompanionCore:
             return None
         if m.stage == "done":
             return None
-        return m.ref.update(t_s)
+        ref = m.ref.update(t_s)
+        la = self.cfg.control.acc_lookahead_s
+        if la > 0:
+            # feed the acceleration forward early by the attitude loop's lag: the thrust direction
+            # (i.e. the acceleration) reaches the commanded one only ~1/MC_PITCH_P s after it is asked for
+            ref = FlatOutput(ref.pos_nwu_m, ref.vel_nwu_m_s, m.ref.update(t_s + la).acc_nwu_m_s2, ref.yaw_rad,
+                             ref.yaw_rate_rad_s)
+        return ref
 
     # ---- the step -------------------------------------------------------------------------------
     def step(self, t_s: float, inputs: CoreInputs) -> CoreOutputs:

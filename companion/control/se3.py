@@ -97,6 +97,7 @@ class SE3Gains:
     kv_N_s_m: float
     ki_N_m_s: float = 0.0
     integral_limit_N: float = 0.0
+    integral_zone_m: float = 0.2  # integrate only this close to the reference (no windup on steps)
     max_tilt_rad: float = math.radians(75.0)
     min_thrust_N: float = 0.5
     max_thrust_N: float = 25.0
@@ -133,7 +134,7 @@ class SE3Controller:
         g = self.gains
         e_x = np.asarray(state.pos_nwu_m) - np.asarray(ref.pos_nwu_m)
         e_v = np.asarray(state.vel_nwu_m_s) - np.asarray(ref.vel_nwu_m_s)
-        if integrate and g.ki_N_m_s > 0.0 and dt_s > 0.0:
+        if integrate and g.ki_N_m_s > 0.0 and dt_s > 0.0 and float(np.linalg.norm(e_x)) < g.integral_zone_m:
             self._integral_N = np.clip(self._integral_N - g.ki_N_m_s * e_x * dt_s, -g.integral_limit_N, g.integral_limit_N)
         F = (-g.kx_N_m * e_x - g.kv_N_s_m * e_v + self._integral_N
              + self.mass_kg * (GRAVITY_M_S2 * E3 + np.asarray(ref.acc_nwu_m_s2)))
@@ -185,6 +186,7 @@ def gains_from_config(control, vehicle) -> SE3Gains:
         kv_N_s_m=control.kv_N_s_m,
         ki_N_m_s=control.ki_N_m_s,
         integral_limit_N=control.integral_limit_N,
+        integral_zone_m=control.integral_zone_m,
         max_tilt_rad=math.radians(control.max_tilt_deg),
         min_thrust_N=control.min_thrust_N,
         max_thrust_N=control.max_thrust_fraction * vehicle.max_total_thrust_N,

@@ -124,21 +124,30 @@ class Circle:
         )
 
 
+def _smoothstep(u):
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
 class WallApproach:
     """Offline collision plan along horizontal unit vector `direction_nwu` (default +x, north).
 
-    Acceleration profile along the direction (piecewise constant, so the attitude the controller asks
-    for is the one a real run-up produces):
-      run-up   a_r until the cruise speed v_c = v - a_c * lead, a_c = g tan(pitch)
-      cruise   0 until `lead_s` before the plan point
-      contact  a_c, reaching speed v exactly at the plan point (pitch there = atan(a_c / g))
-      after    a_c for `post_s` (or until stopped if a_c < 0), then brake at a_r to rest, then hold.
+    Acceleration along the direction, smooth where a quadrotor cannot follow a jump (its attitude,
+    i.e. its acceleration direction, has a finite rate):
+      run-up   a_r sin^2(pi t / T_r): from rest to the cruise speed v_c = v - a_c lead / 2
+      cruise   0
+      contact  a_c = g tan(pitch) blended in over `lead_s` (smoothstep), reaching speed v and
+               acceleration a_c -- the requested contact pitch -- exactly at the plan point
+      after    a_c for `post_s` (until stopped if a_c < 0), a smooth brake to rest, then hold.
+    Positions and velocities are integrated numerically (1 ms grid) once, at construction.
     """
 
+    GRID_S = 1e-3
+
     def __init__(self, t0_s: float, start_nwu_m, plan_point_m: float, speed_m_s: float, pitch_deg: float,
-                 accel_m_s2: float = 4.0, lead_s: float = 0.2, post_s: float = 0.3,
+                 accel_m_s2: float = 4.0, lead_s: float = 0.3, post_s: float = 0.3,
                  direction_nwu=(1.0, 0.0, 0.0), yaw_rad: float = 0.0):
-        d = np.asarray(direction_nwu, dtype=float)
+        d = np.asarray(direction_nwu, dtype=float).copy()
         d[2] = 0.0
         self.dir = d / np.linalg.norm(d)
         self.t0_s = float(t0_s)
@@ -147,74 +156,86 @@ class WallApproach:
         self.speed = float(speed_m_s)
         self.a_c = GRAVITY_M_S2 * math.tan(math.radians(pitch_deg))
         self.a_r = float(accel_m_s2)
-        lead = float(lead_s)
-        if self.a_c > 0:  # keep a positive cruise speed when accelerating into the wall
-            lead = min(lead, 0.8 * self.speed / self.a_c)
-        self.lead_s = lead
-        self.v_cruise = self.speed - self.a_c * lead
-        s_plan = float((plan_point_m - self.start @ self.dir) if np.isscalar(plan_point_m) else
-                       (np.asarray(plan_point_m) - self.start) @ self.dir)
-        t_r = self.v_cruise / self.a_r
-        s_r = 0.5 * self.a_r * t_r**2
-        s_lead = self.v_cruise * lead + 0.5 * self.a_c * lead**2
-        s_cruise = s_plan - s_r - s_lead
-        if s_cruise < 0:
+        self.lead_s = self._lead(self.speed, self.a_c, lead_s)
+        self.v_cruise = self.speed - 0.5 * self.a_c * self.lead_s
+        self.post_s = post_s
+        s_plan = float(plan_point_m - self.start @ self.dir)
+        t, a = self._profile(0.0)
+        _, s_nc, i_plan = self._integrate(t, a)
+        need = s_nc[i_plan]
+        if s_plan < need:
             raise UserError(
                 f"wall approach: {s_plan:.2f} m to the plan point is too short for {self.speed:g} m/s at "
-                f"{pitch_deg:g} deg (needs {s_r + s_lead:.2f} m); start farther back or raise wall_accel_m_s2")
-        # knots: (time from t0, acceleration) of each constant-acceleration segment
-        t_cr = s_cruise / self.v_cruise
-        self.t_plan_rel = t_r + t_cr + lead
-        if self.a_c < 0:
-            post = self.speed / -self.a_c
-        else:
-            post = post_s
-        v_end = self.speed + self.a_c * post
-        t_brake = max(v_end, 0.0) / self.a_r
-        self._segments = [(t_r, self.a_r), (t_cr, 0.0), (lead + post, self.a_c), (t_brake, -self.a_r)]
-        self._table = self._integrate_knots()
+                f"{pitch_deg:g} deg (needs {need:.2f} m); start farther back or raise wall_accel_m_s2")
+        t, a = self._profile((s_plan - need) / self.v_cruise)
+        self._t, (self._v, self._s, i_plan) = t, self._integrate(t, a)
+        self._a = a
+        self.t_plan_rel = float(t[i_plan])
 
     @staticmethod
-    def required_runup_m(speed_m_s: float, pitch_deg: float, accel_m_s2: float, lead_s: float) -> float:
-        """Distance from rest to the plan point with no cruise segment."""
-        a_c = GRAVITY_M_S2 * math.tan(math.radians(pitch_deg))
-        lead = min(lead_s, 0.8 * speed_m_s / a_c) if a_c > 0 else lead_s
-        v_c = speed_m_s - a_c * lead
-        return v_c**2 / (2 * accel_m_s2) + v_c * lead + 0.5 * a_c * lead**2
+    def _lead(speed, a_c, lead_s):
+        return min(lead_s, 1.6 * speed / a_c) if a_c > 0 else lead_s  # keep a positive cruise speed
+
+    def _profile(self, t_cruise_s: float):
+        """Acceleration samples on the grid; the plan point is the end of the lead segment."""
+        h = self.GRID_S
+        T_r = 2.0 * self.v_cruise / self.a_r
+        n_r, n_c, n_l = (max(int(round(x / h)), 0) for x in (T_r, t_cruise_s, self.lead_s))
+        parts = [self.a_r * np.sin(np.pi * (np.arange(n_r) + 0.5) / max(n_r, 1)) ** 2 * (T_r / h / max(n_r, 1)),
+                 np.zeros(n_c),
+                 self.a_c * _smoothstep((np.arange(n_l) + 0.5) / max(n_l, 1))]
+        self._i_plan = n_r + n_c + n_l
+        if self.a_c < 0:
+            post = np.full(max(int(math.ceil(self.speed / -self.a_c / h)), 0), self.a_c)
+        else:
+            post = np.full(int(round(self.post_s / h)), self.a_c)
+        v_end = self.speed + self.a_c * len(post) * h
+        if v_end > 0:
+            T_b = 2.0 * v_end / self.a_r
+            n_b = max(int(round(T_b / h)), 1)
+            brake = -self.a_r * np.sin(np.pi * (np.arange(n_b) + 0.5) / n_b) ** 2 * (T_b / h / n_b)
+        else:
+            brake = np.zeros(0)
+        a = np.concatenate(parts + [post, brake])
+        return np.arange(len(a) + 1) * h, a
+
+    def _integrate(self, t, a):
+        h = self.GRID_S
+        v = np.concatenate([[0.0], np.cumsum(a) * h])
+        v = np.maximum(v, 0.0)  # a braking plan never reverses
+        s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1])) * h])
+        return v, s, self._i_plan
+
+    @staticmethod
+    def required_runup_m(speed_m_s: float, pitch_deg: float, accel_m_s2: float, lead_s: float = 0.3) -> float:
+        """Distance from rest to the plan point with no cruise segment, m."""
+        w = WallApproach.__new__(WallApproach)
+        w.a_c = GRAVITY_M_S2 * math.tan(math.radians(pitch_deg))
+        w.a_r, w.speed, w.post_s = float(accel_m_s2), float(speed_m_s), 0.0
+        w.lead_s = WallApproach._lead(w.speed, w.a_c, lead_s)
+        w.v_cruise = w.speed - 0.5 * w.a_c * w.lead_s
+        t, a = w._profile(0.0)
+        _, s, i = w._integrate(t, a)
+        return float(s[i])
 
     @property
     def t_plan_s(self) -> float:
         """Time at which the plan expects contact."""
         return self.t0_s + self.t_plan_rel
 
-    def _integrate_knots(self):
-        rows, t, s, v = [], 0.0, 0.0, 0.0
-        for dur, a in self._segments:
-            rows.append((t, s, v, a))
-            s += v * dur + 0.5 * a * dur * dur
-            v += a * dur
-            t += dur
-        rows.append((t, s, max(v, 0.0), 0.0))
-        return rows
-
     def end_time(self) -> float:
-        return self.t0_s + self._table[-1][0]
+        return self.t0_s + float(self._t[-1])
 
     def update(self, t_s: float) -> FlatOutput:
         tau = t_s - self.t0_s
+        h = self.GRID_S
         if tau <= 0:
-            s, v, a = 0.0, 0.0, 0.0
+            s = v = a = 0.0
+        elif tau >= self._t[-1]:
+            s, v, a = float(self._s[-1]), 0.0, 0.0
         else:
-            row = self._table[-1]
-            for r in self._table:
-                if r[0] <= tau:
-                    row = r
-                else:
-                    break
-            t_k, s_k, v_k, a_k = row
-            dt = tau - t_k
-            s, v, a = s_k + v_k * dt + 0.5 * a_k * dt * dt, v_k + a_k * dt, a_k
-            if row is self._table[-1]:
-                s, v, a = s_k, 0.0, 0.0
+            s = float(np.interp(tau, self._t, self._s))
+            v = float(np.interp(tau, self._t, self._v))
+            a = float(self._a[min(int(tau / h), len(self._a) - 1)])
         return FlatOutput(pos_nwu_m=_v(self.start + s * self.dir), vel_nwu_m_s=_v(v * self.dir),
                           acc_nwu_m_s2=_v(a * self.dir), yaw_rad=self.yaw_rad)

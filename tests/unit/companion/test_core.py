@@ -90,10 +90,10 @@ class Plant:
         return CoreInputs(hall=hall, imu=imu, vehicle=v, status=st)
 
 
-def fly(mission, robot="arq", wall_x=None, t_max=60.0, **over):
+def fly(mission_name, robot="arq", wall_x=None, t_max=60.0, **over):
     cfg = default_config(robot, **over)
     plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N, wall_x)
-    core = CompanionCore(cfg, mission, hall_pipeline=FakeHall(plant), imu_detector=FakeImu())
+    core = CompanionCore(cfg, mission_name, hall_pipeline=FakeHall(plant), imu_detector=FakeImu())
     t, log, phases = 0.0, [], []
     while t < t_max and not core.done:
         out = core.step(t, plant.inputs(t))
@@ -180,3 +180,9 @@ def test_hall_silence_falls_back_to_imu_and_warns():
     assert any("falling back to IMU" in w for w in warnings)
     assert any("resumed" in w for w in warnings)
     assert not core.hall_fallback
+
+
+def test_wall_plan_that_does_not_fit_fails_before_arming():
+    core, plant, log, phases = fly("wall", wall_x=2.75, mission={"wall_speed_m_s": 3.5, "wall_plan_x_m": 1.0})
+    assert core.done and not core.completed and "too short" in core.failure
+    assert not plant.armed and phases == ["done"]

@@ -74,7 +74,7 @@ def test_large_angle_attitude_is_well_defined():
 
 
 def test_integral_is_clamped_and_resettable():
-    g = SE3Gains(14, 7, ki_N_m_s=5.0, integral_limit_N=1.0)
+    g = SE3Gains(14, 7, ki_N_m_s=5.0, integral_limit_N=1.0, integral_zone_m=1.0)
     c = SE3Controller(1.3, g)
     for _ in range(1000):
         c.update(state(p=(0, 0, 0.5)), FlatOutput((0, 0, 1)), 0.01)

@@ -50,17 +50,29 @@ def test_wall_plan_reaches_speed_and_pitch_at_plan_point(speed, pitch):
     start = (-3.0, 0.0, 1.0)
     w = WallApproach(2.0, start, 2.5, speed, pitch, accel_m_s2=5.0, lead_s=0.2)
     r = w.update(w.t_plan_s)
-    assert math.isclose(r.pos_nwu_m[0], 2.5, abs_tol=1e-9)
+    # the plan is integrated on a 1 ms grid: the cruise length is quantized to one grid step
+    assert math.isclose(r.pos_nwu_m[0], 2.5, abs_tol=speed * WallApproach.GRID_S)
     assert math.isclose(r.vel_nwu_m_s[0], speed, rel_tol=1e-9)
-    assert math.isclose(math.degrees(math.atan2(r.acc_nwu_m_s2[0], 9.81)), pitch, abs_tol=1e-9)
+    assert math.isclose(math.degrees(math.atan2(r.acc_nwu_m_s2[0], 9.81)), pitch, abs_tol=0.01)
     # continuous position and velocity everywhere, ends at rest, never moves backwards
-    ts = np.linspace(1.9, w.end_time() + 0.5, 3000)
+    ts = np.linspace(1.9, w.end_time() + 0.5, 1000)
     xs = np.array([w.update(t).pos_nwu_m[0] for t in ts])
     vs = np.array([w.update(t).vel_nwu_m_s[0] for t in ts])
     assert np.all(np.diff(xs) >= -1e-12) and np.all(vs >= -1e-9)
     assert np.max(np.abs(np.diff(vs))) < 15.0 * (ts[1] - ts[0]) + 1e-9
+    # smooth where the attitude must follow: the run-up and the contact blend have no acceleration jump
+    t_a = np.linspace(2.0, w.t_plan_s, 800)
+    acc = np.array([w.update(t).acc_nwu_m_s2[0] for t in t_a])
+    assert np.max(np.abs(np.diff(acc))) < 0.2
     assert w.update(w.end_time() + 1).vel_nwu_m_s == (0.0, 0.0, 0.0)
     assert math.isclose(np.max(np.abs(np.diff(xs) / np.diff(ts) - vs[:-1])), 0, abs_tol=0.02)
+
+
+def test_required_runup_matches_plan():
+    need = WallApproach.required_runup_m(2.0, -45, 4.0, 0.3)
+    WallApproach(0.0, (0, 0, 1), need + 0.01, 2.0, -45, accel_m_s2=4.0, lead_s=0.3)
+    with pytest.raises(UserError):
+        WallApproach(0.0, (0, 0, 1), need - 0.01, 2.0, -45, accel_m_s2=4.0, lead_s=0.3)
 
 
 def test_wall_plan_too_short_is_a_user_error():

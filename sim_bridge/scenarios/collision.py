@@ -1,0 +1,255 @@
+"""Wall-collision trials of Section V-B in lockstep: `arq-sim experiment collision`.
+
+Each trial flies the real companion (CompanionCore + OffboardSession over MAVLink bytes, Hall frames
+decoded from the emulated Nano's bytes) against the emulated PX4 and the robot's dynamics with a
+floor and the paper's wall at x = 2.75 m. The offline plan (the experimenter's, as in the paper)
+brings the robot to the wall at the requested speed and contact pitch; the companion's detector and
+supervisor never see the wall. Trials differ by their seed (IMU, mocap and Hall noise).
+
+Success (stated in docs/results.md before the runs), judged on ground truth in the window from the
+first wall contact to 6 s later:
+  S1 the companion detected the impact (Hall for ARQ, IMU for Quad) within 50 ms of the first contact;
+  S2 the tilt never exceeded 90 deg;
+  S3 no floor contact;
+  S4 no second wall contact after the first contact ended (separated for more than 50 ms);
+  S5 within 3 s of the first contact the robot is within 0.15 m of the recovery setpoint (eq. 17)
+     and slower than 0.2 m/s, and stays so until the end of the window.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.config import default_config
+from companion.control.trajectory import WallApproach
+from companion.errors import UserError
+from sim_bridge.scenarios.runner import LockstepRun
+
+WALL_X_M = 2.75
+WINDOW_S = 6.0
+SETTLE_LIMIT_S = 3.0
+SETTLE_POS_M = 0.15
+SETTLE_VEL_M_S = 0.2
+DETECT_MAX_S = 0.05
+SEPARATION_S = 0.05
+PAPER_SUCCESS = {  # Section V-B, out of 10 ("fairly good" / "drops" are the paper's words for Quad)
+    "arq": "10/10 in every case",
+    "quad": "good within -30..+30 deg at 2 m/s, lower at -45 deg, 0/10 at 3.5 m/s",
+}
+
+
+@dataclass
+class Trial:
+    seed: int
+    success: bool
+    reasons: list = field(default_factory=list)
+    contact_t_s: float | None = None
+    contact_speed_m_s: float | None = None
+    contact_pitch_deg: float | None = None
+    a_max_m_s2: float | None = None
+    detection_latency_ms: float | None = None
+    settle_time_s: float | None = None
+    min_pitch_deg: float | None = None
+    max_pitch_deg: float | None = None
+    trace: dict | None = None
+    setpoint_nwu_m: list | None = None
+
+
+def plan_for(robot: str, speed: float, angle: float):
+    """Plan point (body centre x at contact) and start x, from the robot's geometry (experimenter side).
+
+    The cage ring of radius r0 around a motor at L e_j (45 deg from the body x axis) reaches
+    (L / sqrt 2 + r0) cos(pitch) ahead of the body centre (sim_bridge/dynamics/contact.py geometry).
+    The start leaves at least 0.5 s of cruise after the run-up.
+    """
+    from sim_bridge.dynamics import ARQ, QUAD
+
+    p = ARQ if robot == "arq" else QUAD
+    reach = (p.arm_length_m / math.sqrt(2) + p.cage_radius_m) * math.cos(math.radians(angle))
+    plan_x = WALL_X_M - reach
+    cfg = default_config(robot)
+    mc = cfg.mission
+    need = WallApproach.required_runup_m(speed, angle, mc.wall_accel_m_s2, mc.wall_lead_s)
+    a_c = 9.81 * math.tan(math.radians(angle))
+    v_c = speed - 0.5 * a_c * WallApproach._lead(speed, a_c, mc.wall_lead_s)
+    start_x = min(0.0, plan_x - need - 0.5 * v_c)
+    return plan_x, start_x
+
+
+def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False) -> Trial:
+    if not 0.1 <= speed <= 6.0:
+        raise UserError(f"--speed must be in [0.1, 6] m/s, got {speed}")
+    if not -60.0 <= angle <= 60.0:
+        raise UserError(f"--angle must be in [-60, 60] deg, got {angle}")
+    plan_x, start_x = plan_for(robot, speed, angle)
+    cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
+                                         "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x})
+    run = LockstepRun(robot, "wall", cfg, seed=seed, start_pos_nwu_m=(start_x, 0.0, 0.0))
+
+    def stop(r: LockstepRun) -> bool:
+        fc = r.ls.world._first_contact_any()
+        if fc is not None:
+            return r.ls.t_s > fc + WINDOW_S
+        return r.core.m.stage in ("land", "landing", "done")
+
+    res = run.run(60.0, stop=stop)
+    tr = res.trace
+    trial = Trial(seed=seed, success=False)
+    if res.failures or run.core.failure:
+        trial.reasons.append("companion: " + "; ".join(res.failures + ([run.core.failure] if run.core.failure else [])))
+    fc = res.first_contact_t_s
+    if fc is None:
+        trial.reasons.append("no wall contact")
+        return trial
+    t = tr["t_s"]
+    i0 = int(np.searchsorted(t, fc))
+    trial.contact_t_s = fc
+    trial.contact_speed_m_s = float(tr["vel"][i0, 0])
+    trial.contact_pitch_deg = float(tr["pitch_deg"][i0])
+    trial.a_max_m_s2 = float(res.max_body_accel_after_contact_m_s2)
+    win = (t >= fc) & (t <= fc + WINDOW_S)
+    trial.min_pitch_deg = float(tr["pitch_deg"][win].min())
+    trial.max_pitch_deg = float(tr["pitch_deg"][win].max())
+    impacts = run.core.sup.impacts
+    if impacts:
+        trial.detection_latency_ms = 1e3 * (impacts[0].t_s - fc)
+    if not impacts or trial.detection_latency_ms > DETECT_MAX_S * 1e3:
+        trial.reasons.append("S1 impact not detected within 50 ms")
+    if tr["tilt_deg"][win].max() >= 90.0:
+        trial.reasons.append(f"S2 tilt reached {tr['tilt_deg'][win].max():.0f} deg")
+    if tr["floor_contact"][win].any():
+        trial.reasons.append("S3 floor contact")
+    wc = tr["wall_contact"][win]
+    tw = t[win]
+    if _second_contact(tw, wc):
+        trial.reasons.append("S4 second wall contact")
+    if t[-1] < fc + WINDOW_S - 0.01:
+        trial.reasons.append(f"window cut short at {t[-1] - fc:.1f} s")
+    p_r = run.core.sup.setpoint_nwu_m
+    if p_r is not None:
+        trial.setpoint_nwu_m = [float(v) for v in p_r]
+        err = np.linalg.norm(tr["pos"][win] - p_r, axis=1)
+        speed_w = np.linalg.norm(tr["vel"][win], axis=1)
+        ok = (err <= SETTLE_POS_M) & (speed_w <= SETTLE_VEL_M_S)
+        trial.settle_time_s = _settle_time(tw - fc, ok)
+    if trial.settle_time_s is None or trial.settle_time_s > SETTLE_LIMIT_S:
+        trial.reasons.append("S5 not settled at the recovery setpoint within 3 s" if trial.settle_time_s is None
+                             else f"S5 settled after {trial.settle_time_s:.2f} s")
+    trial.success = not trial.reasons
+    if keep_trace:
+        trial.trace = {k: tr[k] for k in ("t_s", "pos", "vel", "pitch_deg", "phase", "arm_length_m")}
+        trial.trace["t_contact_s"] = fc
+    return trial
+
+
+def _second_contact(t: np.ndarray, contact: np.ndarray) -> bool:
+    """True if contact resumes after having been absent for more than SEPARATION_S."""
+    last_contact = None
+    for ti, c in zip(t, contact):
+        if c:
+            if last_contact is not None and ti - last_contact > SEPARATION_S:
+                return True
+            last_contact = ti
+    return False
+
+
+def _settle_time(t_rel: np.ndarray, ok: np.ndarray) -> float | None:
+    """Start of the final run of `ok` that lasts to the end of the window (None if not ok at the end)."""
+    if len(ok) == 0 or not ok[-1]:
+        return None
+    bad = np.nonzero(~ok)[0]
+    return float(t_rel[0]) if len(bad) == 0 else float(t_rel[bad[-1] + 1])
+
+
+def collision_experiment(robot: str, speed: float, angle: float, trials: int, seed: int = 0,
+                         keep_first_trace: bool = False) -> tuple[dict, list[Trial]]:
+    if trials < 1 or trials > 1000:
+        raise UserError(f"--trials must be in [1, 1000], got {trials}")
+    results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0) for k in range(trials)]
+    succ = sum(r.success for r in results)
+    summary = {
+        "robot": robot, "speed_m_s": speed, "angle_deg": angle, "trials": trials, "successes": succ,
+        "success_rate": succ / trials,
+        "a_max_m_s2": [r.a_max_m_s2 for r in results],
+        "detection_latency_ms": [r.detection_latency_ms for r in results],
+        "settle_time_s": [r.settle_time_s for r in results],
+    }
+    return summary, results
+
+
+def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: str, L_m: float = 0.19) -> str:
+    """Fig. 9/11-like figure: p_x, v_x, pitch around the impact, and the e_X-e_Z orientation sketch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+
+    tr = trial.trace
+    t = tr["t_s"] - tr["t_contact_s"]
+    sel = (t >= -0.5) & (t <= 3.0)
+    fig = plt.figure(figsize=(11, 5))
+    ax = [fig.add_subplot(3, 2, 1), fig.add_subplot(3, 2, 3), fig.add_subplot(3, 2, 5)]
+    for a, y, lab in zip(ax, (tr["pos"][sel, 0], tr["vel"][sel, 0], tr["pitch_deg"][sel]),
+                         ("p_x [m]", "v_x [m/s]", "pitch [deg]")):
+        a.plot(t[sel], y, lw=1.5)
+        a.axvline(0.0, color="k", ls="--", lw=0.8)
+        a.set_ylabel(lab)
+    ax[0].axhline(WALL_X_M, color="r", lw=0.8, label="wall")
+    ax[0].legend(loc="lower right")
+    ax[-1].set_xlabel("t - t_contact [s]")
+    sk = fig.add_subplot(1, 2, 2)
+    Ls = L_m / math.sqrt(2)
+    idx = np.nonzero((t >= 0) & (t <= 1.5))[0][::30]
+    cmap = plt.get_cmap("viridis")
+    for n, i in enumerate(idx):
+        x, z = tr["pos"][i, 0], tr["pos"][i, 2]
+        th = math.radians(tr["pitch_deg"][i])
+        bx = np.array([math.cos(th), -math.sin(th)])  # body x in the x-z plane (pitch + = nose down)
+        bz = np.array([math.sin(th), math.cos(th)])
+        c = cmap(n / max(len(idx) - 1, 1))
+        a1, a2 = np.array([x, z]) + Ls * bx, np.array([x, z]) - Ls * bx
+        sk.plot([a1[0], a2[0]], [a1[1], a2[1]], color=c, lw=1)
+        sk.plot(*a1, "o", ms=4, mfc="none", color=c)
+        sk.plot(*a2, "o", ms=4, mfc="none", color=c)
+        sk.plot(x, z, "o", ms=9, mfc="none", color=c)
+        sk.plot([x, x + 0.06 * bz[0]], [z, z + 0.06 * bz[1]], "k-", lw=0.8)
+    sk.axvline(WALL_X_M, color="r", lw=1.5)
+    sk.set_aspect("equal")
+    sk.set_xlabel("e_X [m]")
+    sk.set_ylabel("e_Z [m]")
+    sk.set_title("orientation, 0-1.5 s after contact (colour: time)")
+    fig.suptitle(f"{robot.upper()} at {speed:g} m/s, contact angle {angle:g} deg "
+                 f"(contact {trial.contact_speed_m_s:.2f} m/s, {trial.contact_pitch_deg:.0f} deg) "
+                 f"{'success' if trial.success else 'FAIL'}")
+    fig.tight_layout()
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    path = str(Path(out_dir) / f"collision_{robot}_{speed:g}ms_{angle:g}deg.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def cli_collision(args) -> int:
+    from companion.clitools import print_json
+
+    summary, results = collision_experiment(args.robot, args.speed, args.angle, args.trials, args.seed,
+                                            keep_first_trace=bool(args.plots))
+    if args.plots:
+        plot_trial(results[0], args.robot, args.speed, args.angle, args.plots)
+    if args.json:
+        print_json(summary)
+        return 0
+    print(f"{args.robot} at {args.speed:g} m/s, {args.angle:g} deg: {summary['successes']}/{args.trials} successes "
+          f"(paper: {PAPER_SUCCESS[args.robot]})")
+    for r in results:
+        lat = f"{r.detection_latency_ms:5.1f} ms" if r.detection_latency_ms is not None else "   -    "
+        st = f"{r.settle_time_s:4.2f} s" if r.settle_time_s is not None else "  -   "
+        cs = f"{r.contact_speed_m_s:4.2f} m/s {r.contact_pitch_deg:+5.1f} deg" if r.contact_speed_m_s is not None else ""
+        amax = f"{r.a_max_m_s2:6.0f}" if r.a_max_m_s2 is not None else "   -  "
+        print(f"  seed {r.seed:3d} {'ok  ' if r.success else 'FAIL'} contact {cs} a_max {amax} m/s^2 "
+              f"detect {lat} settle {st} pitch [{r.min_pitch_deg or 0:+.0f}, {r.max_pitch_deg or 0:+.0f}] "
+              f"{'; '.join(r.reasons)}")
+    return 0

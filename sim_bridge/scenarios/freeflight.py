@@ -1,0 +1,199 @@
+"""Free-flight tests of Section V-C in lockstep: step response and planar circle tracking (Table IV).
+
+Both fly the real companion (CompanionCore + OffboardSession over MAVLink bytes) against the
+emulated PX4 and the robot's dynamics, with the paper's references:
+- step: hover at [0,0,1], then setpoints [0,0,2], [1,0,2], [1,1,2] at 5 s intervals; per axis the
+  rise time is 10 % -> 90 % of the value attained at the end of that axis' interval, and the MSE is
+  the mean of (p - p_setpoint)^2 over that axis' 5 s interval [m^2] (our reading of Table IV's "MSE
+  [m]": over the whole 15 s the numbers would be three times smaller than the paper's).
+- circle: radius 1 m, periods 2 pi s (slow) and pi s (fast), two laps each, from the hover point;
+  MSE of px, py [m^2] and vx, vy [m^2/s^2] against the reference over the laps, in units of 1e-3
+  as Table IV. The reference starts at the circle's speed at once, as in the paper.
+No walls (floor only). Honest numbers: nothing here is tuned to the paper's values.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.config import default_config
+from sim_bridge.scenarios.runner import LockstepRun
+
+PAPER_STEP = {  # Table IV
+    "quad": {"rise_time_s": {"x": 0.649, "y": 0.662, "z": 0.625}, "mse_m": {"x": 0.090, "y": 0.094, "z": 0.059}},
+    "arq": {"rise_time_s": {"x": 0.760, "y": 0.782, "z": 0.627}, "mse_m": {"x": 0.098, "y": 0.107, "z": 0.064}},
+}
+PAPER_CIRCLE = {  # Table IV, x 1e-3
+    "quad": {"slow": {"px": 0.88, "py": 3.80, "vx": 1.20, "vy": 23.90}, "fast": {"px": 9.70, "py": 13.80, "vx": 46.10, "vy": 100.80}},
+    "arq": {"slow": {"px": 1.10, "py": 6.10, "vx": 1.80, "vy": 23.70}, "fast": {"px": 15.90, "py": 17.00, "vx": 74.50, "vy": 99.50}},
+}
+
+
+def rise_time_s(t: np.ndarray, y: np.ndarray, y0: float, t_step: float) -> float:
+    """10 % -> 90 % rise time of y after a step at t_step, relative to the attained final value."""
+    y_end = float(y[-1])
+    span = y_end - y0
+    if abs(span) < 1e-6:
+        return float("nan")
+    frac = (y - y0) / span
+    after = t >= t_step
+    tt, ff = t[after], frac[after]
+    i10 = int(np.argmax(ff >= 0.1))
+    i90 = int(np.argmax(ff >= 0.9))
+    if ff[i10] < 0.1 or ff[i90] < 0.9:
+        return float("nan")
+    return float(tt[i90] - tt[i10])
+
+
+def _fly(robot: str, mission: str, seed: int, t_max_s: float, **mission_over):
+    cfg = default_config(robot, mission={"hover_s": 3.0, **mission_over})
+    run = LockstepRun(robot, mission, cfg, seed=seed, walls=_floor_only())
+    res = run.run(t_max_s, stop=lambda r: r.core.m.stage in ("hover_post", "land", "landing", "done"))
+    return run, res
+
+
+def _floor_only():
+    from sim_bridge.dynamics import floor
+
+    return [floor()]
+
+
+def step_experiment(robot: str, seed: int = 0) -> dict:
+    """Table IV step response for one robot. Returns the JSON of DESIGN.md s.6 plus traces."""
+    run, res = _fly(robot, "step", seed, 60.0)
+    tr = res.trace
+    core = run.core
+    t = tr["t_s"]
+    ph = tr["phase"]
+    start = float(t[np.argmax(ph == "mission")])
+    interval = core.cfg.mission.step_interval_s
+    o = core.m.origin_nwu_m
+    pos = tr["pos"]
+    out = {"rise_time_s": {}, "mse_m": {}}
+    # axis z steps first (1 -> 2 m), then x (0 -> 1), then y (0 -> 1)
+    for k, (axis, i, y0, y1) in enumerate((("z", 2, o[2] + 1.0, o[2] + 2.0), ("x", 0, o[0], o[0] + 1.0),
+                                            ("y", 1, o[1], o[1] + 1.0))):
+        t0 = start + k * interval
+        sel = (t >= t0) & (t < t0 + interval)
+        out["rise_time_s"][axis] = rise_time_s(t[sel], pos[sel, i], y0, t0)
+        out["mse_m"][axis] = float(np.mean((pos[sel, i] - y1) ** 2))
+    out["_trace"] = {"t_s": t - start, "pos": pos - o, "ref": tr["ref_pos"] - o}
+    return out
+
+
+def circle_experiment(robot: str, seed: int = 0) -> dict:
+    """Table IV planar circles for one robot (MSE x 1e-3)."""
+    run, res = _fly(robot, "circle", seed, 80.0)
+    tr = res.trace
+    t, ph = tr["t_s"], tr["phase"]
+    cfg = run.core.cfg.mission
+    start = float(t[np.argmax(ph == "mission")])
+    out = {"mse": {}}
+    traces = {}
+    t0 = start
+    r = cfg.circle_radius_m
+    o = run.core.m.origin_nwu_m
+    centre = o + np.array([0.0, 0.0, cfg.takeoff_alt_m]) - np.array([r, 0.0, 0.0])
+    for name, period in zip(("slow", "fast"), cfg.circle_periods_s):
+        dur = cfg.circle_laps * period
+        sel = (t >= t0) & (t < t0 + dur)
+        w = 2 * math.pi / period
+        ph_ = w * (t[sel] - t0)
+        ref_p = centre[:2] + r * np.column_stack([np.cos(ph_), np.sin(ph_)])
+        ref_v = r * w * np.column_stack([-np.sin(ph_), np.cos(ph_)])
+        p = tr["pos"][sel, :2]
+        v = tr["vel"][sel, :2]
+        e_p = np.mean((p - ref_p) ** 2, axis=0) * 1e3
+        e_v = np.mean((v - ref_v) ** 2, axis=0) * 1e3
+        out["mse"][name] = {"px": float(e_p[0]), "py": float(e_p[1]), "vx": float(e_v[0]), "vy": float(e_v[1])}
+        traces[name] = {"t_s": t[sel] - t0, "pos": p - centre[:2], "ref": ref_p - centre[:2]}
+        t0 += dur + cfg.hover_s
+    out["_trace"] = traces
+    return out
+
+
+def _public(d: dict) -> dict:
+    return {k: v for k, v in d.items() if not k.startswith("_")}
+
+
+def _plot_step(robot: str, res: dict, plots: str) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+
+    tr = res["_trace"]
+    fig, ax = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
+    for i, name in enumerate("xyz"):
+        ax[i].plot(tr["t_s"], tr["ref"][:, i], "k--", lw=1, label="setpoint")
+        ax[i].plot(tr["t_s"], tr["pos"][:, i], lw=1.5, label=robot)
+        ax[i].set_ylabel(f"p_{name} [m]")
+    ax[0].legend()
+    ax[-1].set_xlabel("t [s]")
+    fig.suptitle(f"{robot}: step response (lockstep)")
+    Path(plots).mkdir(parents=True, exist_ok=True)
+    path = str(Path(plots) / f"step_{robot}.png")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _plot_circle(robot: str, res: dict, plots: str) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+
+    fig, ax = plt.subplots(1, 2, figsize=(9, 4.5))
+    for a, (name, tr) in zip(ax, res["_trace"].items()):
+        a.plot(tr["ref"][:, 0], tr["ref"][:, 1], "k--", lw=1, label="reference")
+        a.plot(tr["pos"][:, 0], tr["pos"][:, 1], lw=1.5, label=robot)
+        a.set_aspect("equal")
+        a.set_title(name)
+        a.set_xlabel("x [m]")
+        a.set_ylabel("y [m]")
+    ax[0].legend()
+    Path(plots).mkdir(parents=True, exist_ok=True)
+    path = str(Path(plots) / f"circle_{robot}.png")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def cli_step(args) -> int:
+    from companion.clitools import print_json
+
+    res = step_experiment(args.robot, args.seed)
+    if args.plots:
+        _plot_step(args.robot, res, args.plots)
+    pub = _public(res)
+    if args.json:
+        print_json(pub)
+    else:
+        paper = PAPER_STEP[args.robot]
+        print(f"step response, {args.robot} (lockstep)        sim     paper")
+        for key, unit in (("rise_time_s", "s"), ("mse_m", "m^2")):
+            for axis in "xyz":
+                print(f"  {key[:-2] if key.endswith('_s') else key[:-2]:9s} {axis}  [{unit}]  {pub[key][axis]:8.3f}  {paper[key][axis]:8.3f}")
+    return 0
+
+
+def cli_circle(args) -> int:
+    from companion.clitools import print_json
+
+    res = circle_experiment(args.robot, args.seed)
+    if args.plots:
+        _plot_circle(args.robot, res, args.plots)
+    pub = _public(res)
+    if args.json:
+        print_json(pub)
+    else:
+        paper = PAPER_CIRCLE[args.robot]
+        print(f"circle tracking, {args.robot} (lockstep), MSE x 1e-3: sim (paper)")
+        for name in ("slow", "fast"):
+            print(f"  {name:5s} " + "  ".join(f"{k} {pub['mse'][name][k]:7.2f} ({paper[name][k]:6.2f})"
+                                          for k in ("px", "py", "vx", "vy")))
+    return 0

@@ -1,0 +1,143 @@
+"""Lockstep coupling of the real companion with the simulated world, through the real bytes.
+
+The REAL CompanionCore and OffboardSession (companion/mavlink/session.py) talk to
+`sim_bridge.lockstep.Lockstep` exactly as they talk to PX4 in flight: MAVLink 2 packets built and
+parsed by pymavlink, Hall frames decoded from the emulated Nano's serial bytes by the Hall codec.
+Nothing of the simulator's internals reaches the companion; only the experiment code here reads the
+ground truth (to score a trial). Time is the simulation's: every control cycle (1/rate_hz) the
+runner stamps what arrived with `ls.t_s`, steps the core, sends its bytes and advances the world.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from companion.config import CompanionConfig
+from companion.control.se3 import pitch_of, tilt_of
+from companion.core import CompanionCore
+from companion.hall.codec import FrameDecoder
+from companion.mavlink.session import OffboardSession
+from companion.types import StampedHallFrame
+
+
+class _Wire:
+    """A file-like sink for pymavlink's `send` (the companion's outgoing bytes)."""
+
+    def __init__(self):
+        self.buf = bytearray()
+
+    def write(self, data) -> None:
+        self.buf += data
+
+    def take(self) -> bytes:
+        out = bytes(self.buf)
+        self.buf.clear()
+        return out
+
+
+@dataclass
+class Trace:
+    """Per control cycle: ground truth, the companion's phase, reference, and wall contact (bool)."""
+
+    t_s: list = field(default_factory=list)
+    pos: list = field(default_factory=list)
+    vel: list = field(default_factory=list)
+    pitch_deg: list = field(default_factory=list)
+    tilt_deg: list = field(default_factory=list)
+    arm_length_m: list = field(default_factory=list)
+    phase: list = field(default_factory=list)
+    ref_pos: list = field(default_factory=list)
+    est_pos: list = field(default_factory=list)
+    wall_contact: list = field(default_factory=list)
+    floor_contact: list = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+@dataclass
+class RunResult:
+    trace: dict
+    core: CompanionCore
+    summary: dict
+    first_contact_t_s: float | None
+    max_body_accel_after_contact_m_s2: float
+    failures: list
+
+
+class LockstepRun:
+    """A companion mission flown in lockstep. `run(t_max_s, stop=...)` -> RunResult."""
+
+    def __init__(self, robot: str, mission: str, config: CompanionConfig, seed: int = 0, walls=None,
+                 start_pos_nwu_m=(0.0, 0.0, 0.0), physics_hz: int = 1000):
+        from sim_bridge.lockstep import Lockstep
+
+        self.cfg = config
+        rate = config.control.rate_hz
+        self.steps_per_cycle = physics_hz / rate
+        if abs(self.steps_per_cycle - round(self.steps_per_cycle)) > 1e-9:
+            raise ValueError(f"physics_hz={physics_hz} is not a multiple of the control rate {rate:g} Hz")
+        self.dt_s = round(self.steps_per_cycle) / physics_hz
+        self.ls = Lockstep(robot=robot, walls=walls, seed=seed, physics_hz=physics_hz, start_pos_nwu_m=start_pos_nwu_m)
+        self.wire = _Wire()
+        self.mav = mavlink2.MAVLink(self.wire, srcSystem=config.link.system_id, srcComponent=config.link.component_id)
+        self.mav.robust_parsing = True
+        self.session = OffboardSession(self.mav, config)
+        self.decoder = FrameDecoder()
+        self.core = CompanionCore(config, mission)
+        self.trace = Trace()
+        names = [w.name for w in self.ls.world.walls]
+        self._floor_idx = {i for i, n in enumerate(names) if n == "floor"}
+
+    def cycle(self) -> None:
+        """One control cycle: bytes in -> core.step -> bytes out -> advance the world by 1/rate."""
+        ls, t = self.ls, self.ls.t_s
+        for msg in self.mav.parse_buffer(ls.mavlink_out()) or ():
+            self.session.receive(t, msg)
+        hall_bytes = ls.hall_out()
+        frames = tuple(StampedHallFrame(t, f) for f in self.decoder.feed(hall_bytes)) if hall_bytes else ()
+        out = self.core.step(t, self.session.inputs(frames))
+        for m in self.session.apply(t, out) + self.session.due(t):
+            self.mav.send(m)
+        ls.mavlink_in(self.wire.take())
+        self._record(out)
+        ls.advance(self.dt_s)
+
+    def _record(self, out) -> None:
+        w = self.ls.world
+        x = w.state.x
+        tr = self.trace
+        q = tuple(x[6:10])
+        tr.t_s.append(w.t_s)
+        tr.pos.append(x[0:3].copy())
+        tr.vel.append(x[3:6].copy())
+        tr.pitch_deg.append(math.degrees(pitch_of(q)))
+        tr.tilt_deg.append(math.degrees(tilt_of(q)))
+        tr.arm_length_m.append(x[13:17].copy() if len(x) >= 17 else np.full(4, np.nan))
+        tr.phase.append(out.phase)
+        s = self.core.signals
+        tr.ref_pos.append((s.get("ref_px", np.nan), s.get("ref_py", np.nan), s.get("ref_pz", np.nan)))
+        tr.est_pos.append((s.get("px", np.nan), s.get("py", np.nan), s.get("pz", np.nan)))
+        # contacts are costly: ask only when some wall is within the robot's reach
+        near = any(float(n @ x[0:3]) - off > -w._reach_m for n, off, _ in w._wall_geom)
+        contacts = w.robot.contacts(w.state) if near else ()
+        tr.wall_contact.append(any(c.wall_index not in self._floor_idx for c in contacts))
+        tr.floor_contact.append(any(c.wall_index in self._floor_idx for c in contacts))
+
+    def run(self, t_max_s: float, stop=None) -> RunResult:
+        """Cycle until the mission is done, `stop(self)` is true, or t_max_s of simulated time."""
+        for m in self.session.stream_requests():
+            self.mav.send(m)
+        self.ls.mavlink_in(self.wire.take())
+        while self.ls.t_s < t_max_s and not self.core.done:
+            self.cycle()
+            if self.session.failures:
+                break
+            if stop is not None and stop(self):
+                break
+        truth = self.ls.truth
+        return RunResult(self.trace.arrays(), self.core, self.core.summary(), truth.first_contact_t_s,
+                         truth.max_body_accel_after_contact_m_s2, list(self.session.failures))
