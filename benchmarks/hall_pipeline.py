@@ -144,14 +144,14 @@ class FreeFlight:
         return np.clip(u, 0.0, 12.0)
 
 
-def free_flight(duration_s=60.0, seed=1):
+def free_flight(duration_s=60.0, seed=1, noise_volts=0.005):
     from companion.control.trajectory import Circle, StepSetpoints
     from companion.types import FlatOutput
 
     ff = FreeFlight()
     s = ff.robot.initial_state(pos_nwu_m=(1.0, 0.0, 1.0))
-    emu = HallEmulator(seed=seed)
-    pipe = HallPipeline()
+    emu = HallEmulator(seed=seed, noise_volts=noise_volts)
+    pipe = HallPipeline(config=PipelineConfig(noise_volts=noise_volts))
     for f in emu.sample(0.0, s.arm_length_m):
         pipe.update(StampedHallFrame(WIRE_S, f), tuple(s.q_wxyz))
     w = 2.0  # period pi s
@@ -232,7 +232,7 @@ def main() -> int:
                   f"{r['with_velocity'][1]:5.1f}, accelerometer {r['imu_err_deg']:5.1f} deg")
     dur = 10.0 if args.quick else 60.0
     t0 = time.perf_counter()
-    false, max_f, max_d, rms_err, thr = free_flight(dur)
+    false, max_f, max_d, rms_err, thr = free_flight(dur, noise_volts=args.noise)
     print(f"\nfree flight {dur:.0f} s (circle period pi s, then steps): false detections {false}, "
           f"largest arm force {max_f:.1f} N, largest true |deflection| {max_d * 1e3:.3f} mm, "
           f"circle tracking rms {rms_err:.3f} m, final threshold {thr:.1f} N ({time.perf_counter() - t0:.0f} s wall)")

@@ -20,7 +20,8 @@ contact: the threshold follows the real sensor noise instead of a number tuned o
 event the detector re-arms once S - S_base stayed below rearm_fraction * threshold for rearm_time_s.
 
 Direction (unit vector, centre -> contact, as ImpactEvent documents):
-- Hall only: per pair the arm with the larger force is the loaded one, carrying g along -e_j; the
+- Hall only: per pair the loaded arm (the one facing the approach when the velocity is known, else
+  the one with the larger force) carries g along -e_j; the
   normal n solves n || sum g_j e_j / (e_j . n) (fixed point; exact for a contact on one arm's axis
   and for a symmetric two-arm contact). It lies in the body xy plane: the arms cannot see pitch, and
   a one-arm contact reads as along that arm (up to 45 deg yaw error).
@@ -228,11 +229,24 @@ class HallImpactDetector:
 
     def _characterize(self, arm, f, q_wxyz, vel_nwu_m_s, pos_nwu_m) -> ImpactEvent:
         cfg = self.cfg
-        # Per opposite pair: the inertial loads cancel in the sum; the larger arm force marks the loaded arm.
+        vels = [v for _, v in self._vel_hist] if vel_nwu_m_s is not None else []
+        u = None  # approach direction in the body frame, from the oldest velocity in the window
+        if vels:
+            v_flu = quat_rotate_inv(q_wxyz, vels[0])
+            if math.sqrt(sum(c * c for c in v_flu)) >= cfg.min_prior_speed_m_s:
+                u = _unit(v_flu)
+        # Per opposite pair the inertial loads cancel in the sum. The loaded arm of the pair is the one
+        # facing the approach when the velocity is known (robust), else the one with the larger force
+        # (early in a contact the two differ by little more than the noise).
         pairs = []
         for a, b in ((0, 2), (1, 3)):
             g = f[a] + f[b]
-            pairs.append((g, a if f[a] >= f[b] else b))
+            face = (_E[a][0] * u[0] + _E[a][1] * u[1]) if u is not None else 0.0
+            if abs(face) > 0.1:
+                j = a if face > 0 else b
+            else:
+                j = a if f[a] >= f[b] else b
+            pairs.append((g, j))
         gmax = max(g for g, _ in pairs)
         loaded = [(g, j) for g, j in pairs if g > 0.0 and g >= cfg.contact_share * gmax]
         arms = [j for _, j in loaded]
@@ -240,12 +254,8 @@ class HallImpactDetector:
         for g, j in loaded:
             force_on[j] = g
         n = hall_direction_flu(force_on, arms)
-        vels = [v for _, v in self._vel_hist] if vel_nwu_m_s is not None else []
-        if vels:
-            v_flu = quat_rotate_inv(q_wxyz, vels[0])  # the oldest in the window: before the contact
-            u = _unit(v_flu)
-            if u is not None and math.sqrt(sum(c * c for c in v_flu)) >= cfg.min_prior_speed_m_s:
-                n = _unit(constrain_to_arm_cone(u, arms, force_on)) or n
+        if u is not None:
+            n = _unit(constrain_to_arm_cone(u, arms, force_on)) or n
         cos = [max(_E[j][0] * n[0] + _E[j][1] * n[1] + _E[j][2] * n[2], 0.3) for j in arms]
         force = sum(force_on[j] / c for j, c in zip(arms, cos))
         n_nwu = _unit(quat_rotate(q_wxyz, n)) or n

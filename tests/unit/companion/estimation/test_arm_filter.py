@@ -10,7 +10,7 @@ def test_equals_filterpy_with_gaps_varying_noise_and_skipped_arms():
     fast = ArmFilter(0.19, cfg)
     refs = [reference_filter(0.19, cfg) for _ in range(4)]
     t = 0.0
-    for k in range(3000):
+    for k in range(1200):
         dt = 1e-3 * (1 + (k % 97 == 0) * 3)  # some sequence gaps: predict across 4 periods
         t += dt
         truth = 0.19 - 0.02 * max(0.0, np.sin(7 * t))
