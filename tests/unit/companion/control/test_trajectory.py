@@ -61,9 +61,12 @@ def test_wall_plan_reaches_speed_and_pitch_at_plan_point(speed, pitch):
     assert np.all(np.diff(xs) >= -1e-12) and np.all(vs >= -1e-9)
     assert np.max(np.abs(np.diff(vs))) < 15.0 * (ts[1] - ts[0]) + 1e-9
     # smooth where the attitude must follow: the run-up and the contact blend have no acceleration jump
+    # (bounded jerk: smoothstep's slope is 1.5 / lead, sin^2's is pi / T_r; plus one 1 ms grid step)
     t_a = np.linspace(2.0, w.t_plan_s, 800)
     acc = np.array([w.update(t).acc_nwu_m_s2[0] for t in t_a])
-    assert np.max(np.abs(np.diff(acc))) < 0.2
+    T_r = 2 * w.v_cruise / w.a_r
+    jerk_max = max(1.5 * abs(w.a_c) / w.lead_s, math.pi * w.a_r / T_r)
+    assert np.max(np.abs(np.diff(acc))) <= jerk_max * ((t_a[1] - t_a[0]) + WallApproach.GRID_S)
     assert w.update(w.end_time() + 1).vel_nwu_m_s == (0.0, 0.0, 0.0)
     assert math.isclose(np.max(np.abs(np.diff(xs) / np.diff(ts) - vs[:-1])), 0, abs_tol=0.02)
 
