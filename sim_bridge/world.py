@@ -5,10 +5,10 @@ One pure object (time is its own simulation time, advanced by `step`), shared by
 goes). Per physics step, at sim time t (state at t):
 
 1. on a control tick: IMU sample and estimate at t, autopilot -> rotor thrust commands;
-   the emulated Nano samples the arm lengths up to t (frames at its own 1 kHz clock);
 2. the motor model lags/limits the commands over [t, t+dt];
 3. the dynamics integrates [t, t+dt] with those thrusts;
-4. the MAVLink endpoint emits whatever is due by t+dt.
+4. the emulated Nano samples the arm lengths up to t+dt (frames at its own 1 kHz clock);
+5. the MAVLink endpoint emits whatever is due by t+dt.
 
 Frames: world NWU, body FLU. Ground truth (`truth()`) is exact, the telemetry is what PX4 reports.
 """
@@ -26,6 +26,9 @@ from .autopilot.mixer import MotorModel
 from .mavlink_server import Px4Endpoint
 
 DEFAULT_WALL_X_M = 2.75
+#: Emulated Nano feeding (World._sample_hall): arms "still" below this rate; idle call period.
+HALL_STILL_M_S = 1e-3
+HALL_IDLE_S = 0.01
 
 
 def default_walls(wall_x_m: float | None = DEFAULT_WALL_X_M):
@@ -118,6 +121,8 @@ class World:
         self._thrust_N = [0.0, 0.0, 0.0, 0.0]
         self._accel = (0.0, 0.0, 0.0)
         self._hall_buf = bytearray()
+        self._hall_last_t = -math.inf
+        self._hall_moving = True
         self._mav_out: dict[str, bytearray] = {lid: bytearray() for lid in self.endpoint.links}
         self._max_acc = 0.0
         self._max_acc_after = 0.0
@@ -148,6 +153,8 @@ class World:
         self.state = s
         self._thrust_N = thrust
         self.k += 1
+        if self.hall is not None:
+            self._sample_hall(self.t_s, s.x)
         a = (s.x[3:6] - v0) / self.dt_s
         self._accel = (float(a[0]), float(a[1]), float(a[2]))
         amag = float(math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]))
@@ -181,8 +188,17 @@ class World:
         self.endpoint.update_sensors(imu)
         lengths = x[13:17] if self.params.compliant else None
         self._cmd_N = self.autopilot.update(t, est, lengths)
-        if self.hall is not None:
+
+    def _sample_hall(self, t: float, x) -> None:
+        """Feed the emulated Nano. It interpolates arm lengths linearly between calls, so while the
+        arms move we call it every physics step (1 kHz, the Nano's rate); while they are still
+        (|dl/dt| < HALL_STILL_M_S, i.e. < 10 um of travel per HALL_IDLE_S, well under one ADC
+        count) every HALL_IDLE_S. Same frames, a fraction of the cost in free flight."""
+        moving = max(abs(float(v)) for v in x[17:21]) > HALL_STILL_M_S
+        if moving or self._hall_moving or t - self._hall_last_t >= HALL_IDLE_S - 1e-9:
             self._hall_buf += self.hall.sample_bytes(t, x[13:17])
+            self._hall_last_t = t
+        self._hall_moving = moving
 
     def _track_contacts(self, s) -> None:
         x = s.x
