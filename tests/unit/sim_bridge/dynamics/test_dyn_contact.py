@@ -111,3 +111,17 @@ def test_friction_opposes_sliding():
     for c in cs:
         assert c.force_nwu_N[1] < 0.0
         assert abs(c.force_nwu_N[1]) == pytest.approx(0.8 * c.normal_force_N, rel=1e-3)
+
+
+def test_rocking_on_the_floor_is_conservative():
+    # Elastic, frictionless floor; the tilted robot lands on one cage, rocks onto others: the smoothed
+    # ring contact must act at the gradient point of its penetration, or energy drifts.
+    robot = make_robot(ARQ.with_(b_l_N_s_m=0.0), walls=[floor(c_a=0.0, mu=0.0)], rtol=1e-10, atol=1e-12)
+    s = robot.initial_state(pos_nwu_m=(0.0, 0.0, 0.03), q_wxyz=(0.995, 0.06, 0.08, 0.0))
+    e0 = robot.energy_J(s)
+    arms = set()
+    for _ in range(1000):
+        s = robot.step(s, np.zeros(4), 1e-3)
+        arms.update(c.arm for c in robot.contacts(s))
+    assert len(arms) >= 3
+    assert abs(robot.energy_J(s) - e0) / e0 < 1e-6
