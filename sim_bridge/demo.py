@@ -1,0 +1,201 @@
+"""`make demo`: the emulated robot and the companion as two processes, flying into a wall and back.
+
+    python -m sim_bridge.demo --out DIR [--robot arq|quad] [--mission wall|hover|step|circle] [--speed 2.0]
+
+1. starts `arq-sim serve --robot arq` (emulated PX4 on UDP like PX4 SITL, the emulated Nano on a
+   pseudo-terminal symlinked to DIR/nano, ground truth logged to DIR/truth.csv);
+2. starts `arq-companion run --mission wall` with a MAVLink URL and a serial path -- nothing else
+   connects the two processes;
+3. the companion takes off, flies at the wall (x = 2.75 m, unknown to it) at 2 m/s, detects the
+   impact from the Hall sensors, recovers to the eq. (17) setpoint, hovers, lands and exits;
+4. prints the companion's JSON summary and writes DIR/demo.png (truth and companion signals).
+Exit status: 0 when the mission completed.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+SERVE_START_TIMEOUT_S = 120.0  # first run compiles the dynamics kernels (numba)
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def demo_config(path: Path, robot: str, speed: float) -> Path:
+    """The companion's TOML for the demo: robot, and where the offline plan expects the wall (centre x)."""
+    from sim_bridge.dynamics import ARQ, QUAD
+
+    p = ARQ if robot == "arq" else QUAD
+    plan_x = 2.75 - (p.arm_length_m / math.sqrt(2) + p.cage_radius_m)
+    path.write_text(
+        "# arq-companion configuration for the demo (docs/companion.md lists every key)\n"
+        f"[vehicle]\nrobot = \"{robot}\"\n\n"
+        f"[mission]\nwall_speed_m_s = {speed}\nwall_plan_x_m = {plan_x:.3f}\nhover_s = 3.0\n")
+    return path
+
+
+def start_serve(out: Path, robot: str, port: int, duration_s: float) -> tuple[subprocess.Popen, Path]:
+    link = out / "nano"
+    if link.is_symlink() or link.exists():
+        link.unlink()
+    cmd = [sys.executable, "-m", "sim_bridge.cli", "serve", "--robot", robot,
+           "--mavlink", f"udp://127.0.0.1:{port}", "--mavlink-bind", "udp://127.0.0.1:0", "--gcs", "none",
+           "--hall-link", str(link), "--truth-log", str(out / "truth.csv"), "--duration", f"{duration_s:g}"]
+    log = open(out / "serve.log", "w")
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.monotonic() + SERVE_START_TIMEOUT_S
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"arq-sim serve exited early (status {proc.returncode}); see {out / 'serve.log'}")
+        if robot == "quad" or link.exists():
+            return proc, link
+        time.sleep(0.1)
+    stop(proc)
+    raise RuntimeError(f"arq-sim serve did not start within {SERVE_START_TIMEOUT_S:g} s; see {out / 'serve.log'}")
+
+
+def stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> int | None:
+    """SIGINT the process (its own session), then SIGKILL if it does not exit."""
+    if proc.poll() is None:
+        try:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return proc.returncode
+
+
+def companion_cmd(port: int, hall: Path, config: Path, mission: str, log_dir: Path) -> list[str]:
+    return [sys.executable, "-m", "companion.cli", "run", "--mavlink", f"udpin://127.0.0.1:{port}",
+            "--hall", str(hall), "--config", str(config), "--mission", mission, "--log", str(log_dir), "--json"]
+
+
+def run_demo(out_dir: str | Path, robot: str = "arq", mission: str = "wall", speed: float = 2.0,
+             timeout_s: float = 120.0) -> tuple[int, dict | None, Path]:
+    """Run both processes; returns (companion exit status, its JSON summary or None, out dir)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    port = free_udp_port()
+    cfg = demo_config(out / "companion.toml", robot, speed)
+    serve, hall = start_serve(out, robot, port, timeout_s + 30)
+    try:
+        hall_url = str(hall) if robot == "arq" else "loop://"
+        with open(out / "companion.log", "w") as err:
+            comp = subprocess.run(companion_cmd(port, Path(hall_url), cfg, mission, out / "logs"),
+                                  stdout=subprocess.PIPE, stderr=err, text=True, timeout=timeout_s)
+        summary = json.loads(comp.stdout) if comp.stdout.strip() else None
+        return comp.returncode, summary, out
+    finally:
+        stop(serve)
+
+
+def _read_csv(path: Path) -> dict[str, list[float]]:
+    cols: dict[str, list[float]] = {}
+    with open(path, newline="") as fh:
+        r = csv.DictReader(fh)
+        for row in r:
+            for k, v in row.items():
+                try:
+                    cols.setdefault(k, []).append(float(v))
+                except (TypeError, ValueError):
+                    cols.setdefault(k, []).append(float("nan"))
+    return cols
+
+
+def plot_demo(out: Path, summary: dict) -> Path:
+    """Ground truth (p_x, v_x, pitch, height) against time; dashed: the wall contact."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    truth = {k: np.asarray(v) for k, v in _read_csv(out / "truth.csv").items()}
+    t = truth["t_s"]
+    qw, qx, qy, qz = truth["qw"], truth["qx"], truth["qy"], truth["qz"]
+    pitch = np.degrees(np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1, 1)))
+    fig, ax = plt.subplots(4, 1, sharex=True, figsize=(8, 8))
+    ax[0].plot(t, truth["x_nwu_m"], label="truth")
+    ax[0].axhline(2.75, color="r", lw=0.8, label="wall")
+    ax[0].set_ylabel("p_x [m]")
+    ax[1].plot(t, truth["vx_nwu_m_s"])
+    ax[1].set_ylabel("v_x [m/s]")
+    ax[2].plot(t, pitch)
+    ax[2].set_ylabel("pitch [deg]")
+    ax[3].plot(t, truth["z_nwu_m"])
+    ax[3].set_ylabel("height [m]")
+    ax[3].set_xlabel("simulation time [s]")
+    ax[0].legend(loc="upper left")
+    if summary.get("impacts"):
+        t_hit = _truth_time_of_impact(t, truth)
+        for a in ax:
+            a.axvline(t_hit, color="k", ls="--", lw=0.8)
+    done = "completed" if summary.get("completed") else "NOT completed"
+    fig.suptitle(f"demo: {summary.get('mission')} mission {done}; impacts: {len(summary.get('impacts', []))}")
+    fig.tight_layout()
+    path = out / "demo.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _truth_time_of_impact(t, truth) -> float:
+    """Ground-truth time of the largest x deceleration (the wall contact)."""
+    import numpy as np
+
+    vx = truth["vx_nwu_m_s"]
+    if len(vx) < 3:
+        return float("nan")
+    return float(t[int(np.argmin(np.diff(vx)))])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sim_bridge.demo", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="out/demo", help="directory for logs, truth and the plot")
+    ap.add_argument("--robot", choices=["arq", "quad"], default="arq")
+    ap.add_argument("--mission", choices=["wall", "hover", "step", "circle"], default="wall")
+    ap.add_argument("--speed", type=float, default=2.0, help="wall approach speed, m/s")
+    ap.add_argument("--timeout", type=float, default=120.0, help="give up after this many seconds")
+    args = ap.parse_args(argv)
+    if not 0.3 <= args.speed <= 3.5:
+        print("demo: error: --speed must be in [0.3, 3.5] m/s", file=sys.stderr)
+        return 2
+    print(f"demo: starting arq-sim serve --robot {args.robot} and arq-companion run --mission {args.mission} "
+          f"(two processes, MAVLink over UDP + the emulated Nano's pty); output in {args.out}", flush=True)
+    try:
+        code, summary, out = run_demo(args.out, args.robot, args.mission, args.speed, args.timeout)
+    except (RuntimeError, subprocess.TimeoutExpired) as exc:
+        print(f"demo: error: {exc}", file=sys.stderr)
+        return 1
+    if summary is None:
+        print(f"demo: the companion printed no summary (exit {code}); see {Path(args.out) / 'companion.log'}",
+              file=sys.stderr)
+        return 1
+    print(json.dumps(summary, indent=2))
+    try:
+        print(f"demo: plot written to {plot_demo(out, summary)}")
+    except (OSError, KeyError, ValueError) as exc:
+        print(f"demo: could not plot ({exc})", file=sys.stderr)
+    print(f"demo: companion exit status {code}; logs: {summary.get('log_dir')}, companion stderr: "
+          f"{out / 'companion.log'}, simulator: {out / 'serve.log'}")
+    return 0 if code == 0 else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
