@@ -102,8 +102,7 @@ class World:
         self.dt_s = 1.0 / cfg.physics_hz
         self._ctrl_div = cfg.physics_hz // cfg.control_hz
         self.k = 0  # physics steps taken; t_s = k * dt_s exactly (no float drift)
-        q0 = (math.cos(0.5 * cfg.start_yaw_rad), 0.0, 0.0, math.sin(0.5 * cfg.start_yaw_rad))
-        self.state = self.robot.initial_state(pos_nwu_m=cfg.start_pos_nwu_m, q_wxyz=q0)
+        self.state = self._initial_state(cfg)
         self.airframe = Airframe.from_params(params)
         self.autopilot = Autopilot(self.airframe, cfg.autopilot)
         ss = np.random.SeedSequence(cfg.seed)
@@ -134,6 +133,16 @@ class World:
     @property
     def t_s(self) -> float:
         return self.k * self.dt_s
+
+    def _initial_state(self, cfg: WorldConfig):
+        """At rest; a start on (or below) a floor becomes the static equilibrium on it, not a drop."""
+        x0, y0, z0 = (float(v) for v in cfg.start_pos_nwu_m)
+        for i, w in enumerate(self.walls):
+            n = w.normal_nwu
+            if abs(n[0]) < 1e-9 and abs(n[1]) < 1e-9 and n[2] < 0 and z0 <= -w.offset_m + 1e-3:
+                return self.robot.resting_state(i, pos_xy_m=(x0, y0), yaw_rad=cfg.start_yaw_rad)
+        q0 = (math.cos(0.5 * cfg.start_yaw_rad), 0.0, 0.0, math.sin(0.5 * cfg.start_yaw_rad))
+        return self.robot.initial_state(pos_nwu_m=(x0, y0, z0), q_wxyz=q0)
 
     # --- stepping ----------------------------------------------------------------------------
     def warm_up(self) -> None:
