@@ -145,7 +145,6 @@ class FreeFlight:
 
 
 def free_flight(duration_s=60.0, seed=1, noise_volts=0.005):
-    from companion.control.trajectory import Circle, StepSetpoints
     from companion.types import FlatOutput
 
     ff = FreeFlight()
