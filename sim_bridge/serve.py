@@ -109,6 +109,23 @@ class PacingStats:
     steps: int = 0
     max_lag_s: float = 0.0
     rx_datagrams: int = 0
+    busy_s: float = 0.0  # wall time spent computing steps (World.step + I/O around it)
+    wall_s: float = 0.0
+
+    def percentiles_ms(self, qs=(50, 90, 99, 99.9)) -> dict[float, float]:
+        lags = sorted(self.lags_s)
+        if not lags:
+            return {q: 0.0 for q in qs}
+        return {q: lags[min(len(lags) - 1, int(q / 100.0 * (len(lags) - 1)))] * 1e3 for q in qs}
+
+    def summary(self) -> str:
+        """One line: steps, how late steps ran behind the wall clock (percentiles, max)."""
+        p = self.percentiles_ms()
+        late = sum(1 for x in self.lags_s if x > 0.002)
+        return (f"{self.steps} steps, lag behind wall clock p50 {p[50]:.2f} p90 {p[90]:.2f} p99 {p[99]:.2f} "
+                f"p99.9 {p[99.9]:.2f} max {self.max_lag_s * 1e3:.2f} ms, {late} steps > 2 ms late, "
+                f"{self.rx_datagrams} datagrams in, busy {100 * self.busy_s / max(self.wall_s, 1e-9):.0f} % of wall time "
+                f"({1e6 * self.busy_s / max(self.steps, 1):.0f} us per step)")
 
     def record(self, lag_s: float) -> None:
         self.steps += 1
@@ -237,18 +254,22 @@ class Server:
             # run every step whose time has come (catch up), reading input in between
             n = 0
             while w.t_s + dt <= (self.clock() - t0) + 1e-9 and n < 50:
+                c0 = self.clock()
                 self._pump_in()
                 w.step()
-                self.stats.record((self.clock() - t0) - w.t_s)
+                c1 = self.clock()
+                self.stats.record(c1 - t0 - w.t_s)
                 if self._truth_writer is not None and w.k % self._truth_every == 0:
                     self._truth_writer.writerow([f"{v:.6g}" for v in w.truth_row()])
                 self._pump_out()
+                self.stats.busy_s += self.clock() - c0
                 n += 1
                 if duration_s is not None and w.t_s >= duration_s - 1e-9:
                     break
             if now - last_print > 0.2:
                 self._print_logs()
                 last_print = now
+        self.stats.wall_s = self.clock() - t0
         self._print_logs()
 
     def close(self) -> None:
@@ -335,9 +356,5 @@ def cli_serve(args: argparse.Namespace) -> int:
         pass
     finally:
         server.close()
-    st = server.stats
-    lags = sorted(st.lags_s)
-    p99 = lags[int(0.99 * (len(lags) - 1))] * 1e3 if lags else 0.0
-    print(f"arq-sim serve: stopped at t={w.t_s:.3f} s, {st.steps} steps, lag p99 {p99:.2f} ms, max {st.max_lag_s * 1e3:.2f} ms",
-          flush=True)
+    print(f"arq-sim serve: stopped at t={w.t_s:.3f} s, {server.stats.summary()}", flush=True)
     return 0
