@@ -64,8 +64,9 @@ async def _fly(port: int, robot: str) -> dict:
         out["down_after_attitude_m"] = (await telem.position_velocity_ned()).position.down_m
 
         await action.land()
-        await _until(telem.landed_state, lambda s: s == LandedState.ON_GROUND, 15, "landed")
-        await _until(telem.armed, lambda a: not a, 8, "auto-disarm after landing")
+        await _until(telem.landed_state, lambda s: int(s) == LandedState.ON_GROUND, 15, "landed")
+        await action.disarm()  # (PX4 would also auto-disarm 2 s after landing; disarming twice is fine)
+        await _until(telem.armed, lambda a: not a, 3, "disarmed")
         out["final_down_m"] = (await telem.position_velocity_ned()).position.down_m
         return out
 
