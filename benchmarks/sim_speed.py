@@ -57,7 +57,7 @@ def count_steps(params):
     s = _start(robot)
     acc = rej = contact_ms = 0
     for _ in range(int(round(T_END_S / DT_S))):
-        x, a, r = _int.integrate(robot._id, s.x, u, DT_S, robot._P, robot._W, robot.rtol, robot.atol, robot.h_max_s)
+        x, a, r = _int.integrate(s.x, u, DT_S, robot._P, robot._W)
         s = type(s)(s.t_s + DT_S, x)
         acc, rej = acc + a, rej + r
         contact_ms += robot.penetration_m(s) > 0.0

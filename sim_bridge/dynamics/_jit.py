@@ -34,13 +34,18 @@ def _cache_dir() -> str | None:
 _CACHE_DIR = _cache_dir()
 
 
-def kernel(fn):
-    """Compile `fn` in nopython mode, cached under the source-hash directory when writable."""
+def kernel(fn=None, **options):
+    """Compile `fn` in nopython mode, cached under the source-hash directory when writable.
+
+    Use as @kernel or @kernel(inline="always") (options go to numba.njit).
+    """
+    if fn is None:
+        return lambda f: kernel(f, **options)
     if _CACHE_DIR is None:
-        return njit(cache=False)(fn)
+        return njit(cache=False, **options)(fn)
     old = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = _CACHE_DIR
     try:
-        return njit(cache=True)(fn)
+        return njit(cache=True, **options)(fn)
     finally:
         numba.config.CACHE_DIR = old

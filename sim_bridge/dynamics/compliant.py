@@ -20,7 +20,7 @@ import numpy as np
 from sim_bridge.dynamics._jit import kernel
 
 from sim_bridge.dynamics.contact import ARM_DIRS, P_BL, P_G, P_I0, P_KL, P_L, P_MA, P_MB, cross, quat_to_rot
-from sim_bridge.dynamics.loads import external_loads, quat_derivative_into, solve_spd
+from sim_bridge.dynamics.loads import external_loads, quat_derivative_into, solve_spd_inplace
 
 
 @kernel
@@ -66,12 +66,13 @@ def deriv_compliant(x, u, P, W, locked):
     g = P[P_G]
     # Gravity in the body frame: R^T (0, 0, -g).
     gb0, gb1, gb2 = -g * R[2, 0], -g * R[2, 1], -g * R[2, 2]
-    F = np.zeros(3)
-    tau = np.zeros(3)
-    Q = np.zeros(4)
+    work = np.zeros(20)  # one allocation: F (3), tau (3), Q (4), b (6), unused (4)
+    F = work[0:3]
+    tau = work[3:6]
+    Q = work[6:10]
+    b = work[10:16]
     external_loads(x, u, P, W, R, F, tau, Q)
     A = np.zeros((6, 6))
-    b = np.zeros(6)
     I0 = P[P_I0:P_I0 + 9]
     for r in range(3):
         A[r, r] = m
@@ -82,7 +83,7 @@ def deriv_compliant(x, u, P, W, locked):
     b[1] = R[0, 1] * F[0] + R[1, 1] * F[1] + R[2, 1] * F[2] + m * gb1
     b[2] = R[0, 2] * F[0] + R[1, 2] * F[1] + R[2, 2] * F[2] + m * gb2
     b[3], b[4], b[5] = tau[0], tau[1], tau[2]
-    rarm = np.zeros(4)
+    rarm = work[16:20]
     for j in range(4):
         e = ARM_DIRS[j]
         e0, e1, e2 = e[0], e[1], e[2]
@@ -141,7 +142,8 @@ def deriv_compliant(x, u, P, W, locked):
                 b[r] -= e[r] * rarm[j]
                 for c in range(3):
                     A[r, c] -= ma * e[r] * e[c]
-    y = solve_spd(A, b, 6)
+    solve_spd_inplace(A, b, 6)
+    y = b
     if not locked:
         for j in range(4):
             e = ARM_DIRS[j]

@@ -33,7 +33,9 @@ from sim_bridge.dynamics._jit import kernel
 P_MB, P_MA, P_I0, P_L, P_R0, P_CTAU, P_KL, P_BL, P_G, P_EPS, P_VEPS = 0, 1, 2, 11, 12, 13, 14, 15, 16, 17, 18
 # Whole-robot inertia at full arm length and its inverse (rigid model), 3x3 row-major each.
 P_ITOT, P_IINV = 20, 29
-N_PARAMS = 40
+# Integrator settings, filled by Robot: model id, rtol, atol, largest step [s].
+P_MODEL, P_RTOL, P_ATOL, P_HMAX = 40, 41, 42, 43
+N_PARAMS = 44
 
 ARM_DIRS = np.array(
     [[np.sqrt(0.5), np.sqrt(0.5), 0.0], [np.sqrt(0.5), -np.sqrt(0.5), 0.0],
@@ -59,7 +61,7 @@ class Contact:
     force_nwu_N: np.ndarray
 
 
-@kernel
+@kernel(inline="always")
 def quat_to_rot(q):
     """Rotation matrix (body -> world) of a unit quaternion q = (w, x, y, z)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -81,7 +83,7 @@ def cross(a, b):
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-@kernel
+@kernel(inline="always")
 def cage_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
     """Contact of one cage with one wall, allocation-free (the simulator's inner loop).
 

@@ -19,7 +19,7 @@ import numpy as np
 from sim_bridge.dynamics._jit import kernel
 
 from sim_bridge.dynamics.compliant import deriv_compliant
-from sim_bridge.dynamics.contact import max_penetration
+from sim_bridge.dynamics.contact import P_ATOL, P_HMAX, P_MODEL, P_RTOL, max_penetration
 from sim_bridge.dynamics.rigid import deriv_rigid
 
 RIGID, COMPLIANT, LOCKED = 0, 1, 2
@@ -46,8 +46,8 @@ def deriv(model, x, u, P, W):
 
 
 @kernel
-def integrate(model, x0, u, dt, P, W, rtol, atol, h_max):
-    """Advance x0 by dt [s] with constant rotor thrusts u [N].
+def integrate(x0, u, dt, P, W):
+    """Advance x0 by dt [s] with constant rotor thrusts u [N]; model and tolerances are in P.
 
     Returns (x1, number of accepted steps, number of rejected steps); (x0, -1, 0) if u is not finite.
     The first trial step is min(dt, h_max), so the result depends only on the arguments.
@@ -55,6 +55,8 @@ def integrate(model, x0, u, dt, P, W, rtol, atol, h_max):
     for j in range(u.shape[0]):
         if not np.isfinite(u[j]):
             return x0.copy(), -1, 0
+    model = int(P[P_MODEL])
+    rtol, atol, h_max = P[P_RTOL], P[P_ATOL], P[P_HMAX]
     x = x0.copy()
     t = 0.0
     h = min(dt, h_max)

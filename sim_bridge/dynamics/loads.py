@@ -12,7 +12,7 @@ from sim_bridge.dynamics._jit import kernel
 from sim_bridge.dynamics.contact import ARM_DIRS, P_CTAU, P_EPS, P_R0, P_VEPS, YAW_SIGNS, cage_contact_scalar
 
 
-@kernel
+@kernel(inline="always")
 def external_loads(x, u, P, W, R, F, tau, Q):
     """Add the loads other than gravity and arm springs into F, tau, Q (zeroed by the caller).
 
@@ -51,7 +51,7 @@ def external_loads(x, u, P, W, R, F, tau, Q):
                 Q[j] += e[0] * b0 + e[1] * b1 + e[2] * b2
 
 
-@kernel
+@kernel(inline="always")
 def quat_derivative_into(q, om, out):
     """out[0:4] = dq/dt = 1/2 q (x) (0, omega_body), w-first."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -62,7 +62,31 @@ def quat_derivative_into(q, om, out):
     out[3] = 0.5 * (w * c + x * b - y * a)
 
 
-@kernel
+@kernel(inline="always")
+def solve_spd_inplace(A, b, n):
+    """Solve A y = b for a symmetric positive definite n x n A; A becomes its Cholesky factor, b y."""
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            if i == j:
+                A[i, i] = np.sqrt(s)
+            else:
+                A[i, j] = s / A[j, j]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= A[i, k] * b[k]
+        b[i] = s / A[i, i]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= A[k, i] * b[k]
+        b[i] = s / A[i, i]
+
+
+@kernel(inline="always")
 def solve_spd(A, b, n):
     """Solve A y = b for a symmetric positive definite n x n A (Cholesky, in place on copies)."""
     Lm = np.zeros((n, n))

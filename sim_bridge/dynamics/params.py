@@ -268,7 +268,7 @@ MAT_K_C_N_M = K_C_MAT_N_M
 
 def pack_params(p: RobotParams) -> np.ndarray:
     """Flat float64 vector for the jitted models (index names P_* in contact.py)."""
-    out = np.zeros(40)
+    out = np.zeros(44)  # 40..43: integrator settings, set by Robot
     out[0] = p.body_mass_kg
     out[1] = p.arm_mass_kg
     out[2:11] = p.body_inertia_kg_m2.ravel()

@@ -4,6 +4,7 @@ Pure: no I/O, no clock; time is carried in the state and advanced by `step`.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -13,7 +14,9 @@ from companion.errors import UserError, require_finite, require_positive
 from companion.types import ARM_DIRS_FLU
 from sim_bridge.dynamics import integrate as _int
 from sim_bridge.dynamics.compliant import energy_compliant
-from sim_bridge.dynamics.contact import Contact, cage_contact, contact_potential, max_penetration, quat_to_rot
+from sim_bridge.dynamics.contact import (
+    P_ATOL, P_HMAX, P_MODEL, P_RTOL, Contact, cage_contact, contact_potential, max_penetration, quat_to_rot,
+)
 from sim_bridge.dynamics.params import RobotParams, Wall, pack_params, pack_walls
 
 
@@ -84,7 +87,9 @@ class Robot:
         self.rtol, self.atol, self.h_max_s = float(rtol), float(atol), float(h_max_s)
         self._id = self._MODELS[model]
         self._P = pack_params(params)
+        self._P[P_MODEL], self._P[P_RTOL], self._P[P_ATOL], self._P[P_HMAX] = self._id, rtol, atol, h_max_s
         self._W = pack_walls(self.walls)
+        self._integrate = _int.integrate
 
     def __repr__(self) -> str:
         return f"Robot({self.params.name}, model={self.model}, walls={len(self.walls)})"
@@ -159,13 +164,14 @@ class Robot:
 
     def step(self, s: State, rotor_thrusts_N, dt_s: float) -> State:
         """Advance by dt_s [s] holding the rotor thrusts [N] (arm order 1..4); adaptive substeps."""
-        if not (dt_s > 0.0 and np.isfinite(dt_s)):
+        if not 0.0 < dt_s < math.inf:
             raise UserError(f"dt_s must be a finite number > 0, got {dt_s!r}")
+        dt_s = float(dt_s)
         u = self._u(rotor_thrusts_N, check_finite=False)  # the kernel checks (cheaper than numpy here)
-        x1, n_acc, _ = _int.integrate(self._id, s.x, u, float(dt_s), self._P, self._W, self.rtol, self.atol, self.h_max_s)
+        x1, n_acc, _ = self._integrate(s.x, u, dt_s, self._P, self._W)
         if n_acc < 0:
             self._bad_u(u)
-        return State(s.t_s + float(dt_s), x1)
+        return State(s.t_s + dt_s, x1)
 
     def accel_nwu_m_s2(self, s: State, rotor_thrusts_N) -> np.ndarray:
         """Main body linear acceleration [m/s^2], world NWU. The IMU's specific force is R^T (a + g e_z)."""
