@@ -114,6 +114,35 @@ def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, a
     return out
 
 
+def imu_impact_case(speed, imu_hz, seed, dt_s=2e-4):
+    """Quad (rigid) into the wall; the accelerometer (16 g range, 0.05 m/s^2 noise) sampled at imu_hz."""
+    from companion.estimation.imu_impact import ImuImpactConfig, ImuImpactDetector
+    from companion.types import ImuSample
+    from sim_bridge.dynamics import QUAD, Wall, make_robot
+
+    robot = make_robot(QUAD, walls=[Wall((1, 0, 0), 1.0)])
+    rng = np.random.default_rng(seed)
+    reach = 0.19 * math.sqrt(0.5) + 0.11
+    s = robot.initial_state(pos_nwu_m=(1.0 - reach - speed * rng.uniform(0.02, 0.03), 0, 1), vel_nwu_m_s=(speed, 0, 0))
+    thrust = [robot.params.mass_kg * 9.81 / 4] * 4
+    det = ImuImpactDetector(ImuImpactConfig(mass_kg=robot.params.mass_kg))
+    period = 1.0 / imu_hz
+    t_next = rng.uniform(0, period)
+    t_contact = None
+    while s.t_s < 0.1:
+        s = robot.step(s, thrust, dt_s)
+        if t_contact is None and robot.contacts(s):
+            t_contact = s.t_s - dt_s / 2
+        if s.t_s >= t_next:
+            t_next += period
+            a = np.clip(robot.specific_force_flu_m_s2(s, thrust) + rng.normal(0, 0.05, 3), -16 * 9.81, 16 * 9.81)
+            ev = det.update(ImuSample(s.t_s, tuple(a), (0, 0, 0)), tuple(s.q_wxyz), sum(thrust) / robot.params.mass_kg,
+                            tuple(s.vel_nwu_m_s))
+            if ev is not None:
+                return (ev.t_s - t_contact) * 1e3, angle_deg(ev.direction_nwu, (1, 0, 0))
+    return float("inf"), float("nan")
+
+
 class FreeFlight:
     """Compliant ARQ flown by SE(3) position control + PD attitude + eq. 2 mixer (benchmark-only)."""
 
@@ -229,6 +258,17 @@ def main() -> int:
         if "hall_only" in r:
             print(f"  approach {a:2d} deg off normal: hall only {r['hall_only'][1]:5.1f}, velocity prior "
                   f"{r['with_velocity'][1]:5.1f}, accelerometer {r['imu_err_deg']:5.1f} deg")
+    print(f"\nrigid Quad, accelerometer detector (ImuImpactDetector), head-on, {phases} sampling phases: "
+          "latency max [ms] / direction error max [deg]")
+    for hz in (50, 250, 1000):
+        cells = []
+        for v in (1, 2, 3.5, 6):
+            res = [imu_impact_case(v, hz, seed=k + int(10 * v)) for k in range(phases)]
+            hit = [r for r in res if math.isfinite(r[0])]
+            miss = len(res) - len(hit)
+            cells.append(f"{v:3.1f} m/s " + (f"{max(r[0] for r in hit):5.1f}/{max(r[1] for r in hit):4.1f}" if hit else "  -  /  - ")
+                         + (f" ({miss} missed)" if miss else ""))
+        print(f"  IMU at {hz:4d} Hz: " + "   ".join(cells))
     dur = 10.0 if args.quick else 60.0
     t0 = time.perf_counter()
     false, max_f, max_d, rms_err, thr = free_flight(dur, noise_volts=args.noise)
