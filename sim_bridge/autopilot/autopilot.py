@@ -30,6 +30,8 @@ class AutopilotConfig:
     attitude_mode: str = "mixed"  # "mixed" (PX4, yaw weight) | "reduced" | "full"
     #: eq. 10: allocate with the measured arm lengths (compliant robot); False = eq. 2 with L
     mixer_uses_arm_lengths: bool = True
+    #: commander + position loop rate [Hz] (PX4: each local-position estimate, ~100 Hz from EKF2)
+    position_hz: float = 100.0
 
 
 @dataclass
@@ -63,6 +65,11 @@ class Autopilot:
         self._last_mode = self.commander.mode
         self._last_armed = False
         self._takeoff_z: float | None = None
+        self._outer_t: float | None = None
+        self._outer_period_s = 1.0 / config.position_hz
+        self._outer_q_sp: qm.Q = (1.0, 0.0, 0.0, 0.0)
+        self._outer_thrust = 0.0
+        self._idle = False
         # last outputs, for telemetry (ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED)
         self.q_sp: qm.Q = (1.0, 0.0, 0.0, 0.0)
         self.thrust_sp_norm = 0.0
@@ -100,34 +107,27 @@ class Autopilot:
 
     # --- control cycle -----------------------------------------------------------------------
     def update(self, t_s: float, est: Estimate, arm_lengths_m=None) -> list[float]:
-        """One control cycle; returns rotor thrust commands [N], shape (4,)."""
+        """One control cycle; returns rotor thrust commands [N], arms 1..4.
+
+        Multi-rate like PX4: the commander and the position loop run at `position_hz` (PX4 runs
+        them on each local-position estimate), attitude and rate loops on every call.
+        """
         dt = 0.0 if self._last_t is None else t_s - self._last_t
         self._last_t = t_s
         self.estimate = est
         cmdr = self.commander
-        if self._vel_prev is not None and dt > 0.0:
-            a = 1.0 - math.exp(-2.0 * math.pi * 5.0 * dt)  # PX4 MPC_VELD_LP 5 Hz
-            raw = qm.scale(qm.sub(est.vel_nwu_m_s, self._vel_prev), 1.0 / dt)
-            self._vel_dot = qm.add(self._vel_dot, qm.scale(qm.sub(raw, self._vel_dot), a))
-        self._vel_prev = est.vel_nwu_m_s
-        cmdr.update(t_s, est.pos_nwu_m, est.vel_nwu_m_s, est.valid)
-
-        if cmdr.mode != self._last_mode or (cmdr.armed and not self._last_armed):
-            self._on_mode_entry(cmdr.mode, est)
-        self._last_mode = cmdr.mode
-        if not cmdr.armed:
-            self._last_armed = False
-            self._reset_controllers()
+        outer_due = self._outer_t is None or t_s - self._outer_t >= self._outer_period_s - 1e-9
+        if outer_due:
+            dt_outer = 0.0 if self._outer_t is None else t_s - self._outer_t
+            self._outer_t = t_s
+            self._outer(t_s, est, dt_outer)
+        if not cmdr.armed or self._idle:
             return [0.0, 0.0, 0.0, 0.0]
-        self._last_armed = True
 
         if self.cfg.mixer_uses_arm_lengths and arm_lengths_m is not None:
             self.mixer.set_arm_lengths(arm_lengths_m)
-
-        rate_sp: qm.Vec | None = None
-        mode = cmdr.mode
-        if mode == "OFFBOARD" and self.offboard is not None and self.offboard.kind != "trajectory":
-            ob = self.offboard
+        ob = self.offboard
+        if cmdr.mode == "OFFBOARD" and ob is not None and ob.kind != "trajectory":
             thrust = ob.thrust_norm
             if ob.kind == "attitude":
                 q_sp = ob.q_wxyz
@@ -137,28 +137,52 @@ class Autopilot:
                 q_sp = est.q_wxyz
                 r = ob.body_rates_flu_rad_s or (0.0, 0.0, 0.0)
                 rate_sp = tuple(x if math.isfinite(x) else 0.0 for x in r)  # type: ignore[assignment]
-            self.pos_ctl.reset()
         else:
-            sp = self._trajectory_for_mode(mode, est)
-            self.traj_sp = sp
-            if cmdr.landed and not self._wants_climb(sp, est):
-                # PX4 keeps the motors at idle on the ground until a setpoint asks to climb
-                self._reset_controllers()
-                self.q_sp, self.thrust_sp_norm = est.q_wxyz, 0.0
-                return [0.0, 0.0, 0.0, 0.0]
-            body_z, thrust = self.pos_ctl.update(sp, est.pos_nwu_m, est.vel_nwu_m_s, self._vel_dot, dt)
-            yaw = sp.yaw_rad if math.isfinite(sp.yaw_rad) else qm.yaw_of(est.q_wxyz)
-            q_sp = body_z_to_attitude(body_z, yaw)
-            rate_sp = self.att_ctl.update(est.q_wxyz, q_sp, sp.yawrate_rad_s)
-            if mode == "TAKEOFF" and self._takeoff_z is not None and abs(est.pos_nwu_m[2] - self._takeoff_z) < 0.1:
-                cmdr.takeoff_complete(t_s)
-
+            q_sp, thrust = self._outer_q_sp, self._outer_thrust
+            rate_sp = self.att_ctl.update(est.q_wxyz, q_sp, self.traj_sp.yawrate_rad_s)
         self.q_sp, self.thrust_sp_norm, self.rate_sp = q_sp, thrust, rate_sp
         torque_n = self.rate_ctl.update(rate_sp, est.omega_flu_rad_s, dt, cmdr.landed, self._saturated)
         s = self.torque_scale
         torque = (torque_n[0] * s[0], torque_n[1] * s[1], torque_n[2] * s[2])
         f, self._saturated = self.mixer.mix(self.af.thrust_N_from_norm(thrust), torque)
         return f
+
+    def _outer(self, t_s: float, est: Estimate, dt: float) -> None:
+        """Commander, land detector, mode logic and position control (at position_hz)."""
+        cmdr = self.commander
+        if self._vel_prev is not None and dt > 0.0:
+            a = 1.0 - math.exp(-2.0 * math.pi * 5.0 * dt)  # PX4 MPC_VELD_LP 5 Hz
+            raw = qm.scale(qm.sub(est.vel_nwu_m_s, self._vel_prev), 1.0 / dt)
+            self._vel_dot = qm.add(self._vel_dot, qm.scale(qm.sub(raw, self._vel_dot), a))
+        self._vel_prev = est.vel_nwu_m_s
+        cmdr.update(t_s, est.pos_nwu_m, est.vel_nwu_m_s, est.valid)
+        if cmdr.mode != self._last_mode or (cmdr.armed and not self._last_armed):
+            self._on_mode_entry(cmdr.mode, est)
+        self._last_mode = cmdr.mode
+        self._idle = False
+        if not cmdr.armed:
+            self._last_armed = False
+            self._reset_controllers()
+            return
+        self._last_armed = True
+        ob = self.offboard
+        if cmdr.mode == "OFFBOARD" and ob is not None and ob.kind != "trajectory":
+            self.pos_ctl.reset()
+            return
+        sp = self._trajectory_for_mode(cmdr.mode, est)
+        self.traj_sp = sp
+        if cmdr.landed and not self._wants_climb(sp, est):
+            # PX4 keeps the motors at idle on the ground until a setpoint asks to climb
+            self._reset_controllers()
+            self._idle = True
+            self.q_sp, self.thrust_sp_norm = est.q_wxyz, 0.0
+            return
+        body_z, thrust = self.pos_ctl.update(sp, est.pos_nwu_m, est.vel_nwu_m_s, self._vel_dot, dt)
+        yaw = sp.yaw_rad if math.isfinite(sp.yaw_rad) else qm.yaw_of(est.q_wxyz)
+        self._outer_q_sp = body_z_to_attitude(body_z, yaw)
+        self._outer_thrust = thrust
+        if cmdr.mode == "TAKEOFF" and self._takeoff_z is not None and abs(est.pos_nwu_m[2] - self._takeoff_z) < 0.1:
+            cmdr.takeoff_complete(t_s)
 
     # --- helpers -----------------------------------------------------------------------------
     def _reset_controllers(self) -> None:
