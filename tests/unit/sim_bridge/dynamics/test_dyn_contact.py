@@ -125,3 +125,34 @@ def test_rocking_on_the_floor_is_conservative():
         arms.update(c.arm for c in robot.contacts(s))
     assert len(arms) >= 3
     assert abs(robot.energy_J(s) - e0) / e0 < 1e-6
+
+
+@pytest.mark.parametrize("mu,slides", [(0.2, True), (0.8, False)])
+def test_robot_on_an_inclined_plane(mu, slides):
+    # A 20 deg slope given as a tilted wall: Coulomb says slide iff mu < tan(20 deg) = 0.364.
+    a = np.radians(20.0)
+    n = np.array([-np.sin(a), 0.0, -np.cos(a)])
+    slope = Wall(tuple(n), 0.0, c_a=0.468, mu=mu, name="slope")
+    robot = make_robot(QUAD, walls=[slope])
+    s = robot.initial_state(pos_nwu_m=tuple(-n * 0.001), q_wxyz=(np.cos(a / 2), 0.0, np.sin(a / 2), 0.0))
+    zero = np.zeros(4)
+    for _ in range(500):
+        s = robot.step(s, zero, 1e-3)
+    down = np.array([np.cos(a), 0.0, -np.sin(a)])
+    v0 = float(s.x[3:6] @ down)
+    for _ in range(500):
+        s = robot.step(s, zero, 1e-3)
+    v1 = float(s.x[3:6] @ down)
+    assert len(robot.contacts(s)) == 4
+    if slides:
+        assert (v1 - v0) / 0.5 == pytest.approx(9.81 * (np.sin(a) - mu * np.cos(a)), rel=0.02)
+    else:
+        # Regularized friction creeps: v ~ v_eps * (tangential load / (mu N)) = 0.01 * 0.45 m/s.
+        assert 0.0 < v1 < 0.01
+        assert abs(v1 - v0) < 1e-3
+
+
+def test_specific_force_of_a_resting_robot_is_plus_g():
+    robot = make_robot(ARQ, walls=[floor()])
+    s = robot.resting_state(yaw_rad=0.7)
+    np.testing.assert_allclose(robot.specific_force_flu_m_s2(s, np.zeros(4)), [0, 0, 9.81], atol=1e-9)
