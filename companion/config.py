@@ -65,7 +65,8 @@ class ControlConfig:
     max_tilt_deg: float = _num(75.0, 5.0, 89.0, "deg", "commanded tilt limit (vertical force has priority)")
     min_thrust_N: float = _num(0.5, 0.0, 50.0, "N", "lowest collective thrust commanded in flight")
     max_thrust_fraction: float = _num(0.95, 0.1, 1.0, "1", "highest collective thrust, fraction of max_total_thrust_N")
-    telemetry_timeout_s: float = _num(0.3, 0.02, 10.0, "s", "pose older than this in flight -> HOLD, mission aborted")
+    telemetry_timeout_s: float = _num(0.5, 0.02, 10.0, "s", "pose older than this in flight (link alive) -> HOLD, "
+                                      "mission aborted")
     arming_timeout_s: float = _num(10.0, 1.0, 120.0, "s", "OFFBOARD + armed must be confirmed within this")
     land_timeout_s: float = _num(20.0, 1.0, 300.0, "s", "landed/disarmed must be reported within this after LAND")
 
@@ -119,7 +120,8 @@ class LinkConfig:
     target_system: int = _num(1, 1, 255, "1", "autopilot system id")
     target_component: int = _num(1, 0, 255, "1", "autopilot component id")
     connect_timeout_s: float = _num(10.0, 0.1, 600.0, "s", "wait this long for the autopilot's heartbeat")
-    link_loss_s: float = _num(1.5, 0.1, 60.0, "s", "no message for this long -> link lost")
+    link_loss_s: float = _num(1.0, 0.1, 60.0, "s", "no message at all for this long -> link lost (streams run at "
+                              "telemetry_hz, so silence means the link, not one stream)")
     command_timeout_s: float = _num(1.5, 0.1, 30.0, "s", "COMMAND_ACK wait per attempt")
     offboard_prestream_s: float = _num(1.0, 0.5, 10.0, "s", "stream setpoints this long before OFFBOARD")
     telemetry_hz: float = _num(100.0, 1.0, 1000.0, "Hz", "requested rate of pose/IMU streams")

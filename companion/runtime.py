@@ -88,12 +88,16 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
         period = 1.0 / cfg.control.rate_hz
         t_start = clock()
         t_next = t_start
-        streaming = True
         while True:
             now = clock()
             for msg in transport.recv():
                 sess.receive(now, msg)
             frames = tuple(StampedHallFrame(f.t_s - t0, f.frame) for f in hall.poll()) if hall is not None else ()
+            silent_s = now - sess.tel.t_last_s if sess.tel.t_last_s is not None else 0.0
+            if sess.link_lost(now):
+                # Stop streaming: PX4 notices the missing setpoints (COM_OF_LOSS_T) and runs its failsafe.
+                code, reason = EXIT_LINK_LOST, _link_lost_reason(silent_s)
+                break
             t_cycle0 = time.perf_counter()
             out = core.step(now, sess.inputs(frames))
             cycle_us = (time.perf_counter() - t_cycle0) * 1e6
@@ -104,7 +108,7 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
                     print(f"arq-companion: impact at t={ev.t_s:.3f} s, direction_nwu="
                           f"({ev.direction_nwu[0]:+.2f}, {ev.direction_nwu[1]:+.2f}, {ev.direction_nwu[2]:+.2f}), "
                           f"{ev.speed_m_s:.2f} m/s ({ev.source.value})", file=sys.stderr, flush=True)
-            for m in sess.apply(now, out, stream=streaming) + sess.due(now):
+            for m in sess.apply(now, out) + sess.due(now):
                 transport.send(m)
             sig = dict(core.signals)
             sig["cycle_us"] = cycle_us
@@ -112,14 +116,11 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
             if sess.failures:
                 code, reason = EXIT_REFUSED, sess.failures[0]
                 break
-            if sess.link_lost(now):
-                # Stop streaming: PX4 notices the missing setpoints (COM_OF_LOSS_T) and runs its failsafe.
-                streaming = False
-                code, reason = EXIT_LINK_LOST, (f"MAVLink link lost: nothing from the autopilot for "
-                                                f"{cfg.link.link_loss_s:g} s; setpoint stream stopped, PX4 failsafe")
-                break
             if out.done:
-                if core.failure:
+                if core.failure and silent_s > cfg.control.telemetry_timeout_s:
+                    # the pose went stale because nothing at all arrives: that is the link, not the estimator
+                    code, reason = EXIT_LINK_LOST, _link_lost_reason(silent_s)
+                elif core.failure:
                     code, reason = EXIT_INCOMPLETE, core.failure
                 elif not core.completed:
                     code, reason = EXIT_INCOMPLETE, f"mission {mission} ended without completing"
@@ -154,6 +155,11 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
     if reason:
         summary["reason"] = reason
     return code, summary
+
+
+def _link_lost_reason(silent_s: float) -> str:
+    return (f"MAVLink link lost: nothing from the autopilot for {silent_s:.1f} s; setpoint stream stopped, "
+            "PX4's offboard-loss failsafe takes over")
 
 
 def _hold_outputs():
