@@ -1,7 +1,7 @@
 """Lockstep speed: 10 s of flight with one wall impact, wall-clock time per robot and where it goes.
 
 The flight: take off to 1 m in OFFBOARD, hover, at t = 2.5 s a position setpoint beyond the wall at
-x = 2.75 m (the robot hits it at ~2.4 m/s around t = 4 s and is held against it). A scripted pymavlink
+x = 2.75 m (the robot hits it at ~2.4 m/s at t = 3.9 s), at t = 4.2 s back to x = 1 m. A scripted pymavlink
 client sends setpoints at 25 Hz and parses all telemetry (the companion's cost is shown apart).
 Target (issue 4): under 1 s of wall time for the 10 s. Usage: python benchmarks/lockstep_speed.py
 """
@@ -21,7 +21,10 @@ from sim_bridge.lockstep import Lockstep  # noqa: E402
 
 
 def plan(t: float):
-    return (0.0, 0.0, -1.0) if t < 2.5 else (3.5, 0.0, -1.0)
+    """NED position setpoints: hover, then beyond the wall (it hits at ~3.9 s), then back off."""
+    if t < 2.5:
+        return (0.0, 0.0, -1.0)
+    return (3.5, 0.0, -1.0) if t < 4.2 else (1.0, 0.0, -1.0)
 
 
 def timed(cost: dict, key: str, obj, name: str) -> None:
@@ -54,6 +57,7 @@ def run(robot: str, control_hz: int, breakdown: bool) -> tuple[float, dict, obje
             timed(cost, "hall emulator", w.hall, "sample_bytes")
         timed(cost, "contact tracking", w, "_track_contacts")
     client = ScriptedClient(plan)
+    cpu0 = time.process_time()
     t0 = time.perf_counter()
     while ls.t_s < 10.0 - 1e-9:
         c0 = time.perf_counter()
@@ -68,7 +72,8 @@ def run(robot: str, control_hz: int, breakdown: bool) -> tuple[float, dict, obje
         client.feed(out)
         cost["client (not the sim)"] += time.perf_counter() - c0
     total = time.perf_counter() - t0
-    return total, cost, ls.truth
+    cost["(process CPU time)"] = time.process_time() - cpu0
+    return total, cost, ls.truth, ls
 
 
 def main() -> int:
@@ -78,11 +83,13 @@ def main() -> int:
     print("lockstep_speed: 10 s flight, one wall impact, physics 1000 Hz")
     for robot in ("quad", "arq"):
         for control_hz in (500, 250):
-            total, cost, tr = run(robot, control_hz, breakdown=not args.no_breakdown)
+            total, cost, tr, ls = run(robot, control_hz, breakdown=not args.no_breakdown)
+            cpu = cost.pop("(process CPU time)")
             sim_only = total - cost.get("client (not the sim)", 0.0)
             print(f"\n{robot} control {control_hz} Hz: {total:.2f} s wall for 10 s ({10.0 / total:.1f}x real time); "
-                  f"sim alone {sim_only:.2f} s; first wall contact t={tr.first_contact_t_s}, "
-                  f"peak body accel {tr.max_body_accel_after_contact_m_s2:.0f} m/s^2")
+                  f"CPU {cpu:.2f} s; sim alone {sim_only:.2f} s; first wall contact t={tr.first_contact_t_s}, "
+                  f"peak body accel {tr.max_body_accel_after_contact_m_s2:.0f} m/s^2, final x {tr.pos_nwu_m[0]:.2f} m, "
+                  f"mode {tr.mode}")
             for k, v in sorted(cost.items(), key=lambda kv: -kv[1]):
                 print(f"   {k:22s} {v:6.3f} s  {100 * v / total:5.1f} %")
     return 0

@@ -127,7 +127,7 @@ class World:
         self._max_acc_after = 0.0
         self._first_contact: dict[str, float] = {}
         self._imu_sat = 0
-        self._wall_geom = [(np.asarray(w.normal_nwu), float(w.offset_m), w.name) for w in walls]
+        self._wall_geom = [(tuple(float(c) for c in w.normal_nwu), float(w.offset_m), w.name) for w in walls]
         self._reach_m = float(params.arm_length_m) * 1.2 + float(params.cage_radius_m)
 
     @property
@@ -157,16 +157,19 @@ class World:
         if self.k % self._ctrl_div == 0:
             self._control(t, s)
         thrust = self.motors.step(self._cmd_N, self.dt_s)
-        v0 = s.x[3:6].copy()
+        vx0, vy0, vz0 = s.x[3:6].tolist()
         s = self.robot.step(s, thrust, self.dt_s)
         self.state = s
         self._thrust_N = thrust
         self.k += 1
         if self.hall is not None:
             self._sample_hall(self.t_s, s.x)
-        a = (s.x[3:6] - v0) / self.dt_s
-        self._accel = (float(a[0]), float(a[1]), float(a[2]))
-        amag = float(math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]))
+        # mean acceleration over the step (what an IMU integrating over the step sees)
+        vx1, vy1, vz1 = s.x[3:6].tolist()
+        inv = 1.0 / self.dt_s
+        a = ((vx1 - vx0) * inv, (vy1 - vy0) * inv, (vz1 - vz0) * inv)
+        self._accel = a
+        amag = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
         self._max_acc = max(self._max_acc, amag)
         self._track_contacts(s)
         if self._first_contact_any() is not None:
@@ -210,13 +213,14 @@ class World:
         self._hall_moving = moving
 
     def _track_contacts(self, s) -> None:
-        x = s.x
-        p = x[0:3]
+        if len(self._first_contact) == len(self._wall_geom):
+            return
+        px, py, pz = s.x[0:3].tolist()
         for n, off, name in self._wall_geom:
             if name in self._first_contact:
                 continue
             # cheap bound first: the robot's reach is arm + cage radius around the body origin
-            if float(n @ p) - off < -self._reach_m:
+            if n[0] * px + n[1] * py + n[2] * pz - off < -self._reach_m:
                 continue
             for c in self.robot.contacts(s):
                 wname = self.walls[c.wall_index].name
