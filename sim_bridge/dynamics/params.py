@@ -162,9 +162,14 @@ class RobotParams:
         return replace(self, **changes)
 
 
+#: c_a [s/m] of the paper's rigid wall, identified from Quad's physical COR 0.526 at 1.85 m/s
+#: (scenarios.validation.calibrate_c_a; one cage): the default for walls and floors.
+C_A_WALL_DEFAULT = 0.468
+
+
 @dataclass(frozen=True)
 class Wall:
-    """A planar obstacle: points with normal.p > offset are inside it.
+    """A planar obstacle: points with normal.p > offset are inside it (defaults: the paper's rigid wall).
 
     `normal_nwu` points from free space INTO the obstacle (normalized here; `offset_m` is the
     distance of the plane along the unit normal). A floor at z = 0 is Wall((0, 0, -1), 0.0).
@@ -174,7 +179,7 @@ class Wall:
     normal_nwu: tuple[float, float, float]
     offset_m: float
     k_c_N_m: float = K_C_WALL_N_M
-    c_a: float = 0.2  # [s/m]
+    c_a: float = C_A_WALL_DEFAULT  # [s/m]
     mu: float = MU
     exponent: float = HC_EXPONENT
     name: str = "wall"
@@ -199,11 +204,6 @@ class Wall:
 
     def with_(self, **changes) -> "Wall":
         return replace(self, **changes)
-
-
-#: c_a of the rigid wall identified from Quad's physical COR 0.526 at 1.85 m/s (one cage; see
-#: scenarios.validation.calibrate_c_a): the default for floors, which Table II does not cover.
-C_A_WALL_DEFAULT = 0.468
 
 
 def floor(k_c_N_m: float = K_C_WALL_N_M, c_a: float = C_A_WALL_DEFAULT, mu: float = MU, z_m: float = 0.0) -> Wall:

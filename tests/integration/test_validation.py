@@ -87,3 +87,10 @@ def test_plots_into_a_file_is_refused(tmp_path, capsys):
     f.write_text("x")
     assert main(["validate", "--plots", str(f)]) == 2
     assert "--plots" in capsys.readouterr().err
+
+
+def test_default_wall_damping_is_the_identified_one(result):
+    from sim_bridge.dynamics import C_A_WALL_DEFAULT, Wall, floor
+
+    assert result["c_a"]["wall"] == pytest.approx(C_A_WALL_DEFAULT, abs=5e-4)
+    assert Wall((1, 0, 0), 1.0).c_a == floor().c_a == C_A_WALL_DEFAULT
