@@ -298,3 +298,66 @@ def pack_walls(walls) -> np.ndarray:
         arr[i, 6] = w.mu
         arr[i, 7] = w.exponent
     return arr
+
+
+#: Named configurations, for files and command lines.
+CONFIGS = {p.name: p for p in (ARQ, QUAD, ARQ_SLIDER, QUAD_SLIDER, ARQ_SWEEP, QUAD_SWEEP)}
+
+
+def params_from_dict(table: dict, where: str = "robot") -> RobotParams:
+    """RobotParams from a mapping: `base` (a name in CONFIGS, default "arq") plus fields to override.
+
+    Every key is checked: an unknown key, a wrong type or an out-of-range value raises UserError
+    naming `where.key`.
+    """
+    import dataclasses
+
+    if not isinstance(table, dict):
+        raise UserError(f"{where} must be a table of parameters")
+    table = dict(table)
+    base_name = table.pop("base", "arq")
+    if base_name not in CONFIGS:
+        raise UserError(f"{where}.base must be one of {sorted(CONFIGS)}, got {base_name!r}")
+    base = CONFIGS[base_name]
+    fields = {f.name: f for f in dataclasses.fields(RobotParams)}
+    changes = {}
+    for key, value in table.items():
+        if key not in fields:
+            raise UserError(f"{where}.{key}: unknown key (known: base, {', '.join(sorted(fields))})")
+        current = getattr(base, key)
+        if isinstance(current, bool):
+            if not isinstance(value, bool):
+                raise UserError(f"{where}.{key} must be true or false, got {value!r}")
+        elif isinstance(current, str):
+            if not isinstance(value, str):
+                raise UserError(f"{where}.{key} must be a string, got {value!r}")
+        elif isinstance(current, tuple):
+            if not (isinstance(value, (list, tuple)) and len(value) == len(current)
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+                raise UserError(f"{where}.{key} must be a list of {len(current)} numbers, got {value!r}")
+            value = tuple(float(v) for v in value)
+        else:
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)):
+                raise UserError(f"{where}.{key} must be a number, got {value!r}")
+            value = float(value)
+        changes[key] = value
+    try:
+        return replace(base, **changes)
+    except UserError as exc:
+        raise UserError(f"{where}: {exc}") from None
+
+
+def load_params(path: str, table: str = "robot") -> RobotParams:
+    """RobotParams from the [table] of a TOML file (see params_from_dict); errors name file and key."""
+    import tomllib
+
+    try:
+        with open(path, "rb") as f:
+            doc = tomllib.load(f)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: not valid TOML ({exc})") from None
+    if table not in doc:
+        raise UserError(f"{path}: no [{table}] table")
+    return params_from_dict(doc[table], where=f"{path}: {table}")

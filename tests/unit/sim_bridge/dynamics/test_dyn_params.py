@@ -59,3 +59,34 @@ def test_bad_wall_and_thrust():
         r.step(s, [1, 1, 1, 1], 0.0)
     with pytest.raises(UserError, match="rigid"):
         make_robot(QUAD, rigid=False)
+
+
+def test_params_from_toml(tmp_path):
+    from sim_bridge.dynamics import load_params
+
+    f = tmp_path / "robot.toml"
+    f.write_text('[robot]\nbase = "arq"\nbody_mass_kg = 1.3\ninertia_diag_kg_m2 = [0.011, 0.012, 0.021]\n')
+    p = load_params(str(f))
+    assert p.body_mass_kg == 1.3 and p.compliant and p.k_l_N_m == ARQ.k_l_N_m
+    assert p.inertia_diag_kg_m2 == (0.011, 0.012, 0.021)
+
+
+@pytest.mark.parametrize("body,word", [
+    ('[robot]\nbody_mass = 1.3\n', "robot.body_mass: unknown key"),
+    ('[robot]\nbody_mass_kg = "heavy"\n', "robot.body_mass_kg must be a number"),
+    ('[robot]\nbody_mass_kg = -1.0\n', "body_mass_kg must be > 0"),
+    ('[robot]\nbase = "hexa"\n', "robot.base"),
+    ('[robot]\ninertia_diag_kg_m2 = [1, 2]\n', "inertia_diag_kg_m2 must be a list of 3"),
+    ('[robt]\n', "no [robot] table"),
+    ('[robot\n', "not valid TOML"),
+])
+def test_bad_toml_names_file_and_key(tmp_path, body, word):
+    from sim_bridge.dynamics import load_params
+
+    f = tmp_path / "robot.toml"
+    f.write_text(body)
+    with pytest.raises(UserError) as exc:
+        load_params(str(f))
+    assert word in str(exc.value) and str(f) in str(exc.value)
+    with pytest.raises(UserError, match="cannot read"):
+        load_params(str(tmp_path / "missing.toml"))
