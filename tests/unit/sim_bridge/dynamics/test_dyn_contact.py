@@ -156,3 +156,36 @@ def test_specific_force_of_a_resting_robot_is_plus_g():
     robot = make_robot(ARQ, walls=[floor()])
     s = robot.resting_state(yaw_rad=0.7)
     np.testing.assert_allclose(robot.specific_force_flu_m_s2(s, np.zeros(4)), [0, 0, 9.81], atol=1e-9)
+
+
+def test_ring_geometry_against_brute_force():
+    # The smoothed support function equals the ring's true deepest point (sampled densely) to within
+    # r0 * eps / 2 at any attitude, and exactly for a level robot against a vertical wall.
+    from companion.types import ARM_DIRS_FLU
+    from sim_bridge.dynamics.contact import cage_contact
+
+    rng = np.random.default_rng(7)
+    p = ARQ
+    phi = np.linspace(0.0, 2.0 * np.pi, 20001)
+    ring = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=1) * p.cage_radius_m
+    checked = 0
+    for case in range(60):
+        q = rng.normal(size=4) if case else np.array([1.0, 0.0, 0.0, 0.0])
+        q /= np.linalg.norm(q)
+        n = rng.normal(size=3) if case else np.array([1.0, 0.0, 0.0])
+        n /= np.linalg.norm(n)
+        robot = make_robot(p, walls=[Wall(tuple(n), 0.0)])
+        s = robot.initial_state(q_wxyz=q)
+        R = s.R
+        for j in range(4):
+            centre = p.arm_length_m * (R @ ARM_DIRS_FLU[j])
+            true_depth = np.max((centre + ring @ R.T) @ n)
+            d, _, _, point, _ = cage_contact(s.x[0:3], s.x[3:6], R, s.x[10:13], p.arm_length_m, 0.0,
+                                             np.ascontiguousarray(ARM_DIRS_FLU[j]), p.cage_radius_m, p.ring_eps,
+                                             p.friction_v_eps_m_s, robot._W[0])
+            if d > -0.05:  # exact region of the kernel (far cages only get a bound)
+                checked += 1
+                assert true_depth - p.cage_radius_m * p.ring_eps / 2 - 1e-9 <= d <= true_depth + 1e-9
+            if case == 0 and j in (0, 1):
+                assert d == pytest.approx(true_depth, abs=1e-9)
+    assert checked > 150
