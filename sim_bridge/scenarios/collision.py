@@ -78,7 +78,8 @@ def plan_for(robot: str, speed: float, angle: float):
     return plan_x, start_x
 
 
-def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False) -> Trial:
+def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False, **world_kw) -> Trial:
+    """One trial; world_kw goes to the simulated world (sensitivity studies only, e.g. autopilot=...)."""
     if not 0.1 <= speed <= 6.0:
         raise UserError(f"--speed must be in [0.1, 6] m/s, got {speed}")
     if not -60.0 <= angle <= 60.0:
@@ -86,7 +87,7 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     plan_x, start_x = plan_for(robot, speed, angle)
     cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
                                          "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x})
-    run = LockstepRun(robot, "wall", cfg, seed=seed, start_pos_nwu_m=(start_x, 0.0, 0.0))
+    run = LockstepRun(robot, "wall", cfg, seed=seed, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
 
     def stop(r: LockstepRun) -> bool:
         fc = r.ls.world._first_contact_any()
@@ -104,7 +105,8 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         trial.reasons.append("no wall contact")
         return trial
     t = tr["t_s"]
-    i0 = int(np.searchsorted(t, fc))
+    # the last control-cycle sample before the first contact (<= 4 ms before it: still free flight)
+    i0 = max(int(np.searchsorted(t, fc)) - 1, 0)
     trial.contact_t_s = fc
     trial.contact_speed_m_s = float(tr["vel"][i0, 0])
     trial.contact_pitch_deg = float(tr["pitch_deg"][i0])
@@ -253,3 +255,37 @@ def cli_collision(args) -> int:
               f"detect {lat} settle {st} pitch [{r.min_pitch_deg or 0:+.0f}, {r.max_pitch_deg or 0:+.0f}] "
               f"{'; '.join(r.reasons)}")
     return 0
+
+
+#: Section V-B's conditions: (speed m/s, contact angle deg).
+PAPER_CONDITIONS = ((2.0, 0.0), (3.5, 0.0), (2.0, -45.0), (2.0, -30.0), (2.0, -15.0), (2.0, 15.0), (2.0, 30.0))
+
+
+def paper_matrix(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq", "quad")) -> dict:
+    """Every condition of Section V-B for both robots; writes one figure per condition and matrix.json.
+
+    `python -m sim_bridge.scenarios.collision OUT_DIR [TRIALS]` (what docs/results.md's tables come from).
+    """
+    import json
+    from pathlib import Path
+
+    out = {}
+    for robot in robots:
+        for speed, angle in PAPER_CONDITIONS:
+            summary, results = collision_experiment(robot, speed, angle, trials, seed, keep_first_trace=True)
+            plot_trial(results[0], robot, speed, angle, out_dir)
+            summary["contact_speed_m_s"] = [r.contact_speed_m_s for r in results]
+            summary["contact_pitch_deg"] = [r.contact_pitch_deg for r in results]
+            summary["pitch_range_deg"] = [[r.min_pitch_deg, r.max_pitch_deg] for r in results]
+            summary["failures"] = [r.reasons for r in results if not r.success]
+            out[f"{robot}_{speed:g}_{angle:g}"] = summary
+            print(f"{robot} {speed:g} m/s {angle:+g} deg: {summary['successes']}/{trials}", flush=True)
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+            (Path(out_dir) / "matrix.json").write_text(json.dumps(out, indent=1, allow_nan=True))
+    return out
+
+
+if __name__ == "__main__":
+    import sys
+
+    paper_matrix(sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 10)

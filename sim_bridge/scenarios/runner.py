@@ -72,7 +72,8 @@ class LockstepRun:
     """A companion mission flown in lockstep. `run(t_max_s, stop=...)` -> RunResult."""
 
     def __init__(self, robot: str, mission: str, config: CompanionConfig, seed: int = 0, walls=None,
-                 start_pos_nwu_m=(0.0, 0.0, 0.0), physics_hz: int = 1000):
+                 start_pos_nwu_m=(0.0, 0.0, 0.0), physics_hz: int = 1000, **world_kw):
+        """world_kw: passed to Lockstep/WorldConfig (e.g. autopilot=AutopilotConfig(...) for sensitivity runs)."""
         from sim_bridge.lockstep import Lockstep
 
         self.cfg = config
@@ -81,7 +82,8 @@ class LockstepRun:
         if abs(self.steps_per_cycle - round(self.steps_per_cycle)) > 1e-9:
             raise ValueError(f"physics_hz={physics_hz} is not a multiple of the control rate {rate:g} Hz")
         self.dt_s = round(self.steps_per_cycle) / physics_hz
-        self.ls = Lockstep(robot=robot, walls=walls, seed=seed, physics_hz=physics_hz, start_pos_nwu_m=start_pos_nwu_m)
+        self.ls = Lockstep(robot=robot, walls=walls, seed=seed, physics_hz=physics_hz, start_pos_nwu_m=start_pos_nwu_m,
+                           **world_kw)
         self.wire = _Wire()
         self.mav = mavlink2.MAVLink(self.wire, srcSystem=config.link.system_id, srcComponent=config.link.component_id)
         self.mav.robust_parsing = True
