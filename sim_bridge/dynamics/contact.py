@@ -7,7 +7,8 @@ extreme point c_j + r0 P n / s. A ring parallel to the plane (a level robot on a
 degenerate: every point is equally deep and the extreme point is undefined. We smooth the support
 function instead of the point:
     d = n.c_j + r0 phi(s) - offset,   phi(s) = (sqrt(s^2 + eps^2) - eps) / (sqrt(1 + eps^2) - eps),
-exact at s = 0 and s = 1 (a level robot against a vertical wall) and within r0 eps / 2 in between.
+exact at s = 0 and s = 1 (a level robot against a vertical wall), never deeper than the ring, and
+shallower by at most r0 eps (1.1 mm; the largest gap is near 4 deg of tilt from parallel).
 The force acts at the point whose virtual displacement is the gradient of d,
     p_c = c_j + r0 P n / ((sqrt(1 + eps^2) - eps) sqrt(s^2 + eps^2)),
 which tends to the exact extreme point for tilts >> eps rad and moves continuously to the ring

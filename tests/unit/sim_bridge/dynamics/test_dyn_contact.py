@@ -160,7 +160,7 @@ def test_specific_force_of_a_resting_robot_is_plus_g():
 
 def test_ring_geometry_against_brute_force():
     # The smoothed support function equals the ring's true deepest point (sampled densely) to within
-    # r0 * eps / 2 at any attitude, and exactly for a level robot against a vertical wall.
+    # r0 * eps (never deeper) at any attitude, and exactly for a level robot against a vertical wall.
     from companion.types import ARM_DIRS_FLU
     from sim_bridge.dynamics.contact import cage_contact
 
@@ -185,7 +185,7 @@ def test_ring_geometry_against_brute_force():
                                              p.friction_v_eps_m_s, robot._W[0])
             if d > -0.05:  # exact region of the kernel (far cages only get a bound)
                 checked += 1
-                assert true_depth - p.cage_radius_m * p.ring_eps / 2 - 1e-9 <= d <= true_depth + 1e-9
+                assert true_depth - p.cage_radius_m * p.ring_eps - 1e-9 <= d <= true_depth + 1e-9
             if case == 0 and j in (0, 1):
                 assert d == pytest.approx(true_depth, abs=1e-9)
     assert checked > 150
