@@ -246,7 +246,8 @@ def plot_slider(runs: dict, plots_dir: str) -> list[str]:
             axes[1].plot(t_ms, run.vel_x_m_s, color=colors[name])
             axes[2].plot(t_ms, run.acc_x_m_s2, color=colors[name])
             if robot == "arq":
-                axes[3].plot(t_ms, run.arm_length_m * 1e3, color=colors[name], alpha=0.8)
+                axes[3].plot(t_ms, run.arm_length_m[:, 0] * 1e3, color=colors[name], label=f"arm 1, {name}")
+                axes[3].plot(t_ms, run.arm_length_m[:, 1:] * 1e3, color=colors[name], lw=0.7, alpha=0.6)
             for ax in axes:
                 ax.axvline(run.contact_time_s * 1e3, color=colors[name], ls="--", lw=0.8)
         axes[0].set_ylabel("x past touch [mm]")
@@ -254,6 +255,7 @@ def plot_slider(runs: dict, plots_dir: str) -> list[str]:
         axes[2].set_ylabel("a_x [m/s^2]")
         if robot == "arq":
             axes[3].set_ylabel("arm length [mm]")
+            axes[3].legend(fontsize=8, title="thin: arms 2-4", title_fontsize=8)
         for ax in axes:
             ax.axvline(0.0, color="k", ls="--", lw=0.8)
             ax.grid(alpha=0.3)
