@@ -10,12 +10,12 @@ Frames: world NWU, body FLU, q_wxyz body -> world; SI units. docs/model.md has t
 from sim_bridge.dynamics.contact import Contact
 from sim_bridge.dynamics.params import (
     ARQ, ARQ_SLIDER, ARQ_SWEEP, BATTERY_KG, C_A_WALL_DEFAULT, MAT_K_C_N_M, QUAD, QUAD_SLIDER, QUAD_SWEEP, WALL_K_C_N_M,
-    CONFIGS, RobotParams, Wall, battery_mass_from_flight_times, floor, load_params, params_from_dict,
+    CONFIGS, RobotParams, Wall, battery_mass_from_flight_times, floor, load_params, paper_friction, params_from_dict,
 )
 from sim_bridge.dynamics.robot import Robot, State, make_robot
 
 __all__ = [
     "ARQ", "ARQ_SLIDER", "ARQ_SWEEP", "BATTERY_KG", "C_A_WALL_DEFAULT", "MAT_K_C_N_M", "QUAD", "QUAD_SLIDER", "QUAD_SWEEP",
     "WALL_K_C_N_M", "Contact", "Robot", "RobotParams", "State", "Wall", "battery_mass_from_flight_times",
-    "floor", "make_robot", "CONFIGS", "load_params", "params_from_dict",
+    "floor", "make_robot", "CONFIGS", "load_params", "paper_friction", "params_from_dict",
 ]

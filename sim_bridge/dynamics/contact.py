@@ -16,6 +16,9 @@ centre (where a flat ring's distributed load acts) as the ring lies flat. Becaus
 n . (material velocity of p_c), the elastic force is exactly conservative: no energy is gained as
 a tilted robot rocks on its cages (a force at a point that is not the gradient point would do so).
 
+Friction acts against the whole tangential velocity unless the wall has a `friction_axis_nwu`, which
+restricts it to that one direction (eq. 14 of the paper uses e_Z only, for its vertical wall).
+
 Force (Hunt-Crossley): d = n.p_c - offset, d_dot = n.v_c (> 0 while compressing), with v_c the
 velocity of the cage's material point at p_c; f_n = max(0, k_c d^n (1 + 1.5 c_a d_dot)), i.e.
 b_c = 1.5 c_a k_c, never pulling. Friction: Coulomb mu f_n against the tangential velocity,
@@ -126,7 +129,13 @@ def cage_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, w
     fn = wall[4] * d ** wall[7] * (1.0 + 1.5 * wall[5] * ddot)
     if fn < 0.0:
         fn = 0.0
-    t0, t1, t2 = v0 - ddot * n0, v1 - ddot * n1, v2 - ddot * n2
+    a0, a1, a2 = wall[8], wall[9], wall[10]
+    if a0 == 0.0 and a1 == 0.0 and a2 == 0.0:
+        t0, t1, t2 = v0 - ddot * n0, v1 - ddot * n1, v2 - ddot * n2
+    else:
+        # Friction restricted to one tangential axis (the paper's eq. 14: e_Z on a vertical wall).
+        va = v0 * a0 + v1 * a1 + v2 * a2
+        t0, t1, t2 = va * a0, va * a1, va * a2
     kf = wall[6] * fn / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + veps * veps)
     return d, fn, -fn * n0 - kf * t0, -fn * n1 - kf * t1, -fn * n2 - kf * t2, q0, q1, q2, r0b, r1b, r2b
 

@@ -183,6 +183,9 @@ class Wall:
     mu: float = MU
     exponent: float = HC_EXPONENT
     name: str = "wall"
+    #: None: Coulomb friction against the full tangential velocity. A unit vector in the plane:
+    #: friction only along it, as the paper's eq. (14) does with e_Z (`paper_friction`).
+    friction_axis_nwu: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         n = np.asarray(self.normal_nwu, dtype=float)
@@ -201,9 +204,22 @@ class Wall:
             require_finite(f"{self.name}.{key}", v)
             if v < 0:
                 raise UserError(f"{self.name}.{key} must be >= 0, got {v!r}")
+        if self.friction_axis_nwu is not None:
+            a = np.asarray(self.friction_axis_nwu, dtype=float)
+            if a.shape != (3,) or not np.all(np.isfinite(a)) or not np.linalg.norm(a) > 1e-12:
+                raise UserError(f"{self.name}.friction_axis_nwu must be a non-zero 3-vector, got {self.friction_axis_nwu!r}")
+            a = a / np.linalg.norm(a)
+            if abs(float(a @ (n / norm))) > 1e-6:
+                raise UserError(f"{self.name}.friction_axis_nwu must lie in the wall's plane (orthogonal to normal_nwu)")
+            object.__setattr__(self, "friction_axis_nwu", tuple(float(c) for c in a))
 
     def with_(self, **changes) -> "Wall":
         return replace(self, **changes)
+
+
+def paper_friction(wall: Wall) -> Wall:
+    """The wall with the paper's friction (eq. 14): along world z only (for vertical walls)."""
+    return wall.with_(friction_axis_nwu=(0.0, 0.0, 1.0))
 
 
 def floor(k_c_N_m: float = K_C_WALL_N_M, c_a: float = C_A_WALL_DEFAULT, mu: float = MU, z_m: float = 0.0) -> Wall:
@@ -286,8 +302,8 @@ def pack_params(p: RobotParams) -> np.ndarray:
 
 
 def pack_walls(walls) -> np.ndarray:
-    """(n_walls, 8) float64: normal xyz, offset, k_c, c_a, mu, exponent."""
-    arr = np.zeros((len(walls), 8))
+    """(n_walls, 11) float64: normal xyz, offset, k_c, c_a, mu, exponent, friction axis (0: full)."""
+    arr = np.zeros((len(walls), 11))
     for i, w in enumerate(walls):
         if not isinstance(w, Wall):
             raise UserError(f"walls[{i}] must be a Wall, got {type(w).__name__}")
@@ -297,6 +313,8 @@ def pack_walls(walls) -> np.ndarray:
         arr[i, 5] = w.c_a
         arr[i, 6] = w.mu
         arr[i, 7] = w.exponent
+        if w.friction_axis_nwu is not None:
+            arr[i, 8:11] = w.friction_axis_nwu
     return arr
 
 

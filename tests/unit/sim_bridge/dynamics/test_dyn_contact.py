@@ -2,6 +2,8 @@
 import numpy as np
 import pytest
 
+from companion.errors import UserError
+
 from sim_bridge.dynamics import ARQ, QUAD, QUAD_SLIDER, Wall, floor, make_robot
 from sim_bridge.scenarios.validation import calibrate_c_a, hunt_crossley_cor, run_impact, surface
 
@@ -189,3 +191,36 @@ def test_ring_geometry_against_brute_force():
             if case == 0 and j in (0, 1):
                 assert d == pytest.approx(true_depth, abs=1e-9)
     assert checked > 150
+
+
+def test_paper_friction_acts_along_world_z_only():
+    from sim_bridge.dynamics import paper_friction
+
+    wall = paper_friction(Wall((1.0, 0.0, 0.0), 0.3, mu=0.8))
+    robot = make_robot(QUAD, walls=[wall])
+    # Pressed into the wall (the cage of arm 1 reaches x = L/sqrt2 + r0 = 0.244 m), sliding west and up.
+    s = robot.initial_state(pos_nwu_m=(0.06, 0.0, 0.0), vel_nwu_m_s=(0.0, 1.0, 0.5))
+    cs = robot.contacts(s)
+    assert cs
+    for c in cs:
+        assert c.force_nwu_N[1] == 0.0  # no friction along y
+        assert c.force_nwu_N[2] < 0.0  # opposes the upward slide
+    with pytest.raises(UserError, match="friction_axis_nwu"):
+        Wall((1.0, 0.0, 0.0), 0.3, friction_axis_nwu=(1.0, 0.0, 0.0))
+    with pytest.raises(UserError, match="friction_axis_nwu"):
+        Wall((1.0, 0.0, 0.0), 0.3, friction_axis_nwu=(0.0, 0.0, 0.0))
+
+
+def test_two_arm_head_on_friction_jams_the_arms():
+    # Head-on with arms 1 and 2 at 45 deg, an arm can only compress if its cage slides sideways
+    # along the wall: full Coulomb friction (mu = 0.8) resists that; the paper's z-only friction does not.
+    from sim_bridge.dynamics import ARQ_SLIDER, paper_friction
+
+    full = run_impact(ARQ_SLIDER, surface("wall", 0.468), arms_in_contact=2)
+    paper = run_impact(ARQ_SLIDER, paper_friction(surface("wall", 0.468)), arms_in_contact=2)
+    none = run_impact(ARQ_SLIDER, surface("wall", 0.468).with_(mu=0.0), arms_in_contact=2)
+    assert paper.metrics() == pytest.approx(none.metrics(), rel=1e-6)
+    jam = 0.19 - full.arm_length_m[:, 0].min()
+    free = 0.19 - none.arm_length_m[:, 0].min()
+    assert jam < 0.3 * free
+    assert full.a_max_m_s2 > 1.3 * none.a_max_m_s2
