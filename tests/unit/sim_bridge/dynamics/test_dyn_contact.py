@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 
 from companion.errors import UserError
-
 from sim_bridge.dynamics import ARQ, QUAD, QUAD_SLIDER, Wall, floor, make_robot
 from sim_bridge.scenarios.validation import calibrate_c_a, hunt_crossley_cor, run_impact, surface
 
