@@ -5,7 +5,7 @@ import pytest
 from sim_bridge.dynamics import ARQ, make_robot
 
 mujoco = pytest.importorskip("mujoco")
-from dyn_mujoco_twin import ARM_OWN_INERTIA, get_x, mjcf, set_state  # noqa: E402
+from dyn_mujoco_twin import get_x, mjcf, set_state  # noqa: E402
 
 START = dict(pos_nwu_m=(0.1, -0.2, 1.0), vel_nwu_m_s=(0.5, -0.3, 2.0), q_wxyz=(0.8, 0.4, -0.3, 0.33),
              omega_flu_rad_s=(9.0, -12.0, 5.0), arm_length_m=[0.17, 0.20, 0.185, 0.15],

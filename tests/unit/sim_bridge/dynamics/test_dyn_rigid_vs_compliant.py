@@ -1,6 +1,5 @@
 """The compliant equations with locked arms are the rigid robot (eq. 1-2); very stiff arms converge to it."""
 import numpy as np
-import pytest
 
 from sim_bridge.dynamics import ARQ, Wall, make_robot
 from sim_bridge.dynamics.robot import Robot
@@ -10,12 +9,14 @@ START = dict(pos_nwu_m=(0.0, 0.0, 1.0), vel_nwu_m_s=(1.5, 0.3, 0.2), q_wxyz=(0.9
 THRUST = np.array([3.9, 3.1, 3.6, 3.3])  # unequal: rolls, pitches and yaws the robot
 
 
-def trajectory(robot, t_end=0.6, dt=1e-3):
+def trajectory(robot, t_end=0.6, dt=1e-3, touched=None):
     s = robot.initial_state(**START)
     out = []
     for _ in range(int(round(t_end / dt))):
         s = robot.step(s, THRUST, dt)
         out.append(s.x.copy())
+        if touched is not None and robot.contacts(s):
+            touched.append(s.t_s)
     return np.array(out)
 
 
@@ -23,9 +24,9 @@ def test_locked_compliant_equals_rigid_with_wall_contact():
     wall = [Wall((1.0, 0.0, 0.0), 1.0, c_a=0.3, mu=0.5)]
     rigid = make_robot(ARQ, walls=wall, rigid=True)
     locked = Robot(ARQ, walls=wall, model="locked")
-    a, b = trajectory(rigid), trajectory(locked)
-    assert np.max(a[:, 0]) > 1.0 - 0.35  # it reached the wall
-    assert rigid.contacts  # API exists
+    touched = []
+    a, b = trajectory(rigid, touched=touched), trajectory(locked)
+    assert len(touched) > 5  # it hit the wall (several ms of contact)
     np.testing.assert_allclose(b[:, 0:13], a[:, 0:13], atol=1e-7)
 
 
