@@ -25,6 +25,7 @@ class State:
     """Robot state at time `t_s` [s] around the flat vector `x` (layout in loads.py).
 
     Accessors return copies in the project's frames: world NWU, body FLU, q_wxyz body -> world.
+    Treat `x` as read-only (step returns a new State; build modified states with initial_state).
     """
 
     t_s: float
