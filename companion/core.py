@@ -196,6 +196,13 @@ class CompanionCore:
         here = np.asarray(v.pos_nwu_m)
         yaw0 = getattr(self, "_yaw0", 0.0)
         if m.stage == "wait":
+            if st is None:
+                return None  # the heartbeat tells whether the vehicle is already flying
+            if st.armed:
+                # never take over a vehicle that is armed (flying, or a restarted companion mid-flight)
+                m.failure = "vehicle is already armed: refusing to start a mission (disarm it first)"
+                self._enter("done", t_s)
+                return None
             m.origin_nwu_m = here.copy()
             self._yaw0 = yaw_of(v.q_wxyz)
             problem = self._check_plan(here)

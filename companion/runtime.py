@@ -20,7 +20,8 @@ from pathlib import Path
 
 from companion.errors import UserError
 
-EXIT_OK, EXIT_INCOMPLETE, EXIT_REFUSED, EXIT_LINK_LOST = 0, 1, 3, 4
+# 1 is left to Python's own crash exit, so a supervisor (systemd) can tell a crash from an outcome
+EXIT_OK, EXIT_INCOMPLETE, EXIT_REFUSED, EXIT_LINK_LOST = 0, 5, 3, 4
 
 
 class _Stop(Exception):

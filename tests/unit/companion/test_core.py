@@ -186,3 +186,13 @@ def test_wall_plan_that_does_not_fit_fails_before_arming():
     core, plant, log, phases = fly("wall", wall_x=2.75, mission={"wall_speed_m_s": 3.5, "wall_plan_x_m": 1.0})
     assert core.done and not core.completed and "too short" in core.failure
     assert not plant.armed and phases == ["done"]
+
+
+def test_refuses_to_take_over_an_armed_vehicle():
+    cfg = default_config("arq")
+    plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N)
+    plant.armed, plant.mode, plant.pos[2] = True, "HOLD", 1.0
+    core = CompanionCore(cfg, "hover", hall_pipeline=FakeHall(plant), imu_detector=FakeImu())
+    out = core.step(0.0, plant.inputs(0.0))
+    assert core.done and "already armed" in core.failure
+    assert out.attitude is None and out.position is None and out.requests == ()
