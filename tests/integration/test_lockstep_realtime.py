@@ -39,7 +39,7 @@ def _realtime_run(tmp_path: Path) -> np.ndarray:
            "--truth-log", str(truth), "--duration", str(T_END_S + 5)]
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", port))
-    sock.settimeout(15.0)  # startup: imports and the JIT warm-up
+    sock.settimeout(180.0)  # start-up: imports and the JIT warm-up (a numba cache rebuild can take a minute)
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     client = ScriptedClient(hover_then_step)
     try:
