@@ -42,10 +42,10 @@ def kernel(fn=None, **options):
     if fn is None:
         return lambda f: kernel(f, **options)
     if _CACHE_DIR is None:
-        return njit(cache=False, **options)(fn)
+        return njit(cache=False, error_model="numpy", **options)(fn)
     old = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = _CACHE_DIR
     try:
-        return njit(cache=True, **options)(fn)
+        return njit(cache=True, error_model="numpy", **options)(fn)
     finally:
         numba.config.CACHE_DIR = old
