@@ -53,6 +53,7 @@ class Trial:
     settle_time_s: float | None = None
     min_pitch_deg: float | None = None
     max_pitch_deg: float | None = None
+    imu_saturated_samples: int = 0  # emulated Pixhawk IMU samples at its 16 g / 2000 deg/s limits
     trace: dict | None = None
     setpoint_nwu_m: list | None = None
 
@@ -111,6 +112,7 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     trial.contact_speed_m_s = float(tr["vel"][i0, 0])
     trial.contact_pitch_deg = float(tr["pitch_deg"][i0])
     trial.a_max_m_s2 = float(res.max_body_accel_after_contact_m_s2)
+    trial.imu_saturated_samples = int(run.ls.truth.imu_saturated_count)
     win = (t >= fc) & (t <= fc + WINDOW_S)
     trial.min_pitch_deg = float(tr["pitch_deg"][win].min())
     trial.max_pitch_deg = float(tr["pitch_deg"][win].max())
@@ -257,6 +259,57 @@ def cli_collision(args) -> int:
     return 0
 
 
+def plot_comparison(trials: dict, speed: float, angle: float, out_dir: str, L_m: float = 0.19) -> str:
+    """Fig. 11-like: ARQ and Quad at the same condition, states overlaid and both orientation sketches."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+
+    fig = plt.figure(figsize=(12, 6))
+    ax = [fig.add_subplot(3, 2, 1), fig.add_subplot(3, 2, 3), fig.add_subplot(3, 2, 5)]
+    colours = {"arq": "tab:blue", "quad": "tab:red"}
+    for k, (robot, trial) in enumerate(trials.items()):
+        tr = trial.trace
+        t = tr["t_s"] - tr["t_contact_s"]
+        sel = (t >= -0.5) & (t <= 3.0)
+        for a, y in zip(ax, (tr["pos"][sel, 0], tr["vel"][sel, 0], tr["pitch_deg"][sel])):
+            a.plot(t[sel], y, color=colours[robot], lw=1.5, label=robot.upper())
+        sk = fig.add_subplot(2, 2, 2 + 2 * k)
+        Ls = L_m / math.sqrt(2)
+        idx = np.nonzero((t >= 0) & (t <= 1.5))[0][::30]
+        cmap = plt.get_cmap("viridis")
+        for n, i in enumerate(idx):
+            x, z = tr["pos"][i, 0], tr["pos"][i, 2]
+            th = math.radians(tr["pitch_deg"][i])
+            bx = np.array([math.cos(th), -math.sin(th)])
+            bz = np.array([math.sin(th), math.cos(th)])
+            c = cmap(n / max(len(idx) - 1, 1))
+            a1, a2 = np.array([x, z]) + Ls * bx, np.array([x, z]) - Ls * bx
+            sk.plot([a1[0], a2[0]], [a1[1], a2[1]], color=c, lw=1)
+            sk.plot(x, z, "o", ms=8, mfc="none", color=c)
+            sk.plot([x, x + 0.06 * bz[0]], [z, z + 0.06 * bz[1]], "k-", lw=0.8)
+        sk.axvline(WALL_X_M, color="r", lw=1.5)
+        sk.set_aspect("equal")
+        sk.set_xlim(1.8, 2.8)
+        sk.set_ylim(0.6, 1.4)
+        sk.set_ylabel("e_Z [m]")
+        sk.set_title(f"{robot.upper()}: orientation 0-1.5 s after contact")
+    for a, lab in zip(ax, ("p_x [m]", "v_x [m/s]", "pitch [deg]")):
+        a.axvline(0.0, color="k", ls="--", lw=0.8)
+        a.set_ylabel(lab)
+    ax[0].legend()
+    ax[-1].set_xlabel("t - t_contact [s]")
+    fig.suptitle(f"ARQ vs Quad at {speed:g} m/s, {angle:g} deg (lockstep, seed {next(iter(trials.values())).seed})")
+    fig.tight_layout()
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    path = str(Path(out_dir) / f"fig11_compare_{speed:g}ms_{angle:g}deg.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 #: Section V-B's conditions: (speed m/s, contact angle deg).
 PAPER_CONDITIONS = ((2.0, 0.0), (3.5, 0.0), (2.0, -45.0), (2.0, -30.0), (2.0, -15.0), (2.0, 15.0), (2.0, 30.0))
 
@@ -277,6 +330,7 @@ def paper_matrix(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq", "
             summary["contact_speed_m_s"] = [r.contact_speed_m_s for r in results]
             summary["contact_pitch_deg"] = [r.contact_pitch_deg for r in results]
             summary["pitch_range_deg"] = [[r.min_pitch_deg, r.max_pitch_deg] for r in results]
+            summary["imu_saturated_samples"] = [r.imu_saturated_samples for r in results]
             summary["failures"] = [r.reasons for r in results if not r.success]
             out[f"{robot}_{speed:g}_{angle:g}"] = summary
             print(f"{robot} {speed:g} m/s {angle:+g} deg: {summary['successes']}/{trials}", flush=True)

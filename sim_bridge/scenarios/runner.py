@@ -10,6 +10,7 @@ runner stamps what arrived with `ls.t_s`, steps the core, sends its bytes and ad
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -91,20 +92,25 @@ class LockstepRun:
         self.decoder = FrameDecoder()
         self.core = CompanionCore(config, mission)
         self.trace = Trace()
+        self.companion_s: list[float] | None = None  # set to [] to time the companion side of each cycle
         names = [w.name for w in self.ls.world.walls]
         self._floor_idx = {i for i, n in enumerate(names) if n == "floor"}
 
     def cycle(self) -> None:
         """One control cycle: bytes in -> core.step -> bytes out -> advance the world by 1/rate."""
         ls, t = self.ls, self.ls.t_s
-        for msg in self.mav.parse_buffer(ls.mavlink_out()) or ():
+        mav_bytes, hall_bytes = ls.mavlink_out(), ls.hall_out()
+        t0 = time.perf_counter() if self.companion_s is not None else 0.0
+        for msg in self.mav.parse_buffer(mav_bytes) or ():
             self.session.receive(t, msg)
-        hall_bytes = ls.hall_out()
         frames = tuple(StampedHallFrame(t, f) for f in self.decoder.feed(hall_bytes)) if hall_bytes else ()
         out = self.core.step(t, self.session.inputs(frames))
         for m in self.session.apply(t, out) + self.session.due(t):
             self.mav.send(m)
-        ls.mavlink_in(self.wire.take())
+        data = self.wire.take()
+        if self.companion_s is not None:  # benchmarks only: the companion's compute per cycle
+            self.companion_s.append(time.perf_counter() - t0)
+        ls.mavlink_in(data)
         self._record(out)
         ls.advance(self.dt_s)
 
