@@ -128,6 +128,8 @@ def run_impact(params: RobotParams, wall: Wall, speed_m_s: float = IMPACT_SPEED_
         s = robot.step(s, zero, dt_s)
     if t_first is None:
         raise UserError(f"the robot did not reach the {wall.name} within t_max_s={t_max_s}")
+    if s.t_s - t_last <= settle_s:
+        raise UserError(f"the robot did not leave the {wall.name} within t_max_s={t_max_s}")
     t = np.asarray(ts)
     inside = (t >= t_first) & (t <= t_last)
     acc = np.asarray(acs)
