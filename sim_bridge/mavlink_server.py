@@ -256,6 +256,8 @@ class Px4Endpoint:
         link.send(link.mav.command_ack_encode(command, int(result), 0, 0, src[0], src[1]))
         if result != CmdResult.ACCEPTED:
             self._log(t_s, link.id, f"command {command} -> {CmdResult(result).name}: {reason}")
+            if reason and result != CmdResult.UNSUPPORTED:  # PX4 tells the user why, as STATUSTEXT
+                link.send(link.mav.statustext_encode(M.MAV_SEVERITY_WARNING, reason[:50].encode()))
 
     def _command(self, t_s: float, link: Link, src, command: int, p) -> None:
         ap = self.ap

@@ -95,6 +95,8 @@ class RateControl:
         self.integral = [0.0, 0.0, 0.0]
         self._prev_rate: qm.Vec | None = None
         self._accel_lp = [0.0, 0.0, 0.0]
+        self._lp_dt = -1.0
+        self._lp_a = 0.0
 
     def update(self, rate_sp: qm.Vec, rate: qm.Vec, dt_s: float, landed: bool, saturated: bool) -> qm.Vec:
         g = self.g
@@ -102,7 +104,9 @@ class RateControl:
         if self._prev_rate is None or dt_s <= 0.0:
             acc = (0.0, 0.0, 0.0)
         else:
-            a = 1.0 - math.exp(-2.0 * math.pi * g.dgyro_cutoff_hz * dt_s)
+            if dt_s != self._lp_dt:  # the filter coefficient only changes with the loop period
+                self._lp_dt, self._lp_a = dt_s, 1.0 - math.exp(-2.0 * math.pi * g.dgyro_cutoff_hz * dt_s)
+            a = self._lp_a
             raw = [(rate[i] - self._prev_rate[i]) / dt_s for i in range(3)]
             self._accel_lp = [self._accel_lp[i] + a * (raw[i] - self._accel_lp[i]) for i in range(3)]
             acc = tuple(self._accel_lp)

@@ -41,14 +41,16 @@ class Mixer:
     def __init__(self, c_tau_m: float, max_thrust_per_motor_N: float, arm_length_m: float):
         self.c_tau_m = float(c_tau_m)
         self.f_max_N = float(max_thrust_per_motor_N)
-        self._cached_lengths: tuple[float, ...] | None = None
+        self._cached_lengths: tuple[float, ...] | None = None  # lengths the inverse was computed for
         self._inv = np.eye(4)
         self.set_arm_lengths((arm_length_m,) * 4)
 
     def set_arm_lengths(self, arm_lengths_m) -> None:
         """Use eq. 10 with these lengths (call with the measured lengths each cycle for ARQ)."""
-        key = tuple(round(float(x), 6) for x in arm_lengths_m)
-        if key != self._cached_lengths:
+        key = tuple(arm_lengths_m.tolist() if hasattr(arm_lengths_m, "tolist") else arm_lengths_m)
+        c = self._cached_lengths
+        # recompute only for a change above 1 um (the allocation changes by < 1e-5 relative)
+        if c is None or max(abs(key[0] - c[0]), abs(key[1] - c[1]), abs(key[2] - c[2]), abs(key[3] - c[3])) > 1e-6:
             self._inv = np.linalg.inv(effectiveness(key, self.c_tau_m))
             self._cols = [self._inv[:, c].tolist() for c in range(4)]
             self._cached_lengths = key

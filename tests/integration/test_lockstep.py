@@ -131,6 +131,40 @@ def test_wall_impact_compresses_the_arms_and_the_emulator_keeps_serving():
     assert hb.custom_mode == 6 << 16  # still OFFBOARD, still talking
 
 
+def test_takeoff_command_climbs_then_holds_and_land_lands():
+    ls = Lockstep(robot="quad", seed=0)
+    mav = M.MAVLink(None, 255, 190)
+    acks, texts = [], []
+
+    def cmd(c, *p):
+        p = list(p) + [0.0] * (7 - len(p))
+        ls.mavlink_in(mav.command_long_encode(1, 1, c, 0, *p).pack(mav))
+        ls.advance(0.01)
+        for m in mav.parse_buffer(ls.mavlink_out()) or []:
+            if m.get_type() == "COMMAND_ACK":
+                acks.append((m.command, m.result))
+            elif m.get_type() == "STATUSTEXT":
+                texts.append(m.text)
+
+    ls.advance(0.2)
+    cmd(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), 1.2)
+    assert acks[-1] == (M.MAV_CMD_NAV_TAKEOFF, M.MAV_RESULT_TEMPORARILY_REJECTED)  # disarmed
+    assert any("disarmed" in t for t in texts)  # PX4 says why
+    cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    cmd(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), 1.2)
+    assert acks[-1] == (M.MAV_CMD_NAV_TAKEOFF, M.MAV_RESULT_ACCEPTED)
+    assert ls.autopilot.commander.mode == "TAKEOFF"
+    for _ in range(60):
+        ls.advance(0.1)
+        if ls.autopilot.commander.mode == "HOLD":
+            break
+    assert ls.autopilot.commander.mode == "HOLD"  # PX4 switches to Hold when the takeoff altitude is reached
+    assert ls.truth.pos_nwu_m[2] == pytest.approx(1.2, abs=0.1)
+    cmd(M.MAV_CMD_NAV_LAND)
+    ls.advance(5.0)
+    assert ls.autopilot.commander.landed and not ls.autopilot.commander.armed
+
+
 def test_same_seed_same_bytes():
     def run(seed):
         ls = Lockstep(robot="quad", seed=seed)
