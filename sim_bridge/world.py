@@ -248,6 +248,13 @@ class World:
         return out
 
     # --- ground truth ------------------------------------------------------------------------
+    def contacts(self) -> list:
+        """Ground-truth contacts now (sim_bridge.dynamics.Contact); cheap while no wall is within reach."""
+        px, py, pz = self.state.x[0:3].tolist()
+        if all(n[0] * px + n[1] * py + n[2] * pz - off < -self._reach_m for n, off, _ in self._wall_geom):
+            return []
+        return self.robot.contacts(self.state)
+
     def truth(self) -> Truth:
         s = self.state
         x = s.x
@@ -261,7 +268,7 @@ class World:
             omega_flu_rad_s=tuple(x[10:13].tolist()),
             arm_length_m=tuple(x[13:17].tolist()),
             rotor_thrusts_N=tuple(float(f) for f in self._thrust_N),
-            contacts=self.robot.contacts(s),
+            contacts=self.contacts(),
             first_contact_t_s=self._first_contact_any(),
             first_contact_by_wall_t_s=dict(self._first_contact),
             max_body_accel_m_s2=self._max_acc,
