@@ -47,3 +47,22 @@ def test_momentum_conserved_without_gravity(b_l):
     np.testing.assert_allclose(robot.angular_momentum(s1), robot.angular_momentum(s0), atol=1e-10)
     # ...while the body's own rate changed (the arms moved inertia around).
     assert np.linalg.norm(s1.omega_flu_rad_s - s0.omega_flu_rad_s) > 0.1
+
+
+def test_mass_matrix_is_the_kinetic_energy_hessian():
+    # T = 1/2 nu^T M(l) nu with nu = (R^T v, omega, ldot): M must reproduce the kinetic energy of eq. (5).
+    from sim_bridge.dynamics.compliant import energy_compliant, mass_matrix
+
+    p = ARQ.with_(gravity_m_s2=0.0, k_l_N_m=1e-9)  # energy_compliant is then kinetic only
+    robot = make_robot(p)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        s = robot.initial_state(vel_nwu_m_s=rng.normal(size=3), q_wxyz=q, omega_flu_rad_s=rng.normal(size=3) * 5,
+                                arm_length_m=0.19 + 0.03 * rng.uniform(-1, 1, 4), arm_rate_m_s=rng.normal(size=4))
+        M = mass_matrix(s.x, robot._P)
+        nu = np.concatenate([s.R.T @ s.vel_nwu_m_s, s.omega_flu_rad_s, s.arm_rate_m_s])
+        np.testing.assert_allclose(M, M.T, atol=1e-15)
+        assert np.linalg.eigvalsh(M).min() > 0
+        spring = 0.5 * 1e-9 * np.sum((0.19 - s.arm_length_m) ** 2)
+        assert 0.5 * nu @ M @ nu == pytest.approx(energy_compliant(s.x, robot._P) - spring, rel=1e-12)
