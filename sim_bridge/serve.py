@@ -304,7 +304,9 @@ def build_server(args: argparse.Namespace, log_stream=sys.stderr) -> Server:
     link_profiles = {"companion": "onboard"}
     if gcs is not None:
         link_profiles["gcs"] = "normal"
-    world = World(WorldConfig(robot=args.robot, walls=tuple(walls), seed=args.seed, links=link_profiles, signing_key=key))
+    # real time has CPU to spare: hand Hall frames to the pty every 2 ms even while the arms are still
+    world = World(WorldConfig(robot=args.robot, walls=tuple(walls), seed=args.seed, links=link_profiles, signing_key=key,
+                              hall_idle_s=0.002))
     links: dict[str, UdpLink] = {}
     hall_port = None
     try:

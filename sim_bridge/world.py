@@ -26,9 +26,8 @@ from .autopilot.mixer import MotorModel
 from .mavlink_server import Px4Endpoint
 
 DEFAULT_WALL_X_M = 2.75
-#: Emulated Nano feeding (World._sample_hall): arms "still" below this rate; idle call period.
+#: Emulated Nano feeding (World._sample_hall): the arms count as still below this rate.
 HALL_STILL_M_S = 1e-3
-HALL_IDLE_S = 0.01
 
 
 def default_walls(wall_x_m: float | None = DEFAULT_WALL_X_M):
@@ -54,6 +53,8 @@ class WorldConfig:
     imu: ImuConfig = field(default_factory=ImuConfig)
     mocap: MocapConfig = field(default_factory=MocapConfig)
     hall_noise_volts: float = 0.005
+    #: while the arms are still, hand the Nano's frames over this often [s] (moving: every step)
+    hall_idle_s: float = 0.01
     links: dict | None = None  # {link_id: "onboard"|"normal"}; None = companion + gcs
     signing_key: bytes | None = None
     params: object | None = None  # RobotParams override (a user's own robot)
@@ -204,10 +205,10 @@ class World:
     def _sample_hall(self, t: float, x) -> None:
         """Feed the emulated Nano. It interpolates arm lengths linearly between calls, so while the
         arms move we call it every physics step (1 kHz, the Nano's rate); while they are still
-        (|dl/dt| < HALL_STILL_M_S, i.e. < 10 um of travel per HALL_IDLE_S, well under one ADC
-        count) every HALL_IDLE_S. Same frames, a fraction of the cost in free flight."""
+        (|dl/dt| < HALL_STILL_M_S, i.e. < 10 um of travel per 10 ms, well under one ADC count) every
+        `hall_idle_s`. Same frames, a fraction of the cost in free flight."""
         moving = max(abs(float(v)) for v in x[17:21]) > HALL_STILL_M_S
-        if moving or self._hall_moving or t - self._hall_last_t >= HALL_IDLE_S - 1e-9:
+        if moving or self._hall_moving or t - self._hall_last_t >= self.cfg.hall_idle_s - 1e-9:
             self._hall_buf += self.hall.sample_bytes(t, x[13:17])
             self._hall_last_t = t
         self._hall_moving = moving

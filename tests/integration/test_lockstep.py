@@ -76,7 +76,7 @@ def test_api_checks_steps_and_gives_heartbeats_and_hall_bytes():
     msgs = M.MAVLink(None, 255, 190).parse_buffer(ls.mavlink_out())
     assert [m for m in msgs if m.get_type() == "HEARTBEAT"]
     frames, dec = decode_all(ls.hall_out())
-    # 1 kHz Nano; with the arms still, bytes are handed over every HALL_IDLE_S (10 ms)
+    # 1 kHz Nano; with the arms still, bytes are handed over every hall_idle_s (10 ms in lockstep)
     assert 90 <= len(frames) <= 101 and dec.bad_frames == 0
     assert [f.seq for f in frames] == list(range(frames[0].seq, frames[0].seq + len(frames)))
     assert ls.hall_out() == b""  # drained
