@@ -49,7 +49,9 @@ def deriv(model, x, u, P, W):
 def integrate(x0, u, dt, P, W):
     """Advance x0 by dt [s] with constant rotor thrusts u [N]; model and tolerances are in P.
 
-    Returns (x1, number of accepted steps, number of rejected steps); (x0, -1, 0) if u is not finite.
+    Returns (x1, number of accepted steps, number of rejected steps). Instead of the accepted
+    steps: -1 if u is not finite (x1 = x0), -2 if the state became non-finite, -3 if an arm length
+    reached zero (the model has no end stop).
     The first trial step is min(dt, h_max), so the result depends only on the arguments.
     """
     for j in range(u.shape[0]):
@@ -114,4 +116,10 @@ def integrate(x0, u, dt, P, W):
             h *= max(0.2, 0.9 * en ** -0.2)
     nq = np.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
     x[6:10] /= nq
+    for i in range(N_STATE):
+        if not np.isfinite(x[i]):
+            return x, -2, n_rej
+    for j in range(4):
+        if x[13 + j] <= 0.0:
+            return x, -3, n_rej
     return x, n_acc, n_rej

@@ -171,8 +171,17 @@ class Robot:
         u = self._u(rotor_thrusts_N, check_finite=False)  # the kernel checks (cheaper than numpy here)
         x1, n_acc, _ = self._integrate(s.x, u, dt_s, self._P, self._W)
         if n_acc < 0:
-            self._bad_u(u)
+            self._failed(n_acc, s, u, x1, dt_s)
         return State(s.t_s + dt_s, x1)
+
+    def _failed(self, code: int, s: State, u, x1, dt_s: float) -> None:
+        if code == -1:
+            self._bad_u(u)
+        when = f"in the step from t_s={s.t_s:.6f} by dt_s={dt_s:g}"
+        if code == -2:
+            raise UserError(f"the simulation diverged (non-finite state) {when}; check the parameters and thrusts")
+        raise UserError(f"an arm was compressed to zero length {when}: the impact is beyond the model "
+                        "(the arms have no end stop, docs/model.md s.9)")
 
     def accel_nwu_m_s2(self, s: State, rotor_thrusts_N) -> np.ndarray:
         """Main body linear acceleration [m/s^2], world NWU. The IMU's specific force is R^T (a + g e_z)."""

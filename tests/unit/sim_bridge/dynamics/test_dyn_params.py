@@ -90,3 +90,11 @@ def test_bad_toml_names_file_and_key(tmp_path, body, word):
     assert word in str(exc.value) and str(f) in str(exc.value)
     with pytest.raises(UserError, match="cannot read"):
         load_params(str(tmp_path / "missing.toml"))
+
+
+def test_impact_beyond_the_arm_stroke_is_an_error_not_nonsense():
+    robot = make_robot(ARQ.with_(gravity_m_s2=0.0, k_l_N_m=50.0, b_l_N_s_m=0.0), walls=[Wall((1, 0, 0), 0.31)])
+    s = robot.initial_state(vel_nwu_m_s=(8.0, 0.0, 0.0), q_wxyz=(np.cos(-np.pi / 8), 0, 0, np.sin(-np.pi / 8)))
+    with pytest.raises(UserError, match="zero length"):
+        for _ in range(200):
+            s = robot.step(s, np.zeros(4), 1e-3)
