@@ -93,7 +93,11 @@ def test_pymavlink_client_flies_offboard_position_then_attitude_then_lands(tmp_p
         c.fly(0.5, lambda: c.pos_sp(0, 0, -1.5))
         assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
         assert c.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == M.MAV_RESULT_ACCEPTED
-        c.fly(6.0, lambda: c.pos_sp(0, 0, -1.5))
+        t_end = time.monotonic() + 12.0
+        while time.monotonic() < t_end:  # climb until within 5 cm
+            lp = c.fly(0.2, lambda: c.pos_sp(0, 0, -1.5))
+            if lp and abs(lp[-1].z + 1.5) < 0.05:
+                break
         assert c.mode() == "OFFBOARD" and c.last["HEARTBEAT"].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
         held = c.fly(2.0, lambda: c.pos_sp(0, 0, -1.5))
         assert len(held) > 20
