@@ -343,7 +343,7 @@ def cli_serve(args: argparse.Namespace) -> int:
         lines.append(f"  Hall (emulated Nano) pty: {server.hall_port.path}"
                      + (f" (link {args.hall_link})" if args.hall_link else ""))
     else:
-        lines.append("  Hall: none (the rigid robot has no Hall sensors)")
+        lines.append("  Hall: none (the rigid robot has no Hall sensors)" + (" - --hall-link ignored" if args.hall_link else ""))
     if args.truth_log:
         lines.append(f"  ground truth log: {args.truth_log}")
     print("\n".join(lines), flush=True)
