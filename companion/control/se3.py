@@ -101,6 +101,7 @@ class SE3Gains:
     max_tilt_rad: float = math.radians(75.0)
     min_thrust_N: float = 0.5
     max_thrust_N: float = 25.0
+    xy_margin_N: float = 0.0  # thrust kept for horizontal control when the vertical demand saturates
 
 
 @dataclass(frozen=True)
@@ -141,11 +142,20 @@ class SE3Controller:
         return self._saturate(F), e_x, e_v
 
     def _saturate(self, F: np.ndarray) -> np.ndarray:
-        """Vertical force first (>= min thrust, <= max), then as much horizontal force as tilt and thrust allow."""
+        """Vertical force first (>= min thrust, <= max), then as much horizontal force as tilt and thrust allow.
+
+        As PX4's MPC_THR_XY_MARG, a margin of the thrust is kept for horizontal control even when the
+        vertical demand saturates: with none, a robot that has lost height after an impact gets no
+        horizontal force at all and coasts (measured: 1.4 m past the setpoint at 2.5 m/s).
+        """
         g = self.gains
-        fz = float(np.clip(F[2], g.min_thrust_N, g.max_thrust_N))
         h = F[:2]
         h_norm = float(np.hypot(h[0], h[1]))
+        fz_cap = g.max_thrust_N
+        if g.xy_margin_N > 0.0 and h_norm > 0.0:
+            margin = min(h_norm, g.xy_margin_N)
+            fz_cap = math.sqrt(max(g.max_thrust_N ** 2 - margin ** 2, 0.0))
+        fz = float(np.clip(F[2], g.min_thrust_N, max(fz_cap, g.min_thrust_N)))
         h_max = min(fz * math.tan(g.max_tilt_rad), math.sqrt(max(g.max_thrust_N ** 2 - fz ** 2, 0.0)))
         if h_norm > h_max:
             h = h * (h_max / h_norm)
@@ -190,4 +200,5 @@ def gains_from_config(control, vehicle) -> SE3Gains:
         max_tilt_rad=math.radians(control.max_tilt_deg),
         min_thrust_N=control.min_thrust_N,
         max_thrust_N=control.max_thrust_fraction * vehicle.max_total_thrust_N,
+        xy_margin_N=control.xy_margin_fraction * control.max_thrust_fraction * vehicle.max_total_thrust_N,
     )

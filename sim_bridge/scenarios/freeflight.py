@@ -174,10 +174,10 @@ def cli_step(args) -> int:
         print_json(pub)
     else:
         paper = PAPER_STEP[args.robot]
-        print(f"step response, {args.robot} (lockstep)        sim     paper")
-        for key, unit in (("rise_time_s", "s"), ("mse_m", "m^2")):
+        print(f"step response, {args.robot} (lockstep)      sim     paper (Table IV, pre-col)")
+        for key, label in (("rise_time_s", "rise time [s]"), ("mse_m", "MSE [m^2]")):
             for axis in "xyz":
-                print(f"  {key[:-2] if key.endswith('_s') else key[:-2]:9s} {axis}  [{unit}]  {pub[key][axis]:8.3f}  {paper[key][axis]:8.3f}")
+                print(f"  {label:14s} {axis}  {pub[key][axis]:8.3f}  {paper[key][axis]:8.3f}")
     return 0
 
 

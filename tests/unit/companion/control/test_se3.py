@@ -96,3 +96,13 @@ def test_closed_loop_step_converges_on_ideal_plant():
         v = v + a * dt
         p = p + v * dt
     assert np.allclose(p, [1, 1, 2], atol=0.01) and np.linalg.norm(v) < 0.02
+
+
+def test_saturated_vertical_demand_keeps_a_horizontal_margin():
+    """Far below and beside the reference: vertical first, but 30 % of the thrust stays horizontal."""
+    g = SE3Gains(14, 7, max_tilt_rad=math.radians(75), max_thrust_N=25.0, xy_margin_N=7.5)
+    F = SE3Controller(1.3, g).update(state(p=(0, 0, 0)), FlatOutput((5, 0, 5)), 0.004).force_nwu_N
+    assert math.isclose(math.hypot(F[0], F[1]), 7.5, rel_tol=1e-9)
+    assert math.isclose(F[2], math.sqrt(25.0 ** 2 - 7.5 ** 2), rel_tol=1e-9)
+    none = SE3Controller(1.3, SE3Gains(14, 7, max_thrust_N=25.0)).update(state(p=(0, 0, 0)), FlatOutput((5, 0, 5)), 0.004)
+    assert math.hypot(*none.force_nwu_N[:2]) < 1e-9  # without the margin: no horizontal force at all
