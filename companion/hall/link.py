@@ -62,7 +62,16 @@ class LinkStats:
 def _default_opener(url: str, baud: int, timeout_s: float):
     import serial
 
-    return serial.serial_for_url(url, baudrate=baud, timeout=timeout_s)
+    port = serial.serial_for_url(url, baudrate=baud, timeout=timeout_s)
+    # USB-serial bridges (FTDI, CH340) hold received bytes up to 16 ms by default, three times the
+    # 5 ms detection budget; ASYNC_LOW_LATENCY asks the driver to push them at once. ptys, loop://
+    # and socket:// have no such flag, so a refusal is expected there and harmless.
+    if hasattr(port, "set_low_latency_mode"):
+        try:
+            port.set_low_latency_mode(True)
+        except (ValueError, OSError):
+            pass
+    return port
 
 
 class HallLink:
