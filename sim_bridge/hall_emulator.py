@@ -14,6 +14,7 @@ stable path, as socat's link= does.
 """
 from __future__ import annotations
 
+import math
 import os
 import termios
 import tty
@@ -22,11 +23,13 @@ import numpy as np
 
 from companion.hall.calibration import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, Calibration,
                                         volts_to_adc)
-from companion.hall.codec import NOMINAL_RATE_HZ, SEQ_MODULUS, T_US_MODULUS, encode_frame
+from companion.hall.codec import ADC_MAX, NOMINAL_RATE_HZ, SEQ_MODULUS, T_US_MODULUS, encode_frame
 from companion.types import N_ARMS, HallFrame
 
 FAULT_LOW = "low"    # channel stuck at 0 V (broken wire, shorted output)
 FAULT_HIGH = "high"  # channel stuck at the 5 V rail (lost ground, short to Vcc)
+#: standard normals drawn per block on the scalar path (numpy's per-call cost dominates at 1 kHz)
+_NOISE_BLOCK = 1024
 
 
 class HallEmulator:
@@ -53,6 +56,15 @@ class HallEmulator:
         self.faults: list[str | None] = [None] * N_ARMS
         self.frames_emitted = 0
         self.frames_dropped = 0
+        self._noise: list[float] = []  # prefetched standard normals (scalar path)
+        self._noise_k = 0
+        cal = self.cal
+        # Scalar path (plain floats, the same operations in the same order as Calibration.volts and
+        # volts_to_adc: bit-identical counts) for the stock Calibration; a subclass may redefine volts.
+        self._scalar_cal = type(cal) is Calibration
+        if self._scalar_cal:
+            self._arm_consts = tuple(zip(cal.gap_free_m, cal.quiescent_volts, cal.gain_volts))
+            self._adc_per_volt = (ADC_MAX + 1) / cal.vref_volts
 
     def set_fault(self, arm: int, kind: str | None) -> None:
         """Inject (FAULT_LOW / FAULT_HIGH) or clear (None) a stuck channel on arm 1..4."""
@@ -80,11 +92,18 @@ class HallEmulator:
 
     def sample(self, t_s: float, arm_length_m) -> list[HallFrame]:
         """All frames sampled in (previous call, t_s]; the first call emits the frame at t_s."""
+        if self.drop_prob > 0.0 or not self._scalar_cal:
+            return self._sample_numpy(t_s, arm_length_m)
+        return self._sample_scalar(t_s, arm_length_m)
+
+    def _sample_numpy(self, t_s: float, arm_length_m) -> list[HallFrame]:
+        """Vectorized path (any Calibration, frame drops): one rng draw of noise per call, then drops."""
         lengths = np.asarray(arm_length_m, dtype=float).reshape(N_ARMS)
         if self._t_origin is None:
             self._t_origin = float(t_s)
             self._prev = (float(t_s), lengths)
         t_prev, l_prev = self._prev
+        l_prev = np.asarray(l_prev, dtype=float)
         if t_s < t_prev:
             raise ValueError(f"time went backwards: {t_s} < {t_prev}")
         k_end = int(np.floor((t_s - self._t_origin) / self.period_s + 1e-9))
@@ -110,6 +129,82 @@ class HallEmulator:
             self.frames_emitted += len(frames)
         self._prev = (float(t_s), lengths)
         return frames
+
+    def _sample_scalar(self, t_s: float, arm_length_m) -> list[HallFrame]:
+        """Plain-float path for the usual 1-10 frames per call (no drops, stock calibration).
+
+        Same frames as `_sample_numpy`: the noise comes from the same generator in the same order
+        (drawn in blocks of standard normals; numpy's normal(0, s) is 0 + s * standard normal).
+        """
+        if type(arm_length_m) is np.ndarray and arm_length_m.shape == (N_ARMS,):
+            lengths = arm_length_m.tolist()
+        else:
+            lengths = np.asarray(arm_length_m, dtype=float).reshape(N_ARMS).tolist()
+        t_s = float(t_s)
+        if self._t_origin is None:
+            self._t_origin = t_s
+            self._prev = (t_s, lengths)
+        t_prev, l_prev = self._prev
+        if t_s < t_prev:
+            raise ValueError(f"time went backwards: {t_s} < {t_prev}")
+        t0, period_s = self._t_origin, self.period_s
+        k_end = math.floor((t_s - t0) / period_s + 1e-9)
+        frames: list[HallFrame] = []
+        k = self._k
+        if k_end >= k:
+            if not isinstance(l_prev, list):
+                l_prev = np.asarray(l_prev, dtype=float).tolist()
+            cal = self.cal
+            big_l, r2, thick = cal.free_length_m, cal.magnet_radius_m * cal.magnet_radius_m, cal.magnet_thickness_m
+            consts, kadc = self._arm_consts, self._adc_per_volt
+            sigma, lo, hi = self.noise_volts, A1302_VOUT_LOW_VOLTS, A1302_VOUT_HIGH_VOLTS
+            faults = self.faults
+            any_fault = any(f is not None for f in faults)
+            moving = t_s > t_prev
+            dt_prev = t_s - t_prev
+            t0_us, period_us, seq0 = self.t0_us, self.period_us, self.seq0
+            ls = lengths
+            for k in range(k, k_end + 1):
+                if moving:
+                    w = ((t0 + k * period_s) - t_prev) / dt_prev
+                    w1 = 1.0 - w
+                    ls = [l_prev[0] * w1 + lengths[0] * w, l_prev[1] * w1 + lengths[1] * w,
+                          l_prev[2] * w1 + lengths[2] * w, l_prev[3] * w1 + lengths[3] * w]
+                if sigma > 0.0:
+                    noise = self._noise
+                    i = self._noise_k
+                    if i + N_ARMS > len(noise):
+                        noise = self._refill_noise()
+                        i = 0
+                    self._noise_k = i + N_ARMS
+                adc = []
+                for j in range(N_ARMS):
+                    gap0, q0, gain = consts[j]
+                    g = gap0 + (big_l - ls[j])
+                    gt = g + thick
+                    v = q0 + gain * (gt / math.sqrt(gt * gt + r2) - g / math.sqrt(g * g + r2))
+                    if sigma > 0.0:
+                        v = v + (0.0 + sigma * noise[i + j])
+                    v = hi if v > hi else (lo if v < lo else v)
+                    c = math.floor(v * kadc)
+                    adc.append(0 if c < 0 else (ADC_MAX if c > ADC_MAX else c))
+                if any_fault:
+                    for j, kind in enumerate(faults):
+                        if kind is not None:
+                            adc[j] = 0 if kind == FAULT_LOW else ADC_MAX
+                t_us = (t0_us + int(round(k * period_us))) % T_US_MODULUS
+                frames.append(HallFrame(seq=(seq0 + k) % SEQ_MODULUS, t_us=t_us, adc=tuple(adc)))
+            self._k = k_end + 1
+            self.frames_emitted += len(frames)
+        self._prev = (t_s, lengths)
+        return frames
+
+    def _refill_noise(self) -> list[float]:
+        """Next block of standard normals; the unused tail of the old block comes first (same stream)."""
+        rest = self._noise[self._noise_k:]
+        self._noise = rest + self._rng.standard_normal(_NOISE_BLOCK).tolist()
+        self._noise_k = 0
+        return self._noise
 
     def sample_bytes(self, t_s: float, arm_length_m) -> bytes:
         """`sample` encoded as the firmware's bytes."""
