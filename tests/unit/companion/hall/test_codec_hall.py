@@ -26,7 +26,7 @@ from companion.types import HallFrame
 
 # Deterministic (same examples every run, as the house rules want) and no per-example deadline on
 # the shared CI machine; the properties, not the timing, are under test.
-PROPERTY = settings(derandomize=True, deadline=None, max_examples=150)
+PROPERTY = settings(max_examples=150)  # derandomized, no deadline: tests/conftest.py
 
 VECTORS = json.loads((Path(__file__).parents[4] / "tests" / "data" / "hall_vectors.json").read_text())
 
