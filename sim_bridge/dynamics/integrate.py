@@ -66,7 +66,10 @@ def integrate(x0, u, dt, P, W):
     n_acc = 0
     n_rej = 0
     has_walls = W.shape[0] > 0
-    touching = has_walls and max_penetration(x, P, W) > 0.0
+    # touching: is any cage in contact at x? Evaluated only when the event check needs it; after
+    # an accepted step it is the check's own result for the new x (no second evaluation).
+    touching = False
+    touching_known = False
     y = np.empty(N_STATE)
     xn = np.empty(N_STATE)
     while t < dt * (1.0 - 1e-12):
@@ -97,16 +100,22 @@ def integrate(x0, u, dt, P, W):
             sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
             s += (err / sc) ** 2
         en = np.sqrt(s / N_STATE)
+        checked = False
+        touching_n = False
         if en <= 1.0 and h > H_EVENT and has_walls:
-            if (max_penetration(xn, P, W) > 0.0) != touching:
+            if not touching_known:
+                touching = max_penetration(x, P, W) > 0.0
+                touching_known = True
+            touching_n = max_penetration(xn, P, W) > 0.0
+            checked = True
+            if touching_n != touching:
                 n_rej += 1
                 h = H_EVENT
                 continue
         if en <= 1.0 or h < 1e-12:
             t += h
             x, xn = xn, x
-            if has_walls:
-                touching = max_penetration(x, P, W) > 0.0
+            touching, touching_known = touching_n, checked
             k1 = k7
             n_acc += 1
             fac = 5.0 if en < 1e-10 else min(5.0, max(0.2, 0.9 * en ** -0.2))

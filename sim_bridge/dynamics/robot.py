@@ -19,6 +19,11 @@ from sim_bridge.dynamics.contact import (
 )
 from sim_bridge.dynamics.params import RobotParams, Wall, pack_params, pack_walls
 
+_integrate = _int.integrate
+_F64 = np.dtype(np.float64)
+_new_object = object.__new__
+_set_attr = object.__setattr__
+
 
 @dataclass(frozen=True, eq=False)
 class State:
@@ -90,7 +95,6 @@ class Robot:
         self._P = pack_params(params)
         self._P[P_MODEL], self._P[P_RTOL], self._P[P_ATOL], self._P[P_HMAX] = self._id, rtol, atol, h_max_s
         self._W = pack_walls(self.walls)
-        self._integrate = _int.integrate
 
     def __repr__(self) -> str:
         return f"Robot({self.params.name}, model={self.model}, walls={len(self.walls)})"
@@ -168,11 +172,28 @@ class Robot:
         if not 0.0 < dt_s < math.inf:
             raise UserError(f"dt_s must be a finite number > 0, got {dt_s!r}")
         dt_s = float(dt_s)
-        u = self._u(rotor_thrusts_N, check_finite=False)  # the kernel checks (cheaper than numpy here)
-        x1, n_acc, _ = self._integrate(s.x, u, dt_s, self._P, self._W)
+        x1 = self._advance(s.x, rotor_thrusts_N, dt_s, s.t_s)
+        # what State(t, x) does, without the frozen dataclass's generated __init__ (called at 1 kHz)
+        out = _new_object(State)
+        _set_attr(out, "t_s", s.t_s + dt_s)
+        _set_attr(out, "x", x1)
+        return out
+
+    def step_x(self, x: np.ndarray, rotor_thrusts_N, dt_s: float, t_s: float = math.nan) -> np.ndarray:
+        """`step` on the flat state vector (layout of State.x): returns the new x, for callers that
+        keep the flat vector. t_s [s] only names the step in error messages."""
+        if not 0.0 < dt_s < math.inf:
+            raise UserError(f"dt_s must be a finite number > 0, got {dt_s!r}")
+        return self._advance(x, rotor_thrusts_N, float(dt_s), t_s)
+
+    def _advance(self, x: np.ndarray, rotor_thrusts_N, dt_s: float, t_s: float) -> np.ndarray:
+        u = rotor_thrusts_N
+        if not (type(u) is np.ndarray and u.dtype == _F64 and u.shape == (4,)):
+            u = self._u(u, check_finite=False)  # the kernel checks finiteness (cheaper than numpy here)
+        x1, n_acc, _ = _integrate(x, u, dt_s, self._P, self._W)
         if n_acc < 0:
-            self._failed(n_acc, s, u, x1, dt_s)
-        return State(s.t_s + dt_s, x1)
+            self._failed(n_acc, State(t_s, x), u, x1, dt_s)
+        return x1
 
     def _failed(self, code: int, s: State, u, x1, dt_s: float) -> None:
         if code == -1:
