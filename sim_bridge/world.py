@@ -127,6 +127,7 @@ class World:
         self._max_acc = 0.0
         self._max_acc_after = 0.0
         self._first_contact: dict[str, float] = {}
+        self._first_wall_contact_t_s: float | None = None  # _first_contact_any(), kept up to date
         self._imu_sat = 0
         self._wall_geom = [(tuple(float(c) for c in w.normal_nwu), float(w.offset_m), w.name) for w in walls]
         self._reach_m = float(params.arm_length_m) * 1.2 + float(params.cage_radius_m)
@@ -153,29 +154,34 @@ class World:
         self.robot.contacts(self.state)
 
     def step(self) -> None:
-        t = self.t_s
+        dt = self.dt_s
+        t = self.k * dt
         s = self.state
         if self.k % self._ctrl_div == 0:
             self._control(t, s)
-        thrust = self.motors.step(self._cmd_N, self.dt_s)
-        vx0, vy0, vz0 = s.x[3:6].tolist()
-        s = self.robot.step(s, thrust, self.dt_s)
+        thrust = self.motors.step(self._cmd_N, dt)
+        x0 = s.x
+        s = self.robot.step(s, thrust, dt)
         self.state = s
         self._thrust_N = thrust
         self.k += 1
+        t = self.k * dt
+        x = s.x
+        xl = x.tolist()  # one conversion for every scalar read below
         if self.hall is not None:
-            self._sample_hall(self.t_s, s.x)
+            self._sample_hall(t, x, xl)
         # mean acceleration over the step (what an IMU integrating over the step sees)
-        vx1, vy1, vz1 = s.x[3:6].tolist()
-        inv = 1.0 / self.dt_s
-        a = ((vx1 - vx0) * inv, (vy1 - vy0) * inv, (vz1 - vz0) * inv)
+        inv = 1.0 / dt
+        a = ((xl[3] - float(x0[3])) * inv, (xl[4] - float(x0[4])) * inv, (xl[5] - float(x0[5])) * inv)
         self._accel = a
         amag = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-        self._max_acc = max(self._max_acc, amag)
-        self._track_contacts(s)
-        if self._first_contact_any() is not None:
-            self._max_acc_after = max(self._max_acc_after, amag)
-        for lid, data in self.endpoint.poll(self.t_s):
+        if amag > self._max_acc:
+            self._max_acc = amag
+        if len(self._first_contact) < len(self._wall_geom):
+            self._track_contacts(s, xl)
+        if self._first_wall_contact_t_s is not None and amag > self._max_acc_after:
+            self._max_acc_after = amag
+        for lid, data in self.endpoint.poll(t):
             self._mav_out[lid] += data
 
     def advance(self, dt_s: float) -> None:
@@ -202,21 +208,23 @@ class World:
         lengths = x[13:17] if self.params.compliant else None
         self._cmd_N = self.autopilot.update(t, est, lengths)
 
-    def _sample_hall(self, t: float, x) -> None:
+    def _sample_hall(self, t: float, x, xl=None) -> None:
         """Feed the emulated Nano. It interpolates arm lengths linearly between calls, so while the
         arms move we call it every physics step (1 kHz, the Nano's rate); while they are still
         (|dl/dt| < HALL_STILL_M_S, i.e. < 10 um of travel per 10 ms, well under one ADC count) every
-        `hall_idle_s`. Same frames, a fraction of the cost in free flight."""
-        moving = max(abs(float(v)) for v in x[17:21]) > HALL_STILL_M_S
+        `hall_idle_s`. Same frames, a fraction of the cost in free flight. xl: x.tolist() if at hand."""
+        if xl is None:
+            xl = x.tolist()
+        moving = max(abs(xl[17]), abs(xl[18]), abs(xl[19]), abs(xl[20])) > HALL_STILL_M_S
         if moving or self._hall_moving or t - self._hall_last_t >= self.cfg.hall_idle_s - 1e-9:
             self._hall_buf += self.hall.sample_bytes(t, x[13:17])
             self._hall_last_t = t
         self._hall_moving = moving
 
-    def _track_contacts(self, s) -> None:
+    def _track_contacts(self, s, xl=None) -> None:
         if len(self._first_contact) == len(self._wall_geom):
             return
-        px, py, pz = s.x[0:3].tolist()
+        px, py, pz = xl[0:3] if xl is not None else s.x[0:3].tolist()
         for n, off, name in self._wall_geom:
             if name in self._first_contact:
                 continue
@@ -228,6 +236,7 @@ class World:
                 if wname not in self._first_contact:
                     self._first_contact[wname] = self.t_s
             break
+        self._first_wall_contact_t_s = self._first_contact_any()
 
     def _first_contact_any(self) -> float | None:
         ts = [t for name, t in self._first_contact.items() if name != "floor"]

@@ -111,5 +111,13 @@ class MotorModel:
         if dt_s != self._dt:
             self._dt, self._alpha = dt_s, 1.0 - math.exp(-dt_s / self.tau_s)
         a, fmax = self._alpha, self.f_max_N
-        self.thrust_N = [f + a * (min(fmax, max(0.0, float(c))) - f) for f, c in zip(self.thrust_N, command_N)]
-        return list(self.thrust_N)
+        f0, f1, f2, f3 = self.thrust_N
+        c0, c1, c2, c3 = command_N
+        # min(fmax, max(0.0, c)) written out (same result, NaN included: a NaN command gives 0)
+        c0 = float(c0); c0 = c0 if c0 > 0.0 else 0.0; c0 = c0 if c0 < fmax else fmax
+        c1 = float(c1); c1 = c1 if c1 > 0.0 else 0.0; c1 = c1 if c1 < fmax else fmax
+        c2 = float(c2); c2 = c2 if c2 > 0.0 else 0.0; c2 = c2 if c2 < fmax else fmax
+        c3 = float(c3); c3 = c3 if c3 > 0.0 else 0.0; c3 = c3 if c3 < fmax else fmax
+        out = [f0 + a * (c0 - f0), f1 + a * (c1 - f1), f2 + a * (c2 - f2), f3 + a * (c3 - f3)]
+        self.thrust_N = out
+        return out[:]

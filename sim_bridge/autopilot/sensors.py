@@ -58,11 +58,20 @@ class ImuModel:
         n = self._noise()
         ab, gb = self.accel_bias, self.gyro_bias
         ar, gr = c.accel_range_m_s2, c.gyro_range_rad_s
-        acc = [f_body[i] + ab[i] + c.accel_noise_m_s2 * n[i] for i in range(3)]
-        gyr = [float(omega_flu_rad_s[i]) + gb[i] + c.gyro_noise_rad_s * n[3 + i] for i in range(3)]
-        self.saturated = any(abs(a) > ar for a in acc) or any(abs(g) > gr for g in gyr)
-        acc_t = (qm.clamp(acc[0], -ar, ar), qm.clamp(acc[1], -ar, ar), qm.clamp(acc[2], -ar, ar))
-        gyr_t = (qm.clamp(gyr[0], -gr, gr), qm.clamp(gyr[1], -gr, gr), qm.clamp(gyr[2], -gr, gr))
+        na, ng = c.accel_noise_m_s2, c.gyro_noise_rad_s
+        w0, w1, w2 = (omega_flu_rad_s.tolist() if type(omega_flu_rad_s) is np.ndarray
+                      else [float(v) for v in omega_flu_rad_s])
+        a0 = f_body[0] + ab[0] + na * n[0]
+        a1 = f_body[1] + ab[1] + na * n[1]
+        a2 = f_body[2] + ab[2] + na * n[2]
+        g0 = w0 + gb[0] + ng * n[3]
+        g1 = w1 + gb[1] + ng * n[4]
+        g2 = w2 + gb[2] + ng * n[5]
+        self.saturated = (abs(a0) > ar or abs(a1) > ar or abs(a2) > ar
+                          or abs(g0) > gr or abs(g1) > gr or abs(g2) > gr)
+        clamp = qm.clamp
+        acc_t = (clamp(a0, -ar, ar), clamp(a1, -ar, ar), clamp(a2, -ar, ar))
+        gyr_t = (clamp(g0, -gr, gr), clamp(g1, -gr, gr), clamp(g2, -gr, gr))
         return ImuSample(t_s=t_s, accel_flu_m_s2=acc_t, gyro_flu_rad_s=gyr_t)
 
 
@@ -103,11 +112,23 @@ class MocapEstimator:
         self._period_s = 1.0 / config.rate_hz
         self._next_s = 0.0
         self._held: tuple[qm.Vec, qm.Vec, qm.Q] | None = None
+        self._block: list[list[float]] = []
+        self._k = 0
+
+    def _noise(self) -> list[float]:
+        """Nine standard normals per mocap sample, drawn in blocks: normal(0, 1, (256, 9)) gives the
+        values that 256 calls of normal(0, 1, 9) would, in the same order (one numpy call, not 256)."""
+        if self._k >= len(self._block):
+            self._block = self.rng.normal(0.0, 1.0, (256, 9)).tolist()
+            self._k = 0
+        row = self._block[self._k]
+        self._k += 1
+        return row
 
     def update(self, t_s: float, pos_nwu_m, vel_nwu_m_s, q_wxyz, imu: ImuSample) -> Estimate:
         c = self.cfg
         if self._held is None or t_s + 1e-9 >= self._next_s:
-            n = self.rng.normal(0.0, 1.0, 9)
+            n = self._noise()
             pos = tuple(float(pos_nwu_m[i]) + c.pos_noise_m * n[i] for i in range(3))
             vel = tuple(float(vel_nwu_m_s[i]) + c.vel_noise_m_s * n[3 + i] for i in range(3))
             dq = (1.0, 0.5 * c.att_noise_rad * n[6], 0.5 * c.att_noise_rad * n[7], 0.5 * c.att_noise_rad * n[8])
