@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import _kernels as _k
 from . import qmath as qm
 from .airframe import Airframe
 
@@ -61,27 +62,10 @@ class AttitudeControl:
         self.kp = tuple(kp)
 
     def update(self, q: qm.Q, q_sp: qm.Q, yawrate_ff_rad_s: float = float("nan")) -> qm.Vec:
-        e_z = qm.dcm_z(q)
-        e_z_d = qm.dcm_z(q_sp)
-        qd_red = qm.q_from_two_vectors(e_z, e_z_d)
-        if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
-            qd_red = q_sp  # thrust axes opposite: full attitude control picks the way
-        else:
-            qd_red = qm.qmul(qd_red, q)
-        q_mix = qm.qcanonical(qm.qmul(qm.qconj(qd_red), q_sp))
-        w0 = qm.clamp(q_mix[0], -1.0, 1.0)
-        w3 = qm.clamp(q_mix[3], -1.0, 1.0)
-        yw = self.yaw_weight
-        qd = qm.qmul(qd_red, (math.cos(yw * math.acos(w0)), 0.0, 0.0, math.sin(yw * math.asin(w3))))
-        qe = qm.qcanonical(qm.qmul(qm.qconj(q), qd))
-        kp = self.kp
-        rate = [2.0 * qe[1] * kp[0], 2.0 * qe[2] * kp[1], 2.0 * qe[3] * kp[2]]
-        if math.isfinite(yawrate_ff_rad_s):
-            # yaw-rate feed-forward is about the world z axis: express it in the body frame
-            zb = qm.qrotate_inv(q, (0.0, 0.0, 1.0))
-            rate = [rate[i] + zb[i] * yawrate_ff_rad_s for i in range(3)]
-        lim = self.gains.rate_max_rad_s
-        return (qm.clamp(rate[0], -lim[0], lim[0]), qm.clamp(rate[1], -lim[1], lim[1]), qm.clamp(rate[2], -lim[2], lim[2]))
+        # _kernels.attitude_rate_sp: tilt via the shortest rotation of the thrust axis, yaw mixed in
+        # with yaw_weight, rate = kp * 2 Im(q_err) (+ world-z yaw-rate feed-forward), limited.
+        return _k.attitude_rate_sp(tuple(q), tuple(q_sp), self.kp, self.yaw_weight, self.gains.rate_max_rad_s,
+                                   float(yawrate_ff_rad_s), _k.SQUARE)
 
 
 class RateControl:
@@ -100,23 +84,16 @@ class RateControl:
 
     def update(self, rate_sp: qm.Vec, rate: qm.Vec, dt_s: float, landed: bool, saturated: bool) -> qm.Vec:
         g = self.g
-        # angular acceleration: finite difference of the gyro, first-order low-pass
-        if self._prev_rate is None or dt_s <= 0.0:
-            acc = (0.0, 0.0, 0.0)
-        else:
-            if dt_s != self._lp_dt:  # the filter coefficient only changes with the loop period
-                self._lp_dt, self._lp_a = dt_s, 1.0 - math.exp(-2.0 * math.pi * g.dgyro_cutoff_hz * dt_s)
-            a = self._lp_a
-            raw = [(rate[i] - self._prev_rate[i]) / dt_s for i in range(3)]
-            self._accel_lp = [self._accel_lp[i] + a * (raw[i] - self._accel_lp[i]) for i in range(3)]
-            acc = tuple(self._accel_lp)
+        # angular acceleration: finite difference of the gyro, first-order low-pass (_kernels.rate_pid)
+        have_prev = self._prev_rate is not None
+        if have_prev and dt_s > 0.0 and dt_s != self._lp_dt:  # the coefficient changes with the loop period only
+            self._lp_dt, self._lp_a = dt_s, 1.0 - math.exp(-2.0 * math.pi * g.dgyro_cutoff_hz * dt_s)
+        rate = tuple(rate)
+        out, accel_lp, integral = _k.rate_pid(
+            tuple(rate_sp), rate, float(dt_s), self._prev_rate if have_prev else (0.0, 0.0, 0.0), have_prev,
+            self._lp_a, tuple(self._accel_lp), tuple(self.integral), bool(landed), bool(saturated),
+            g.p, g.i, g.d, g.int_lim, _k.SQUARE)
         self._prev_rate = rate
-        out = []
-        for i in range(3):
-            err = rate_sp[i] - rate[i]
-            out.append(g.p[i] * err + self.integral[i] - g.d[i] * acc[i])
-            # PX4: no integration on the ground; slow it for large errors (i_factor); freeze when saturated
-            if not landed and not saturated:
-                i_factor = max(0.0, 1.0 - (err / math.radians(400.0)) ** 2)
-                self.integral[i] = qm.clamp(self.integral[i] + i_factor * g.i[i] * err * dt_s, -g.int_lim[i], g.int_lim[i])
-        return (out[0], out[1], out[2])
+        self._accel_lp = list(accel_lp)
+        self.integral = list(integral)
+        return out

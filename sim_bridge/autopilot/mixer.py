@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from . import _kernels as _k
+
 SQRT1_2 = math.sqrt(0.5)
 _YAW_SIGNS = np.array([-1.0, 1.0, -1.0, 1.0])
 
@@ -52,45 +54,17 @@ class Mixer:
         # recompute only for a change above 1 um (the allocation changes by < 1e-5 relative)
         if c is None or max(abs(key[0] - c[0]), abs(key[1] - c[1]), abs(key[2] - c[2]), abs(key[3] - c[3])) > 1e-6:
             self._inv = np.linalg.inv(effectiveness(key, self.c_tau_m))
-            self._cols = [self._inv[:, c].tolist() for c in range(4)]
+            self._cols = tuple(tuple(self._inv[:, c].tolist()) for c in range(4))
             self._cached_lengths = key
 
     def mix(self, thrust_N: float, torque_flu_Nm) -> tuple[list[float], bool]:
         """Returns (rotor thrusts [N], arms 1..4; saturated flag). Plain floats: runs at the control rate."""
         ct_, cx, cy, cz = self._cols
-        fmax = self.f_max_N
-        tx, ty, tz = float(torque_flu_Nm[0]), float(torque_flu_Nm[1]), float(torque_flu_Nm[2])
-        saturated = False
-        rp = [cx[i] * tx + cy[i] * ty for i in range(4)]
-        span = max(rp) - min(rp)
-        if span > fmax:  # roll/pitch alone exceed the range: keep their direction, scale magnitude
-            k = fmax / span
-            rp = [x * k for x in rp]
-            saturated = True
-        f = [rp[i] + ct_[i] * thrust_N for i in range(4)]
-        # Shift collective (along the collective column, ~uniform) so roll/pitch fit.
-        ct = sum(ct_) / 4.0
-        hi, lo = max(f), min(f)
-        if hi > fmax:
-            d = (hi - fmax) / ct
-            f = [f[i] - ct_[i] * d for i in range(4)]
-            saturated = True
-        elif lo < 0.0:
-            d = lo / ct
-            f = [f[i] - ct_[i] * d for i in range(4)]
-            saturated = True
-        # Yaw last: largest k in [0, 1] with f + k*yaw inside [0, fmax].
-        yaw = [cz[i] * tz for i in range(4)]
-        k = 1.0
-        for fi, yi in zip(f, yaw):
-            if yi > 0.0 and fi + yi > fmax:
-                k = min(k, max(0.0, (fmax - fi) / yi))
-            elif yi < 0.0 and fi + yi < 0.0:
-                k = min(k, max(0.0, -fi / yi))
-        if k < 1.0:
-            saturated = True
-        out = [min(fmax, max(0.0, f[i] + k * yaw[i])) for i in range(4)]
-        return out, saturated
+        # _kernels.mix: roll/pitch first (scaled only if they alone exceed the range), collective
+        # shifted to fit, yaw last and cut to what fits, all within [0, f_max]
+        f, saturated = _k.mix(float(thrust_N), float(torque_flu_Nm[0]), float(torque_flu_Nm[1]),
+                              float(torque_flu_Nm[2]), ct_, cx, cy, cz, self.f_max_N)
+        return list(f), saturated
 
 
 class MotorModel:
