@@ -20,6 +20,7 @@ import termios
 import tty
 
 import numpy as np
+from numba import njit
 
 from companion.hall.calibration import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, Calibration,
                                         volts_to_adc)
@@ -30,6 +31,39 @@ FAULT_LOW = "low"    # channel stuck at 0 V (broken wire, shorted output)
 FAULT_HIGH = "high"  # channel stuck at the 5 V rail (lost ground, short to Vcc)
 #: standard normals drawn per block on the scalar path (numpy's per-call cost dominates at 1 kHz)
 _NOISE_BLOCK = 1024
+
+
+@njit(cache=True)
+def _counts_kernel(k0, k1, t0_s, period_s, t_prev_s, t_s, l_prev_m, l_m, arm_consts, consts, noise, i0):
+    """ADC counts (frames k0..k1, 4 arms) of the scalar path: lengths interpolated between
+    (t_prev_s, l_prev_m) and (t_s, l_m), Calibration.volts, noise sigma * noise[i0 + 4 f + j], the
+    A1302 swing, floor(V * 1024 / Vref). The operations and their order are those of the numpy path
+    (Calibration.volts, volts_to_adc): the counts are identical. arm_consts rows: (gap_free_m,
+    quiescent_volts, gain_volts) per arm; consts: (free_length_m, magnet radius^2 [m^2], magnet
+    thickness_m, sigma_volts, A1302 low and high volts, ADC counts per volt, ADC_MAX)."""
+    free_length_m, radius2_m2, thickness_m, sigma_volts = consts[0], consts[1], consts[2], consts[3]
+    v_lo, v_hi, adc_per_volt, adc_max = consts[4], consts[5], consts[6], int(consts[7])
+    n = k1 - k0 + 1
+    out = np.empty((n, 4), np.int64)
+    moving = t_s > t_prev_s
+    dt_prev = t_s - t_prev_s
+    w = 0.0
+    w1 = 1.0
+    for f in range(n):
+        if moving:
+            w = ((t0_s + (k0 + f) * period_s) - t_prev_s) / dt_prev
+            w1 = 1.0 - w
+        for j in range(4):
+            length = l_prev_m[j] * w1 + l_m[j] * w if moving else l_m[j]
+            g = arm_consts[j, 0] + (free_length_m - length)
+            gt = g + thickness_m
+            v = arm_consts[j, 1] + arm_consts[j, 2] * (gt / math.sqrt(gt * gt + radius2_m2) - g / math.sqrt(g * g + radius2_m2))
+            if sigma_volts > 0.0:
+                v = v + (0.0 + sigma_volts * noise[i0 + 4 * f + j])
+            v = v_hi if v > v_hi else (v_lo if v < v_lo else v)
+            c = math.floor(v * adc_per_volt)
+            out[f, j] = 0 if c < 0 else (adc_max if c > adc_max else c)
+    return out
 
 
 class HallEmulator:
@@ -56,15 +90,17 @@ class HallEmulator:
         self.faults: list[str | None] = [None] * N_ARMS
         self.frames_emitted = 0
         self.frames_dropped = 0
-        self._noise: list[float] = []  # prefetched standard normals (scalar path)
+        self._noise = np.empty(0)  # prefetched standard normals (scalar path)
         self._noise_k = 0
         cal = self.cal
         # Scalar path (plain floats, the same operations in the same order as Calibration.volts and
         # volts_to_adc: bit-identical counts) for the stock Calibration; a subclass may redefine volts.
         self._scalar_cal = type(cal) is Calibration
         if self._scalar_cal:
-            self._arm_consts = tuple(zip(cal.gap_free_m, cal.quiescent_volts, cal.gain_volts))
-            self._adc_per_volt = (ADC_MAX + 1) / cal.vref_volts
+            self._arm_consts = np.array([cal.gap_free_m, cal.quiescent_volts, cal.gain_volts], dtype=float).T.copy()
+            self._consts = np.array([cal.free_length_m, cal.magnet_radius_m * cal.magnet_radius_m, cal.magnet_thickness_m,
+                                     self.noise_volts, A1302_VOUT_LOW_VOLTS, A1302_VOUT_HIGH_VOLTS,
+                                     (ADC_MAX + 1) / cal.vref_volts, ADC_MAX], dtype=float)
 
     def set_fault(self, arm: int, kind: str | None) -> None:
         """Inject (FAULT_LOW / FAULT_HIGH) or clear (None) a stuck channel on arm 1..4."""
@@ -131,7 +167,7 @@ class HallEmulator:
         return frames
 
     def _sample_scalar(self, t_s: float, arm_length_m) -> list[HallFrame]:
-        """Plain-float path for the usual 1-10 frames per call (no drops, stock calibration).
+        """Compiled per-frame path for the usual 1-10 frames per call (no drops, stock calibration).
 
         Same frames as `_sample_numpy`: the noise comes from the same generator in the same order
         (drawn in blocks of standard normals; numpy's normal(0, s) is 0 + s * standard normal).
@@ -152,42 +188,23 @@ class HallEmulator:
         frames: list[HallFrame] = []
         k = self._k
         if k_end >= k:
-            if not isinstance(l_prev, list):
-                l_prev = np.asarray(l_prev, dtype=float).tolist()
-            cal = self.cal
-            big_l, r2, thick = cal.free_length_m, cal.magnet_radius_m * cal.magnet_radius_m, cal.magnet_thickness_m
-            consts, kadc = self._arm_consts, self._adc_per_volt
-            sigma, lo, hi = self.noise_volts, A1302_VOUT_LOW_VOLTS, A1302_VOUT_HIGH_VOLTS
+            n = k_end - k + 1
+            sigma = self.noise_volts
+            i0 = 0
+            if sigma > 0.0:
+                i0 = self._noise_k
+                if i0 + N_ARMS * n > len(self._noise):
+                    self._refill_noise(N_ARMS * n)
+                    i0 = 0
+                self._noise_k = i0 + N_ARMS * n
+            if self._consts[3] != sigma:  # noise_volts is a public attribute
+                self._consts[3] = sigma
+            counts = _counts_kernel(k, k_end, self._t_origin, self.period_s, t_prev, t_s, tuple(l_prev), tuple(lengths),
+                                    self._arm_consts, self._consts, self._noise, i0).tolist()
             faults = self.faults
             any_fault = any(f is not None for f in faults)
-            moving = t_s > t_prev
-            dt_prev = t_s - t_prev
             t0_us, period_us, seq0 = self.t0_us, self.period_us, self.seq0
-            ls = lengths
-            for k in range(k, k_end + 1):
-                if moving:
-                    w = ((t0 + k * period_s) - t_prev) / dt_prev
-                    w1 = 1.0 - w
-                    ls = [l_prev[0] * w1 + lengths[0] * w, l_prev[1] * w1 + lengths[1] * w,
-                          l_prev[2] * w1 + lengths[2] * w, l_prev[3] * w1 + lengths[3] * w]
-                if sigma > 0.0:
-                    noise = self._noise
-                    i = self._noise_k
-                    if i + N_ARMS > len(noise):
-                        noise = self._refill_noise()
-                        i = 0
-                    self._noise_k = i + N_ARMS
-                adc = []
-                for j in range(N_ARMS):
-                    gap0, q0, gain = consts[j]
-                    g = gap0 + (big_l - ls[j])
-                    gt = g + thick
-                    v = q0 + gain * (gt / math.sqrt(gt * gt + r2) - g / math.sqrt(g * g + r2))
-                    if sigma > 0.0:
-                        v = v + (0.0 + sigma * noise[i + j])
-                    v = hi if v > hi else (lo if v < lo else v)
-                    c = math.floor(v * kadc)
-                    adc.append(0 if c < 0 else (ADC_MAX if c > ADC_MAX else c))
+            for k, adc in zip(range(k, k_end + 1), counts):
                 if any_fault:
                     for j, kind in enumerate(faults):
                         if kind is not None:
@@ -199,12 +216,12 @@ class HallEmulator:
         self._prev = (t_s, lengths)
         return frames
 
-    def _refill_noise(self) -> list[float]:
-        """Next block of standard normals; the unused tail of the old block comes first (same stream)."""
+    def _refill_noise(self, need: int) -> None:
+        """At least `need` standard normals ahead: the unused tail of the old block comes first
+        (the same stream as drawing them one call at a time)."""
         rest = self._noise[self._noise_k:]
-        self._noise = rest + self._rng.standard_normal(_NOISE_BLOCK).tolist()
+        self._noise = np.concatenate((rest, self._rng.standard_normal(max(_NOISE_BLOCK, need))))
         self._noise_k = 0
-        return self._noise
 
     def sample_bytes(self, t_s: float, arm_length_m) -> bytes:
         """`sample` encoded as the firmware's bytes."""
