@@ -7,7 +7,6 @@ setpoint and commands. Prints percentiles; the simulator's own time is excluded.
 
     .venv/bin/python benchmarks/companion_loop.py
 """
-import math
 import time
 
 import numpy as np

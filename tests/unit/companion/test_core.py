@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 from companion.config import default_config
 from companion.control.se3 import quat_to_matrix
