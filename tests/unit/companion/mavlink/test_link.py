@@ -68,3 +68,37 @@ def test_tlog_is_readable_by_pymavlink(tmp_path):
         types.append(m.get_type())
         assert abs(m._timestamp - time.time()) < 60
     assert types == ["HEARTBEAT"] * 3
+
+
+def test_signed_messages_are_accepted_only_with_the_same_key():
+    from pymavlink import mavutil
+
+    key = bytes(range(32))
+    rx_port = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx_port.bind(("127.0.0.1", 0))
+    port = rx_port.getsockname()[1]
+    rx_port.close()
+    good = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
+    good.setup_signing(key, sign_outgoing=False, allow_unsigned_callback=lambda *a: False)
+    tx = MavlinkTransport(f"udpout://127.0.0.1:{port}", 1, 191, signing_key=key)
+    try:
+        got = None
+        deadline = time.monotonic() + 3.0
+        while got is None and time.monotonic() < deadline:
+            tx.send(tx.mav.heartbeat_encode(18, 8, 0, 0, 4))
+            got = good.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+        assert got is not None and got.get_signed()
+    finally:
+        tx.close()
+        good.close()
+    # a receiver with another key rejects the same packets
+    other = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=1)
+    other.setup_signing(bytes(32), sign_outgoing=False, allow_unsigned_callback=lambda *a: False)
+    tx = MavlinkTransport(f"udpout://127.0.0.1:{port}", 1, 191, signing_key=key)
+    try:
+        for _ in range(5):
+            tx.send(tx.mav.heartbeat_encode(18, 8, 0, 0, 4))
+            assert other.recv_match(type="HEARTBEAT", blocking=True, timeout=0.1) is None
+    finally:
+        tx.close()
+        other.close()
