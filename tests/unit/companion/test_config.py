@@ -59,3 +59,10 @@ def test_cli_exits_2_with_one_line(tmp_path, capsys):
     rc = main(["run", "--mavlink", "udpin://127.0.0.1:0", "--hall", "loop://", "--config", str(p)])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "[control].bogus" in err
+
+
+def test_shipped_example_config_loads():
+    from pathlib import Path
+
+    cfg = load_config(Path(__file__).parents[3] / "docs" / "deploy" / "arq.toml")
+    assert cfg.vehicle.robot == "arq" and cfg.recovery.recovery_distance_m == 0.1
