@@ -66,3 +66,13 @@ def test_shipped_example_config_loads():
 
     cfg = load_config(Path(__file__).parents[3] / "docs" / "deploy" / "arq.toml")
     assert cfg.vehicle.robot == "arq" and cfg.recovery.recovery_distance_m == 0.1
+
+
+def test_every_key_is_documented():
+    from pathlib import Path
+
+    from companion.config import describe
+
+    doc = (Path(__file__).parents[3] / "docs" / "companion.md").read_text()
+    missing = [row[0] for row in describe() if f"`{row[0]}`" not in doc]
+    assert missing == []
