@@ -108,6 +108,10 @@ class HallEmulator:
             raise ValueError(f"bad fault arm={arm!r} kind={kind!r}")
         self.faults[arm - 1] = kind
 
+    def warm_up(self) -> None:
+        """Load/compile the per-frame kernel (a throwaway emulator samples once); no state changes."""
+        HallEmulator(self.cal, noise_volts=self.noise_volts).sample(0.0, [self.cal.free_length_m] * N_ARMS)
+
     def sample_time_s(self, k: int) -> float:
         """Simulation time [s] at which frame k (0-based since the first call) is sampled."""
         return (self._t_origin or 0.0) + k * self.period_s

@@ -148,10 +148,14 @@ class World:
 
     # --- stepping ----------------------------------------------------------------------------
     def warm_up(self) -> None:
-        """Load/compile the jitted dynamics without changing any state (call before a real-time run:
-        the first integration otherwise costs ~1 s of wall time)."""
+        """Load/compile the jitted dynamics, autopilot and Hall kernels without changing any state
+        (call before a real-time run: the first calls otherwise cost ~1 s of wall time, several
+        seconds while numba's on-disk cache is cold)."""
         self.robot.step(self.state, [0.0, 0.0, 0.0, 0.0], self.dt_s)
         self.robot.contacts(self.state)
+        self.autopilot.warm_up()
+        if self.hall is not None:
+            self.hall.warm_up()
 
     def step(self) -> None:
         dt = self.dt_s

@@ -105,6 +105,13 @@ class Autopilot:
         self.offboard = sp
         self.commander.offboard_setpoint_received(sp.t_s)
 
+    def warm_up(self) -> None:
+        """Load/compile the inner loop's numba kernels (_kernels.py); no state changes."""
+        q = (1.0, 0.0, 0.0, 0.0)
+        self.att_ctl.update(q, q)  # stateless
+        RateControl(self.cfg.rate).update((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, True, False)  # a throwaway one
+        self.mixer.mix(0.0, (0.0, 0.0, 0.0))  # stateless
+
     # --- control cycle -----------------------------------------------------------------------
     def update(self, t_s: float, est: Estimate, arm_lengths_m=None) -> list[float]:
         """One control cycle; returns rotor thrust commands [N], arms 1..4.
