@@ -8,6 +8,7 @@ Target (issue 4): under 1 s of wall time for the 10 s. Usage: python benchmarks/
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections import defaultdict
@@ -80,7 +81,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-breakdown", action="store_true", help="time the run without per-component wrappers")
     args = ap.parse_args()
-    print("lockstep_speed: 10 s flight, one wall impact, physics 1000 Hz")
+    print("lockstep_speed: 10 s flight, one wall impact, physics 1000 Hz; load average %.2f %.2f %.2f" % os.getloadavg())
     for robot in ("quad", "arq"):
         for control_hz in (500, 250):
             total, cost, tr, ls = run(robot, control_hz, breakdown=not args.no_breakdown)

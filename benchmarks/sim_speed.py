@@ -81,7 +81,8 @@ def run_mujoco(params, dt_s: float):
 
 
 def main() -> int:
-    print(f"{T_END_S:g} s of flight with one wall impact; one core (RT factor from CPU time)")
+    print(f"{T_END_S:g} s of flight with one wall impact; one core (RT factor from CPU time); "
+          "load average %.2f %.2f %.2f" % os.getloadavg())
     print(f"{'model':52} {'wall [s]':>9} {'CPU [s]':>8} {'x real time':>12}")
     rows = []
     for label, params in (("rigid (Quad, Newton-Euler)", QUAD), ("compliant (ARQ, Euler-Lagrange)", ARQ)):
