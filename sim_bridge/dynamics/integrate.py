@@ -19,7 +19,7 @@ import numpy as np
 from sim_bridge.dynamics._jit import kernel
 
 from sim_bridge.dynamics.compliant import deriv_compliant
-from sim_bridge.dynamics.contact import P_ATOL, P_HMAX, P_MODEL, P_RTOL, max_penetration
+from sim_bridge.dynamics.contact import P_ATOL, P_HMAX, P_MODEL, P_R0, P_RTOL, max_penetration
 from sim_bridge.dynamics.rigid import deriv_rigid
 
 RIGID, COMPLIANT, LOCKED = 0, 1, 2
@@ -45,6 +45,33 @@ def deriv(model, x, u, P, W):
     return deriv_compliant(x, u, P, W, model == LOCKED)
 
 
+@kernel(inline="always")
+def walls_in_reach(y, P, W, Wb):
+    """The walls (rows of W) that a cage might touch at state y, copied into Wb; returns that view.
+
+    A wall is left out only when it provably adds nothing at y: every cage point lies within
+    |l_j| |R(q) e_j| + r0 of the body origin, with |R(q) e| <= |1 - |q|^2| + |q|^2 for the slightly
+    unnormalized quaternions of the stages, so n.p - offset + that reach < 0 puts every cage on the
+    free side (d <= 0: no load, and a negative penetration either way). The model and the contact
+    checks then give bit-identical results with the shorter list, at a fraction of the cost while
+    the robot flies far from the walls. Every wall is kept when in doubt (NaN, |q|^2 far from 1).
+    """
+    s = y[6] * y[6] + y[7] * y[7] + y[8] * y[8] + y[9] * y[9]
+    if abs(s - 1.0) <= 0.1:
+        lmax = max(max(abs(y[13]), abs(y[14])), max(abs(y[15]), abs(y[16])))
+        reach = lmax * (abs(1.0 - s) + s) + P[P_R0] + 1e-6
+    else:
+        reach = np.inf  # no bound: keep every wall
+    n = 0
+    for w in range(W.shape[0]):
+        if W[w, 0] * y[0] + W[w, 1] * y[1] + W[w, 2] * y[2] - W[w, 3] + reach < 0.0:
+            continue
+        for c in range(W.shape[1]):
+            Wb[n, c] = W[w, c]
+        n += 1
+    return Wb[:n]
+
+
 @kernel
 def integrate(x0, u, dt, P, W):
     """Advance x0 by dt [s] with constant rotor thrusts u [N]; model and tolerances are in P.
@@ -62,7 +89,8 @@ def integrate(x0, u, dt, P, W):
     x = x0.copy()
     t = 0.0
     h = min(dt, h_max)
-    k1 = deriv(model, x, u, P, W)
+    Wb = np.empty_like(W)  # the walls in reach at each evaluation (walls_in_reach)
+    k1 = deriv(model, x, u, P, walls_in_reach(x, P, W, Wb))
     n_acc = 0
     n_rej = 0
     has_walls = W.shape[0] > 0
@@ -78,22 +106,22 @@ def integrate(x0, u, dt, P, W):
         # Stages written as loops into one buffer: no temporaries in the inner loop.
         for i in range(N_STATE):
             y[i] = x[i] + h * _A21 * k1[i]
-        k2 = deriv(model, y, u, P, W)
+        k2 = deriv(model, y, u, P, walls_in_reach(y, P, W, Wb))
         for i in range(N_STATE):
             y[i] = x[i] + h * (_A31 * k1[i] + _A32 * k2[i])
-        k3 = deriv(model, y, u, P, W)
+        k3 = deriv(model, y, u, P, walls_in_reach(y, P, W, Wb))
         for i in range(N_STATE):
             y[i] = x[i] + h * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i])
-        k4 = deriv(model, y, u, P, W)
+        k4 = deriv(model, y, u, P, walls_in_reach(y, P, W, Wb))
         for i in range(N_STATE):
             y[i] = x[i] + h * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i])
-        k5 = deriv(model, y, u, P, W)
+        k5 = deriv(model, y, u, P, walls_in_reach(y, P, W, Wb))
         for i in range(N_STATE):
             y[i] = x[i] + h * (_A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i] + _A65 * k5[i])
-        k6 = deriv(model, y, u, P, W)
+        k6 = deriv(model, y, u, P, walls_in_reach(y, P, W, Wb))
         for i in range(N_STATE):
             xn[i] = x[i] + h * (_B1 * k1[i] + _B3 * k3[i] + _B4 * k4[i] + _B5 * k5[i] + _B6 * k6[i])
-        k7 = deriv(model, xn, u, P, W)
+        k7 = deriv(model, xn, u, P, walls_in_reach(xn, P, W, Wb))
         s = 0.0
         for i in range(N_STATE):
             err = h * (_E1 * k1[i] + _E3 * k3[i] + _E4 * k4[i] + _E5 * k5[i] + _E6 * k6[i] + _E7 * k7[i])
@@ -104,9 +132,9 @@ def integrate(x0, u, dt, P, W):
         touching_n = False
         if en <= 1.0 and h > H_EVENT and has_walls:
             if not touching_known:
-                touching = max_penetration(x, P, W) > 0.0
+                touching = max_penetration(x, P, walls_in_reach(x, P, W, Wb)) > 0.0
                 touching_known = True
-            touching_n = max_penetration(xn, P, W) > 0.0
+            touching_n = max_penetration(xn, P, walls_in_reach(xn, P, W, Wb)) > 0.0
             checked = True
             if touching_n != touching:
                 n_rej += 1
