@@ -61,7 +61,9 @@ def start_serve(out: Path, robot: str, port: int, duration_s: float) -> tuple[su
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             raise RuntimeError(f"arq-sim serve exited early (status {proc.returncode}); see {out / 'serve.log'}")
-        if robot == "quad" or link.exists():
+        # ready once it has printed its banner: that comes after the pty and the kernel warm-up
+        banner = (out / "serve.log").read_text(errors="replace")
+        if "arq-sim serve: robot" in banner and (robot == "quad" or link.exists()):
             return proc, link
         time.sleep(0.1)
     stop(proc)

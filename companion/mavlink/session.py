@@ -64,9 +64,9 @@ class OffboardSession:
         if imu is not None:
             self._imu.append(imu)
         if kind == "COMMAND_ACK":
-            self._on_ack(msg)
+            self._on_ack(t_s, msg)
 
-    def _on_ack(self, msg) -> None:
+    def _on_ack(self, t_s: float, msg) -> None:
         p = self.pending.get(msg.command)
         if p is None:
             return
@@ -77,6 +77,15 @@ class OffboardSession:
         self.acked.append((p.label, result))
         if result != "ACCEPTED":
             self.failures.append(f"autopilot refused {p.label} (MAV_RESULT_{result})")
+            return
+        # PX4 acknowledges a mode switch or an arming once it is done (MAVSDK treats the ACK as
+        # success): reflect it now rather than at the next 1 Hz heartbeat, which confirms or corrects it.
+        if p.label.startswith("mode "):
+            self.tel.mode = p.label[5:]
+        elif p.label in ("arm", "disarm"):
+            self.tel.armed = p.label == "arm"
+        if self.tel.t_status_s is not None:
+            self.tel.t_status_s = t_s
 
     def inputs(self, hall: tuple[StampedHallFrame, ...] = ()) -> CoreInputs:
         """CoreInputs from everything received since the previous call (IMU samples drained)."""

@@ -83,3 +83,17 @@ def test_stream_requests_use_set_message_interval():
     assert all(m.command == 511 for m in msgs)
     assert ids[32] == pytest.approx(1e6 / sess.cfg.link.telemetry_hz)
     assert {31, 32, 105, 245} <= set(ids)
+
+
+def test_accepted_ack_is_reflected_before_the_next_heartbeat():
+    sess, px4, _ = make()
+    deliver(sess, 0.0, px4, px4.heartbeat_encode(2, 12, 1, 3 << 16, 3))  # POSCTL, disarmed
+    sess.apply(0.1, CoreOutputs(requests=(Request.OFFBOARD,)))
+    deliver(sess, 0.2, px4, px4.command_ack_encode(176, 0))
+    st = sess.tel.status()
+    assert st.mode == "OFFBOARD" and not st.armed and st.t_s == 0.2
+    sess.apply(0.3, CoreOutputs(requests=(Request.ARM,)))
+    deliver(sess, 0.4, px4, px4.command_ack_encode(400, 0))
+    assert sess.tel.status().armed
+    deliver(sess, 1.0, px4, px4.heartbeat_encode(2, 12, 1, 3 << 16, 3))  # the heartbeat has the last word
+    assert sess.tel.status().mode == "POSCTL" and not sess.tel.status().armed
