@@ -81,9 +81,27 @@ def integrate(x0, u, dt, P, W):
     reached zero (the model has no end stop).
     The first trial step is min(dt, h_max), so the result depends only on the arguments.
     """
+    out = np.empty(N_STATE)
+    n_acc, n_rej = _integrate_core(x0, u, dt, P, W, out)
+    return out, n_acc, n_rej
+
+
+@kernel
+def integrate_into(x0, u, dt, P, W, out):
+    """`integrate` writing x1 into `out` (21 floats); returns the accepted steps or the negative code.
+
+    Robot.step's path: with no tuple and no new array to hand back, a call costs ~0.5 us less.
+    """
+    return _integrate_core(x0, u, dt, P, W, out)[0]
+
+
+@kernel(inline="always")
+def _integrate_core(x0, u, dt, P, W, out):
+    """The body of `integrate`: x1 into out, returns (accepted steps or code, rejected steps)."""
     for j in range(u.shape[0]):
         if not np.isfinite(u[j]):
-            return x0.copy(), -1, 0
+            out[:] = x0
+            return -1, 0
     model = int(P[P_MODEL])
     rtol, atol, h_max = P[P_RTOL], P[P_ATOL], P[P_HMAX]
     x = x0.copy()
@@ -153,10 +171,11 @@ def integrate(x0, u, dt, P, W):
             h *= max(0.2, 0.9 * en ** -0.2)
     nq = np.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
     x[6:10] /= nq
+    out[:] = x
     for i in range(N_STATE):
         if not np.isfinite(x[i]):
-            return x, -2, n_rej
+            return -2, n_rej
     for j in range(4):
         if x[13 + j] <= 0.0:
-            return x, -3, n_rej
-    return x, n_acc, n_rej
+            return -3, n_rej
+    return n_acc, n_rej

@@ -19,7 +19,8 @@ from sim_bridge.dynamics.contact import (
 )
 from sim_bridge.dynamics.params import RobotParams, Wall, pack_params, pack_walls
 
-_integrate = _int.integrate
+_integrate_into = _int.integrate_into
+_empty = np.empty
 _F64 = np.dtype(np.float64)
 _new_object = object.__new__
 _set_attr = object.__setattr__
@@ -172,7 +173,13 @@ class Robot:
         if not 0.0 < dt_s < math.inf:
             raise UserError(f"dt_s must be a finite number > 0, got {dt_s!r}")
         dt_s = float(dt_s)
-        x1 = self._advance(s.x, rotor_thrusts_N, dt_s, s.t_s)
+        u = rotor_thrusts_N
+        if not (type(u) is np.ndarray and u.dtype == _F64 and u.shape == (4,)):
+            u = self._u(u, check_finite=False)  # the kernel checks finiteness (cheaper than numpy here)
+        x1 = _empty(21)
+        code = _integrate_into(s.x, u, dt_s, self._P, self._W, x1)
+        if code < 0:
+            self._failed(code, s, u, x1, dt_s)
         # what State(t, x) does, without the frozen dataclass's generated __init__ (called at 1 kHz)
         out = _new_object(State)
         _set_attr(out, "t_s", s.t_s + dt_s)
@@ -184,15 +191,14 @@ class Robot:
         keep the flat vector. t_s [s] only names the step in error messages."""
         if not 0.0 < dt_s < math.inf:
             raise UserError(f"dt_s must be a finite number > 0, got {dt_s!r}")
-        return self._advance(x, rotor_thrusts_N, float(dt_s), t_s)
-
-    def _advance(self, x: np.ndarray, rotor_thrusts_N, dt_s: float, t_s: float) -> np.ndarray:
+        dt_s = float(dt_s)
         u = rotor_thrusts_N
         if not (type(u) is np.ndarray and u.dtype == _F64 and u.shape == (4,)):
-            u = self._u(u, check_finite=False)  # the kernel checks finiteness (cheaper than numpy here)
-        x1, n_acc, _ = _integrate(x, u, dt_s, self._P, self._W)
-        if n_acc < 0:
-            self._failed(n_acc, State(t_s, x), u, x1, dt_s)
+            u = self._u(u, check_finite=False)
+        x1 = _empty(21)
+        code = _integrate_into(x, u, dt_s, self._P, self._W, x1)
+        if code < 0:
+            self._failed(code, State(t_s, x), u, x1, dt_s)
         return x1
 
     def _failed(self, code: int, s: State, u, x1, dt_s: float) -> None:

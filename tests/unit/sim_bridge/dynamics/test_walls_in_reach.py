@@ -42,3 +42,19 @@ def test_nan_or_non_unit_quaternion_keeps_every_wall():
     x[6:10] /= 1.2
     x[0] = np.nan
     assert I.walls_in_reach(x, robot._P, robot._W, np.empty_like(robot._W)).shape[0] == len(WALLS)
+
+
+def test_integrate_into_equals_integrate():
+    robot = make_robot(ARQ, walls=WALLS)
+    P, W = robot._P, robot._W
+    s = robot.initial_state(pos_nwu_m=(0.7, 0.0, 0.5), vel_nwu_m_s=(2.0, 0.0, -1.0))
+    u = np.full(4, ARQ.hover_thrust_per_motor_N)
+    for dt in (1e-3, 0.05, 0.3):  # free flight, then into the wall at x = 1
+        x1, n_acc, _ = I.integrate(s.x, u, dt, P, W)
+        out = np.empty(21)
+        assert I.integrate_into(s.x, u, dt, P, W, out) == n_acc > 0
+        assert np.array_equal(out, x1)
+    bad = u.copy()
+    bad[2] = np.nan
+    out = np.empty(21)
+    assert I.integrate_into(s.x, bad, 1e-3, P, W, out) == -1 and np.array_equal(out, s.x)
