@@ -9,7 +9,9 @@ error estimate; so a step in which any cage touches or leaves a wall is accepted
 longer than H_EVENT (otherwise it is retried at H_EVENT): the contact's start and end are resolved
 to ~20 us (0.1 mm of travel at 6 m/s). The quaternion is renormalized at the end of each call (a
 projection; the drift it removes is of the order of the tolerance), so the last stage of a step is
-the first of the next (FSAL) and a free-flight step costs six model evaluations.
+the first of the next (FSAL) and a free-flight step costs six model evaluations (plus one per
+call to start). Each evaluation sees only the walls a cage can reach (`walls_in_reach`): the others
+add nothing, and skipping them is a third of the cost in free flight.
 
 Model ids: RIGID (Newton-Euler), COMPLIANT (Euler-Lagrange), LOCKED (compliant, arms held).
 """
