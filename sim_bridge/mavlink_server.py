@@ -511,7 +511,8 @@ class Px4Endpoint:
     # --- output ------------------------------------------------------------------------------
     def poll(self, t_s: float) -> list[tuple[str, bytes]]:
         """Everything due by t_s: heartbeats, streams, STATUSTEXT for new autopilot events, replies."""
-        self._statustext(t_s)
+        if len(self.ap.commander.events) != self._commander_events_sent:  # called every physics step
+            self._statustext(t_s)
         out: list[tuple[str, bytes]] = []
         if t_s + 1e-9 < self._next_any_due_s:
             for link in self.links.values():  # only replies / STATUSTEXT queued since the last poll
