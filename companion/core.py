@@ -95,6 +95,7 @@ class CompanionCore:
         self.impact_count = 0
         self.last_adc: tuple[int, int, int, int] | None = None
         self._last_thrust_N = 0.0
+        self.pose_stale = False  # the run ended because the pose stopped arriving in flight
 
     # ---- inputs ---------------------------------------------------------------------------------
     def _detect(self, t_s: float, inputs: CoreInputs, warnings: list[str]) -> ImpactEvent | None:
@@ -304,6 +305,7 @@ class CompanionCore:
         in_air = self.m.stage in ("takeoff", "hover_pre", "mission", "hover_post", "land")
         if stale and in_air:
             # Without a pose we cannot fly this controller: ask PX4 to hold on its own estimate and stop.
+            self.pose_stale = True
             self.m.failure = f"vehicle pose older than {self.cfg.control.telemetry_timeout_s:g} s in flight: HOLD requested"
             warnings.append(self.m.failure)
             outputs["requests"].append(Request.HOLD)

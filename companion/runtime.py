@@ -94,10 +94,9 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
             for msg in transport.recv():
                 sess.receive(now, msg)
             frames = tuple(StampedHallFrame(f.t_s - t0, f.frame) for f in hall.poll()) if hall is not None else ()
-            silent_s = now - sess.tel.t_last_s if sess.tel.t_last_s is not None else 0.0
             if sess.link_lost(now):
                 # Stop streaming: PX4 notices the missing setpoints (COM_OF_LOSS_T) and runs its failsafe.
-                code, reason = EXIT_LINK_LOST, _link_lost_reason(silent_s)
+                code, reason = EXIT_LINK_LOST, _link_lost_reason(now - sess.tel.t_last_s)
                 break
             t_cycle0 = time.perf_counter()
             out = core.step(now, sess.inputs(frames))
@@ -118,9 +117,9 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
                 code, reason = EXIT_REFUSED, sess.failures[0]
                 break
             if out.done:
-                if core.failure and silent_s > cfg.control.telemetry_timeout_s:
+                if core.failure and core.pose_stale and not _link_alive(transport, sess, clock, cfg.link.link_loss_s):
                     # the pose went stale because nothing at all arrives: that is the link, not the estimator
-                    code, reason = EXIT_LINK_LOST, _link_lost_reason(silent_s)
+                    code, reason = EXIT_LINK_LOST, _link_lost_reason(clock() - (sess.tel.t_last_s or 0.0))
                 elif core.failure:
                     code, reason = EXIT_INCOMPLETE, core.failure
                 elif not core.completed:
@@ -156,6 +155,22 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
     if reason:
         summary["reason"] = reason
     return code, summary
+
+
+def _link_alive(transport, sess, clock, wait_s: float) -> bool:
+    """After the pose went stale: does anything still arrive within wait_s (streams run at 10-100 Hz)?
+
+    Nothing is streamed meanwhile (the core has stopped and asked for HOLD).
+    """
+    deadline = clock() + wait_s
+    while clock() < deadline:
+        msgs = transport.recv()
+        for msg in msgs:
+            sess.receive(clock(), msg)
+        if msgs:
+            return True
+        time.sleep(0.01)
+    return False
 
 
 def _link_lost_reason(silent_s: float) -> str:
