@@ -8,6 +8,7 @@ import time
 import pytest
 
 from companion.estimation.pipeline import HallPipeline
+from companion.hall.codec import encode_frame
 from companion.hall.link import HallLink
 from sim_bridge.hall_emulator import HallEmulator, PtyHallPort
 
@@ -21,17 +22,33 @@ def lengths(t):
     return [L - d, L - d, L, L]
 
 
-def pump(port, emu, t0_s, t1_s, sent):
-    """Write the frames of (t0, t1] in 5 ms bursts, paced at ~real time."""
+def wait_for(cond, timeout_s=30.0):
+    """Poll `cond` until true; the generous timeout only bounds a hang (a loaded CI core is slow)."""
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
+    return True
+
+
+def pump(port, link, emu, t0_s, t1_s, sent):
+    """Write the frames of (t0, t1] in 5 ms bursts; each burst once the link has read the last one
+    (a pty holds a few kB: writing ahead of a starved reader would drop bytes, not test the link)."""
     t = t0_s
     while t < t1_s - 1e-9:
         t = round(t + 0.005, 6)
         frames = emu.sample(t, lengths(t))
-        from companion.hall.codec import encode_frame
-
-        port.write(b"".join(encode_frame(f) for f in frames))
+        data = b"".join(encode_frame(f) for f in frames)
+        target = link.stats.bytes_read + len(data)
+        assert port.write(data) == len(data)
         sent.extend(frames)
-        time.sleep(0.004)
+        assert wait_for(lambda: link.stats.bytes_read >= target)
+
+
+def receive(link, received, n):
+    """Poll until `n` frames were received in all."""
+    return wait_for(lambda: received.extend(link.poll()) or len(received) >= n)
 
 
 @pytest.mark.e2e
@@ -44,23 +61,16 @@ def test_emulator_pty_link_pipeline_with_replug(tmp_path):
     sent, received, events = [], [], []
     try:
         emu.sample(0.0, lengths(0.0))
-        pump(port, emu, 0.0, 0.2, sent)
-        time.sleep(0.05)
-        received += link.poll()
+        pump(port, link, emu, 0.0, 0.2, sent)
+        assert receive(link, received, len(sent))
         port.close()  # unplug
-        deadline = time.monotonic() + 5
-        while link.stats.connected and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert not link.stats.connected
+        assert wait_for(lambda: not link.stats.connected)
         skipped = emu.sample(0.25, lengths(0.25))  # the Nano keeps sampling while unplugged
         port = PtyHallPort(link_path)  # replug: new pty behind the same path
-        while not link.stats.connected and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert link.stats.connected
-        time.sleep(0.05)
-        pump(port, emu, 0.25, 0.5, sent)
-        time.sleep(0.05)
-        received += link.poll()
+        # connected is set after the link flushed its input on open: bytes written from now on are read
+        assert wait_for(lambda: link.stats.connected)
+        pump(port, link, emu, 0.25, 0.5, sent)
+        assert receive(link, received, len(sent))
     finally:
         link.stop()
         port.close()

@@ -13,13 +13,22 @@ FRAMES = [HallFrame(i, 1000 * i, (500 + i % 7, 600, 700, 800)) for i in range(30
 DATA = b"".join(encode_frame(f) for f in FRAMES)
 
 
-def wait_for(cond, timeout_s=5.0):
+def wait_for(cond, timeout_s=30.0):
+    """Poll `cond` until true; the generous timeout only bounds a hang (a loaded CI core is slow)."""
     t0 = time.monotonic()
     while not cond():
         if time.monotonic() - t0 > timeout_s:
             return False
         time.sleep(0.005)
     return True
+
+
+def drain(link, n, got=None):
+    """Poll until `n` frames were received in all (the reader counts a chunk's frames in stats
+    before it queues them, so stats.frames_ok alone does not mean poll() has them all)."""
+    got = [] if got is None else got
+    wait_for(lambda: got.extend(link.poll()) or len(got) >= n)
+    return got
 
 
 class FakePort:
@@ -55,8 +64,9 @@ def test_fake_port_chunks_garbage_and_clock_stamps():
     link = HallLink("fake://", clock=lambda: float(next(ticks)), opener=opener, backoff_initial_s=0.01)
     link.start()
     try:
-        assert wait_for(lambda: link.stats.frames_ok == len(FRAMES))
-        got = link.poll()
+        got = drain(link, len(FRAMES))
+        # the read error after the last chunk and the failed reopen come after the frames
+        assert wait_for(lambda: link.stats.open_failures >= 1)
     finally:
         link.stop()
     assert [s.frame for s in got] == FRAMES
@@ -71,8 +81,7 @@ def test_loop_url_and_poll_never_blocks():
     try:
         assert link.poll() == []  # returns at once while the reader sits in read()
         link._port.write(DATA)  # loop:// echoes what is written
-        assert wait_for(lambda: link.stats.frames_ok == len(FRAMES))
-        assert [s.frame for s in link.poll()] == FRAMES
+        assert [s.frame for s in drain(link, len(FRAMES))] == FRAMES
     finally:
         link.stop()
 
@@ -82,7 +91,8 @@ def test_queue_is_bounded():
     link = HallLink("fake://", opener=lambda *a: next(ports), max_queue=100)
     link.start()
     try:
-        assert wait_for(lambda: link.stats.frames_ok == len(FRAMES))
+        # frames_dropped reaches 200 only once the whole chunk is queued and the queue trimmed
+        assert wait_for(lambda: link.stats.frames_dropped == 200)
         assert len(link.poll()) == 100 and link.stats.frames_dropped == 200
     finally:
         link.stop()
@@ -106,14 +116,15 @@ def test_socket_unplug_replug_reports_the_gap():
     link = HallLink(f"socket://127.0.0.1:{port}", backoff_initial_s=0.02, backoff_max_s=0.1)
     link.start()
     try:
-        assert wait_for(lambda: len(conns) == 1)
+        # accepted is not enough: the link flushes its input once connected (reset_input_buffer),
+        # so send only after it counts the connection, or the bytes may be flushed
+        assert wait_for(lambda: len(conns) == 1 and link.stats.connects == 1)
         conns[0].sendall(DATA[: 150 * 18 + 5])  # 150 frames and a partial one
-        assert wait_for(lambda: link.stats.frames_ok == 150)
+        got = drain(link, 150)
         conns[0].close()  # unplug
-        assert wait_for(lambda: len(conns) == 2)  # the link reconnected by itself
+        assert wait_for(lambda: len(conns) == 2 and link.stats.reconnects == 1)  # reconnected by itself
         conns[1].sendall(DATA[150 * 18:])
-        assert wait_for(lambda: link.stats.frames_ok == 300)
-        got = [s.frame for s in link.poll()]
+        got = [s.frame for s in drain(link, 300, got)]
     finally:
         link.stop()
         for c in conns:

@@ -57,22 +57,45 @@ def test_calibrate_over_socket_recovers_the_emulator_calibration(tmp_path, capsy
             pass
         c.close()
 
-    # Lengths change while recording: drive the emulator from a shared schedule instead.
+    # Lengths change while recording: drive the emulator from a shared schedule instead. Which
+    # frames belong to a length is decided by their Nano timestamp, not by how fast the threads run:
+    # frames of the previous length still in flight (socket, reader, queue) are never counted.
     schedule = [0.19, 0.18, 0.17, 0.16]
     state = {"i": 0}
+    started_s = {}  # schedule index -> emulator time of the first chunk at that length
+    lock = threading.Lock()
     orig = emu.sample_bytes
 
     def scheduled(t, _lengths):
-        return orig(t, [schedule[min(state["i"], 3)]] * 4)
+        with lock:
+            i = min(state["i"], 3)
+            started_s.setdefault(i, t)
+        return orig(t, [schedule[i]] * 4)
 
     emu.sample_bytes = scheduled
     import companion.hall.tools as tools
     real_collect = tools._collect
+    settle_s = 0.1  # 100 frames after the change, as the tool's user waits for the arm to settle
 
     def collect(link, n, timeout_s=3.0):
-        out = real_collect(link, 100)  # let the new length settle, discard
-        out = real_collect(link, n)
-        state["i"] += 1
+        i = state["i"]
+        real_poll = link.poll
+
+        def poll_this_length():
+            frames = real_poll()
+            with lock:
+                t0 = started_s.get(i)
+            if t0 is None:
+                return []
+            return [f for f in frames if f.frame.t_us >= (t0 + settle_s) * 1e6]
+
+        link.poll = poll_this_length
+        try:
+            out = real_collect(link, n)
+        finally:
+            del link.poll
+        with lock:
+            state["i"] += 1
         return out
 
     th = threading.Thread(target=serve, daemon=True)
