@@ -136,6 +136,12 @@ class World:
     def t_s(self) -> float:
         return self.k * self.dt_s
 
+    @property
+    def first_wall_contact_t_s(self) -> float | None:
+        """Sim time [s] of the first touch of any non-floor wall so far (None: not yet). Read-only, O(1):
+        the value `truth().first_contact_t_s` reports, kept up to date by `step`."""
+        return self._first_wall_contact_t_s
+
     def _initial_state(self, cfg: WorldConfig):
         """At rest; a start on (or below) a floor becomes the static equilibrium on it, not a drop."""
         x0, y0, z0 = (float(v) for v in cfg.start_pos_nwu_m)

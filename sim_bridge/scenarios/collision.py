@@ -91,7 +91,7 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     run = LockstepRun(robot, "wall", cfg, seed=seed, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
 
     def stop(r: LockstepRun) -> bool:
-        fc = r.ls.world._first_contact_any()
+        fc = r.ls.world.first_wall_contact_t_s
         if fc is not None:
             return r.ls.t_s > fc + WINDOW_S
         return r.core.m.stage in ("land", "landing", "done")

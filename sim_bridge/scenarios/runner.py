@@ -129,9 +129,7 @@ class LockstepRun:
         s = self.core.signals
         tr.ref_pos.append((s.get("ref_px", np.nan), s.get("ref_py", np.nan), s.get("ref_pz", np.nan)))
         tr.est_pos.append((s.get("px", np.nan), s.get("py", np.nan), s.get("pz", np.nan)))
-        # contacts are costly: ask only when some wall is within the robot's reach
-        near = any(float(n @ x[0:3]) - off > -w._reach_m for n, off, _ in w._wall_geom)
-        contacts = w.robot.contacts(w.state) if near else ()
+        contacts = w.contacts()  # costly only while some wall is within the robot's reach
         tr.wall_contact.append(any(c.wall_index not in self._floor_idx for c in contacts))
         tr.floor_contact.append(any(c.wall_index in self._floor_idx for c in contacts))
 
