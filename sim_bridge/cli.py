@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--json", action="store_true")
     c.add_argument("--plots", metavar="DIR")
+    c.add_argument("--friction", default="coulomb", metavar="coulomb|paper",
+                   help="wall friction law: isotropic Coulomb (default) or eq. (14)'s, along world z only")
+    c.add_argument("--wall-mu", type=float, metavar="MU", help="wall friction coefficient (default: Table II's 0.8)")
     add_handler(c, "sim_bridge.scenarios.collision:cli_collision")
     for name, helptext in (("step", "step-setpoint test (Table IV)"), ("circle", "circle tracking (Table IV)")):
         f = esub.add_parser(name, help=helptext)

@@ -34,6 +34,11 @@ SETTLE_POS_M = 0.15
 SETTLE_VEL_M_S = 0.2
 DETECT_MAX_S = 0.05
 SEPARATION_S = 0.05
+#: --friction: the wall's friction law. "coulomb": isotropic Coulomb friction against the cage's full
+#: tangential velocity (the model's default); "paper": friction only along world e_Z, as eq. (14)
+#: writes it (sim_bridge.dynamics.paper_friction), so the cage slides sideways along the wall freely.
+FRICTION_LAWS = ("coulomb", "paper")
+WALL_MU_MAX = 2.0  # bound on --wall-mu (catches typos; rubber on painted walls is ~1)
 PAPER_SUCCESS = {  # Section V-B, out of 10 ("fairly good" / "drops" are the paper's words for Quad)
     "arq": "10/10 in every case",
     "quad": "good within -30..+30 deg at 2 m/s, lower at -45 deg, 0/10 at 3.5 m/s",
@@ -51,6 +56,9 @@ class Trial:
     a_max_m_s2: float | None = None
     detection_latency_ms: float | None = None
     settle_time_s: float | None = None
+    #: largest shortening of any arm in the window against its length just before the contact [mm]
+    #: (ground truth at the 250 Hz control cycle; None for the rigid Quad)
+    arm_compression_mm: float | None = None
     min_pitch_deg: float | None = None
     max_pitch_deg: float | None = None
     imu_saturated_samples: int = 0  # emulated Pixhawk IMU samples at its 16 g / 2000 deg/s limits
@@ -79,16 +87,43 @@ def plan_for(robot: str, speed: float, angle: float):
     return plan_x, start_x
 
 
-def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False, **world_kw) -> Trial:
-    """One trial; world_kw goes to the simulated world (sensitivity studies only, e.g. autopilot=...)."""
+def trial_walls(friction: str = "coulomb", wall_mu: float | None = None) -> list:
+    """The trial's floor and wall at WALL_X_M; the wall gets the friction law and mu (None: Table II's).
+
+    The floor keeps its own (Coulomb, Table II) friction whatever the wall's law.
+    """
+    from sim_bridge.dynamics import paper_friction
+    from sim_bridge.world import default_walls
+
+    if friction not in FRICTION_LAWS:
+        raise UserError(f"--friction must be one of {', '.join(FRICTION_LAWS)}, got {friction!r}")
+    if wall_mu is not None and not (math.isfinite(wall_mu) and 0.0 <= wall_mu <= WALL_MU_MAX):
+        raise UserError(f"--wall-mu must be in [0, {WALL_MU_MAX:g}], got {wall_mu}")
+    walls = default_walls(WALL_X_M)
+    for i, w in enumerate(walls):
+        if w.name == "floor":
+            continue
+        if wall_mu is not None:
+            w = w.with_(mu=float(wall_mu))
+        walls[i] = paper_friction(w) if friction == "paper" else w
+    return walls
+
+
+def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False,
+              friction: str = "coulomb", wall_mu: float | None = None, **world_kw) -> Trial:
+    """One trial against the wall with `friction` law and `wall_mu` (None: Table II's 0.8).
+
+    world_kw goes to the simulated world (sensitivity studies only, e.g. autopilot=...).
+    """
     if not 0.1 <= speed <= 6.0:
         raise UserError(f"--speed must be in [0.1, 6] m/s, got {speed}")
     if not -60.0 <= angle <= 60.0:
         raise UserError(f"--angle must be in [-60, 60] deg, got {angle}")
+    walls = trial_walls(friction, wall_mu)
     plan_x, start_x = plan_for(robot, speed, angle)
     cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
                                          "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x})
-    run = LockstepRun(robot, "wall", cfg, seed=seed, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
+    run = LockstepRun(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
 
     def stop(r: LockstepRun) -> bool:
         fc = r.ls.world.first_wall_contact_t_s
@@ -116,6 +151,9 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     win = (t >= fc) & (t <= fc + WINDOW_S)
     trial.min_pitch_deg = float(tr["pitch_deg"][win].min())
     trial.max_pitch_deg = float(tr["pitch_deg"][win].max())
+    arms = tr["arm_length_m"]
+    if run.ls.world.params.compliant:  # the rigid robot's arm coordinates are constants
+        trial.arm_compression_mm = float(1e3 * (arms[i0] - arms[win].min(axis=0)).max())
     impacts = run.core.sup.impacts
     if impacts:
         trial.detection_latency_ms = 1e3 * (impacts[0].t_s - fc)
@@ -168,10 +206,16 @@ def _settle_time(t_rel: np.ndarray, ok: np.ndarray) -> float | None:
 
 
 def collision_experiment(robot: str, speed: float, angle: float, trials: int, seed: int = 0,
-                         keep_first_trace: bool = False) -> tuple[dict, list[Trial]]:
+                         keep_first_trace: bool = False, friction: str = "coulomb",
+                         wall_mu: float | None = None) -> tuple[dict, list[Trial]]:
+    """`trials` seeded trials (seed, seed+1, ...) -> (DESIGN.md s.6 JSON summary + "friction", "wall_mu"; trials)."""
+    from sim_bridge.dynamics.params import MU  # Table II
+
     if trials < 1 or trials > 1000:
         raise UserError(f"--trials must be in [1, 1000], got {trials}")
-    results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0) for k in range(trials)]
+    trial_walls(friction, wall_mu)  # bad --friction/--wall-mu: fail before the first trial is flown
+    results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
+                         friction=friction, wall_mu=wall_mu) for k in range(trials)]
     succ = sum(r.success for r in results)
     summary = {
         "robot": robot, "speed_m_s": speed, "angle_deg": angle, "trials": trials, "successes": succ,
@@ -179,12 +223,23 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         "a_max_m_s2": [r.a_max_m_s2 for r in results],
         "detection_latency_ms": [r.detection_latency_ms for r in results],
         "settle_time_s": [r.settle_time_s for r in results],
+        "friction": friction,
+        "wall_mu": float(MU if wall_mu is None else wall_mu),
     }
     return summary, results
 
 
-def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: str, L_m: float = 0.19) -> str:
-    """Fig. 9/11-like figure: p_x, v_x, pitch around the impact, and the e_X-e_Z orientation sketch."""
+def wall_tag(friction: str = "coulomb", wall_mu: float | None = None) -> str:
+    """File-name suffix for a non-default wall ("" for the default coulomb, Table II mu), e.g. "_paper_mu0.3"."""
+    return ("" if friction == "coulomb" else f"_{friction}") + ("" if wall_mu is None else f"_mu{wall_mu:g}")
+
+
+def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: str, L_m: float = 0.19,
+               friction: str = "coulomb", wall_mu: float | None = None) -> str:
+    """Fig. 9/11-like figure: p_x, v_x, pitch around the impact, and the e_X-e_Z orientation sketch.
+
+    friction/wall_mu: the wall the trial was flown against (named in the title and the file name).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -227,10 +282,12 @@ def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: st
     sk.set_title("orientation, 0-1.5 s after contact (colour: time)")
     fig.suptitle(f"{robot.upper()} at {speed:g} m/s, contact angle {angle:g} deg "
                  f"(contact {trial.contact_speed_m_s:.2f} m/s, {trial.contact_pitch_deg:.0f} deg) "
-                 f"{'success' if trial.success else 'FAIL'}")
+                 f"{'success' if trial.success else 'FAIL'}"
+                 + ("" if not wall_tag(friction, wall_mu) else f"\nwall friction: {friction}"
+                    + ("" if wall_mu is None else f", mu {wall_mu:g}")))
     fig.tight_layout()
     Path(out_dir).mkdir(parents=True, exist_ok=True)
-    path = str(Path(out_dir) / f"collision_{robot}_{speed:g}ms_{angle:g}deg.png")
+    path = str(Path(out_dir) / f"collision_{robot}_{speed:g}ms_{angle:g}deg{wall_tag(friction, wall_mu)}.png")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -240,20 +297,23 @@ def cli_collision(args) -> int:
     from companion.clitools import print_json
 
     summary, results = collision_experiment(args.robot, args.speed, args.angle, args.trials, args.seed,
-                                            keep_first_trace=bool(args.plots))
+                                            keep_first_trace=bool(args.plots), friction=args.friction,
+                                            wall_mu=args.wall_mu)
     if args.plots:
-        plot_trial(results[0], args.robot, args.speed, args.angle, args.plots)
+        plot_trial(results[0], args.robot, args.speed, args.angle, args.plots, friction=args.friction,
+                   wall_mu=args.wall_mu)
     if args.json:
         print_json(summary)
         return 0
-    print(f"{args.robot} at {args.speed:g} m/s, {args.angle:g} deg: {summary['successes']}/{args.trials} successes "
-          f"(paper: {PAPER_SUCCESS[args.robot]})")
+    print(f"{args.robot} at {args.speed:g} m/s, {args.angle:g} deg, wall friction {summary['friction']} "
+          f"mu {summary['wall_mu']:g}: {summary['successes']}/{args.trials} successes (paper: {PAPER_SUCCESS[args.robot]})")
     for r in results:
         lat = f"{r.detection_latency_ms:5.1f} ms" if r.detection_latency_ms is not None else "   -    "
         st = f"{r.settle_time_s:4.2f} s" if r.settle_time_s is not None else "  -   "
         cs = f"{r.contact_speed_m_s:4.2f} m/s {r.contact_pitch_deg:+5.1f} deg" if r.contact_speed_m_s is not None else ""
         amax = f"{r.a_max_m_s2:6.0f}" if r.a_max_m_s2 is not None else "   -  "
-        print(f"  seed {r.seed:3d} {'ok  ' if r.success else 'FAIL'} contact {cs} a_max {amax} m/s^2 "
+        arm = f" arm -{r.arm_compression_mm:4.1f} mm" if r.arm_compression_mm is not None else ""
+        print(f"  seed {r.seed:3d} {'ok  ' if r.success else 'FAIL'} contact {cs} a_max {amax} m/s^2{arm} "
               f"detect {lat} settle {st} pitch [{r.min_pitch_deg or 0:+.0f}, {r.max_pitch_deg or 0:+.0f}] "
               f"{'; '.join(r.reasons)}")
     return 0
@@ -339,7 +399,92 @@ def paper_matrix(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq", "
     return out
 
 
+#: The wall-friction study (docs/results.md, "Sensitivity to the wall's friction law"):
+#: (friction law, wall mu or None for Table II's, speed m/s, contact angle deg).
+FRICTION_CONDITIONS = (
+    ("coulomb", None, 2.0, 0.0), ("coulomb", None, 3.5, 0.0),
+    ("paper", None, 2.0, 0.0), ("paper", None, 3.5, 0.0), ("paper", None, 2.0, -45.0), ("paper", None, 2.0, 30.0),
+    ("coulomb", 0.3, 2.0, 0.0),
+)
+
+
+def friction_study(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq", "quad"),
+                   conditions=FRICTION_CONDITIONS) -> dict:
+    """Every condition of FRICTION_CONDITIONS for both robots; writes friction_matrix.json (+ per-trial
+    arm compression) and friction_2ms_0deg.png (first trial of each 2 m/s, 0 deg wall) into out_dir.
+
+    `python -m sim_bridge.scenarios.collision friction OUT_DIR [TRIALS]`.
+    """
+    import json
+    from pathlib import Path
+
+    out = {}
+    firsts = {}
+    for robot in robots:
+        for friction, mu, speed, angle in conditions:
+            summary, results = collision_experiment(robot, speed, angle, trials, seed, keep_first_trace=True,
+                                                    friction=friction, wall_mu=mu)
+            if (speed, angle) == (2.0, 0.0):
+                firsts[(robot, friction, summary["wall_mu"])] = results[0]
+            summary["arm_compression_mm"] = [r.arm_compression_mm for r in results]
+            summary["contact_speed_m_s"] = [r.contact_speed_m_s for r in results]
+            summary["contact_pitch_deg"] = [r.contact_pitch_deg for r in results]
+            summary["pitch_range_deg"] = [[r.min_pitch_deg, r.max_pitch_deg] for r in results]
+            summary["failures"] = [r.reasons for r in results if not r.success]
+            key = f"{robot}_{friction}_mu{summary['wall_mu']:g}_{speed:g}_{angle:g}"
+            out[key] = summary
+            print(f"{key}: {summary['successes']}/{trials}", flush=True)
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+            (Path(out_dir) / "friction_matrix.json").write_text(json.dumps(out, indent=1, allow_nan=True))
+    if firsts:
+        plot_friction(firsts, out_dir)
+    return out
+
+
+def plot_friction(trials: dict, out_dir: str) -> str:
+    """Arm 1 length, v_x and a 25 ms moving mean of |a| around the 2 m/s, 0 deg contact for each
+    (robot, friction law, wall mu) -> first Trial (with trace)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from pathlib import Path
+
+    fig, ax = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    for (robot, friction, mu), trial in trials.items():
+        tr = trial.trace
+        t = tr["t_s"] - tr["t_contact_s"]
+        sel = (t >= -0.05) & (t <= 0.4)
+        col = 0 if robot == "arq" else 1
+        lab = f"{friction}, mu {mu:g}: a_max {trial.a_max_m_s2:.0f} m/s^2"
+        ax[0, col].plot(t[sel], tr["vel"][sel, 0], lw=1.4, label=lab)
+        if robot == "arq":
+            i0 = max(int(np.searchsorted(tr["t_s"], tr["t_contact_s"])) - 1, 0)
+            ax[1, col].plot(t[sel], 1e3 * (tr["arm_length_m"][sel] - tr["arm_length_m"][i0])[:, 0], lw=1.4, label=lab)
+        else:
+            ax[1, col].plot(t[sel], tr["pitch_deg"][sel], lw=1.4, label=lab)
+        ax[0, col].set_title(f"{robot.upper()} at 2 m/s, 0 deg (seed {trial.seed})")
+    ax[0, 0].set_ylabel("v_x [m/s]")
+    ax[1, 0].set_ylabel("arm 1 length change [mm]")
+    ax[1, 1].set_ylabel("pitch [deg]")
+    for a in ax.flat:
+        a.axvline(0.0, color="k", ls="--", lw=0.8)
+        a.legend(fontsize=8)
+    for a in ax[1]:
+        a.set_xlabel("t - t_contact [s]")
+    fig.suptitle("wall friction law: isotropic Coulomb vs eq. (14) (along world z only)")
+    fig.tight_layout()
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    path = str(Path(out_dir) / "friction_2ms_0deg.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 if __name__ == "__main__":
     import sys
 
-    paper_matrix(sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 10)
+    if sys.argv[1] == "friction":
+        friction_study(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 10)
+    else:
+        paper_matrix(sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 10)

@@ -18,7 +18,8 @@ def test_collision_cli_json_contract_and_arq_recovers(capsys):
     assert rc == 0 and out.count("\n") == 1
     d = json.loads(out)
     assert set(d) == {"robot", "speed_m_s", "angle_deg", "trials", "successes", "success_rate", "a_max_m_s2",
-                      "detection_latency_ms", "settle_time_s"}
+                      "detection_latency_ms", "settle_time_s", "friction", "wall_mu"}
+    assert d["friction"] == "coulomb" and d["wall_mu"] == 0.8  # the defaults: Table II's isotropic Coulomb wall
     assert d["robot"] == "arq" and d["trials"] == 1 and d["successes"] == 1 and d["success_rate"] == 1.0
     assert 0 <= d["detection_latency_ms"][0] <= 20  # Hall detection within a few frames of the contact
     assert 0 < d["settle_time_s"][0] <= 3.0
