@@ -24,8 +24,9 @@ import numpy as np
 from companion.config import CompanionConfig
 from companion.errors import UserError
 from companion.control.recovery import Phase, RecoveryParams, RecoverySupervisor
-from companion.control.se3 import SE3Controller, gains_from_config, pitch_of, tilt_of, yaw_of
+from companion.control.se3 import SE3Controller, gains_from_config
 from companion.control.trajectory import Circle, Hover, MinJerk, StepSetpoints, WallApproach
+from companion.rotation import pitch_of, tilt_of, yaw_of
 from companion.types import (
     ArmState, AttitudeTarget, AutopilotStatus, CoreInputs, CoreOutputs, FlatOutput, ImpactEvent,
     PositionTarget, Request, VehicleState,

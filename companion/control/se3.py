@@ -23,70 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from companion.rotation import cross3 as _cross
+# quaternion helpers live in companion.rotation; re-exported for callers that import them from here
+from companion.rotation import matrix_to_quat, pitch_of, quat_to_matrix, tilt_of, yaw_of  # noqa: F401
 from companion.types import GRAVITY_M_S2, FlatOutput, VehicleState
 
 E3 = np.array([0.0, 0.0, 1.0])
-
-
-def quat_to_matrix(q_wxyz) -> np.ndarray:
-    """Rotation matrix (body -> world) of a w-first unit quaternion."""
-    w, x, y, z = q_wxyz
-    n = w * w + x * x + y * y + z * z
-    s = 2.0 / n if n > 0 else 0.0
-    return np.array([
-        [1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
-        [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
-        [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)],
-    ])
-
-
-def matrix_to_quat(R: np.ndarray) -> tuple[float, float, float, float]:
-    """w-first unit quaternion of a rotation matrix, with w >= 0 (Shepperd's method).
-
-    Hand-written because scipy's Rotation costs ~0.3 ms per call here, a third of the 250 Hz
-    budget; tests/unit/companion/control/test_se3.py checks it against scipy.
-    """
-    m00, m11, m22 = R[0, 0], R[1, 1], R[2, 2]
-    tr = m00 + m11 + m22
-    if tr > 0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        w, x, y, z = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
-    elif m00 > m11 and m00 > m22:
-        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
-        w, x, y, z = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
-    elif m11 > m22:
-        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
-        w, x, y, z = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
-        w, x, y, z = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    if w < 0:
-        n = -n
-    return (float(w / n), float(x / n), float(y / n), float(z / n))
-
-
-def _cross(a, b) -> np.ndarray:
-    """3-vector cross product (np.cross costs ~25 us per call in its general form)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def yaw_of(q_wxyz) -> float:
-    """Heading of the body x axis projected on the horizontal plane, about +z up (NWU), rad."""
-    R = quat_to_matrix(q_wxyz)
-    return math.atan2(R[1, 0], R[0, 0])
-
-
-def pitch_of(q_wxyz) -> float:
-    """Pitch about body y (FLU: positive = nose down), rad, from the ZYX Euler decomposition."""
-    R = quat_to_matrix(q_wxyz)
-    return math.asin(max(-1.0, min(1.0, -R[2, 0])))
-
-
-def tilt_of(q_wxyz) -> float:
-    """Angle between body z and world z, rad (0 level, pi/2 on its side)."""
-    R = quat_to_matrix(q_wxyz)
-    return math.acos(max(-1.0, min(1.0, R[2, 2])))
 
 
 @dataclass(frozen=True)

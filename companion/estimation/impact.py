@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass
 
 from companion.errors import require_positive
+from companion.rotation import quat_rotate, quat_rotate_inv  # noqa: F401 (imu_impact imports quat_rotate from here)
 from companion.types import ARM_DIRS_FLU, N_ARMS, ArmState, ImpactEvent, ImpactSource
 
 _E = [tuple(float(c) for c in row) for row in ARM_DIRS_FLU]
@@ -78,25 +79,6 @@ class ImpactConfig:
             require_positive(name, getattr(self, name))
         if self.confirm_frames < 1:
             raise ValueError("confirm_frames must be >= 1")
-
-
-def quat_rotate(q_wxyz, v) -> tuple[float, float, float]:
-    """Rotate body vector v by the unit quaternion q (w-first, body -> world)."""
-    w, x, y, z = (float(c) for c in q_wxyz)
-    vx, vy, vz = (float(c) for c in v)
-    # v' = v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)
-    cx = y * vz - z * vy
-    cy = z * vx - x * vz
-    cz = x * vy - y * vx
-    return (vx + 2.0 * (w * cx + y * cz - z * cy),
-            vy + 2.0 * (w * cy + z * cx - x * cz),
-            vz + 2.0 * (w * cz + x * cy - y * cx))
-
-
-def quat_rotate_inv(q_wxyz, v) -> tuple[float, float, float]:
-    """Rotate world vector v into the body frame (by the conjugate of q)."""
-    w, x, y, z = (float(c) for c in q_wxyz)
-    return quat_rotate((w, -x, -y, -z), v)
 
 
 def _unit(v) -> tuple[float, float, float] | None:

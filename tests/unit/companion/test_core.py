@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from companion.config import default_config
-from companion.control.se3 import quat_to_matrix
+from companion.rotation import quat_to_matrix
 from companion.core import CompanionCore
 from companion.types import (
     ArmState, AutopilotStatus, CoreInputs, ImpactEvent, ImpactSource, ImuSample, Request, StampedHallFrame,

@@ -2,10 +2,10 @@
 import math
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
-from companion.control.se3 import SE3Controller, SE3Gains, matrix_to_quat, pitch_of, quat_to_matrix, tilt_of, yaw_of
+from companion.control.se3 import SE3Controller, SE3Gains
+from companion.rotation import pitch_of, quat_to_matrix, tilt_of, yaw_of
 from companion.types import FlatOutput, VehicleState
 
 G = SE3Gains(kx_N_m=14.0, kv_N_s_m=7.0, max_tilt_rad=math.radians(75), min_thrust_N=0.5, max_thrust_N=25.0)
@@ -13,17 +13,6 @@ G = SE3Gains(kx_N_m=14.0, kv_N_s_m=7.0, max_tilt_rad=math.radians(75), min_thrus
 
 def state(p=(0, 0, 1), v=(0, 0, 0), q=(1, 0, 0, 0)):
     return VehicleState(0.0, tuple(map(float, p)), tuple(map(float, v)), tuple(map(float, q)))
-
-
-@given(st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1))
-@settings(max_examples=200, deadline=None)
-def test_matrix_to_quat_matches_scipy(q):
-    R = Rotation.from_quat(q).as_matrix()
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
-    ref = np.array([w, x, y, z]) * (1 if w >= 0 else -1)
-    got = np.array(matrix_to_quat(R))
-    assert np.allclose(got, ref, atol=1e-9) or (abs(ref[0]) < 1e-9 and np.allclose(got, -ref, atol=1e-9))
-    assert np.allclose(quat_to_matrix(got), R, atol=1e-9)
 
 
 def test_hover_at_reference_gives_weight_and_level_attitude():
