@@ -88,10 +88,11 @@ def is_autopilot_heartbeat(msg) -> bool:
 class TelemetryState:
     """Latest decoded telemetry; `update(t_s, msg)` folds one message in (t_s: host arrival time)."""
 
-    pos_ned: np.ndarray | None = None
-    vel_ned: np.ndarray | None = None
-    q_ned_frd: np.ndarray | None = None
-    omega_frd: np.ndarray | None = None
+    # plain float tuples (not arrays): frames' cheap path, and nothing here needs array maths
+    pos_ned: tuple[float, float, float] | None = None
+    vel_ned: tuple[float, float, float] | None = None
+    q_ned_frd: tuple[float, float, float, float] | None = None
+    omega_frd: tuple[float, float, float] | None = None
     t_pose_s: float | None = None
     t_att_s: float | None = None
     armed: bool = False
@@ -105,12 +106,12 @@ class TelemetryState:
         kind = msg.get_type()
         self.t_last_s = t_s
         if kind == "LOCAL_POSITION_NED":
-            self.pos_ned = np.array([msg.x, msg.y, msg.z], dtype=float)
-            self.vel_ned = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+            self.pos_ned = (float(msg.x), float(msg.y), float(msg.z))
+            self.vel_ned = (float(msg.vx), float(msg.vy), float(msg.vz))
             self.t_pose_s = t_s
         elif kind == "ATTITUDE_QUATERNION":
-            self.q_ned_frd = np.array([msg.q1, msg.q2, msg.q3, msg.q4], dtype=float)
-            self.omega_frd = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
+            self.q_ned_frd = (float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4))
+            self.omega_frd = (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))
             self.t_att_s = t_s
         elif kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
             self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
@@ -128,10 +129,10 @@ class TelemetryState:
             return None
         return VehicleState(
             t_s=min(self.t_pose_s, self.t_att_s),
-            pos_nwu_m=tuple(float(v) for v in frames.ned_to_nwu(self.pos_ned)),
-            vel_nwu_m_s=tuple(float(v) for v in frames.ned_to_nwu(self.vel_ned)),
-            q_wxyz=tuple(float(v) for v in frames.q_ned_frd_to_nwu_flu(self.q_ned_frd)),
-            omega_flu_rad_s=tuple(float(v) for v in frames.frd_to_flu(self.omega_frd)),
+            pos_nwu_m=tuple(frames.ned_to_nwu(self.pos_ned).tolist()),
+            vel_nwu_m_s=tuple(frames.ned_to_nwu(self.vel_ned).tolist()),
+            q_wxyz=tuple(frames.q_ned_frd_to_nwu_flu(self.q_ned_frd).tolist()),
+            omega_flu_rad_s=tuple(frames.frd_to_flu(self.omega_frd).tolist()),
         )
 
     def status(self) -> AutopilotStatus | None:
@@ -144,7 +145,7 @@ def imu_from_highres(t_s: float, msg) -> ImuSample:
     """HIGHRES_IMU (FRD, m/s^2, rad/s) -> ImuSample (FLU)."""
     acc = frames.frd_to_flu([msg.xacc, msg.yacc, msg.zacc])
     gyro = frames.frd_to_flu([msg.xgyro, msg.ygyro, msg.zgyro])
-    return ImuSample(t_s, tuple(float(v) for v in acc), tuple(float(v) for v in gyro))
+    return ImuSample(t_s, tuple(acc.tolist()), tuple(gyro.tolist()))
 
 
 def _boot_ms(t_s: float) -> int:
@@ -160,10 +161,10 @@ def encode_attitude_target(mav, att: AttitudeTarget, max_total_thrust_N: float, 
     rates = (0.0, 0.0, 0.0)
     if att.body_rate_flu_rad_s is not None:
         mask = 0
-        rates = tuple(float(v) for v in frames.flu_to_frd(att.body_rate_flu_rad_s))
+        rates = tuple(frames.flu_to_frd(att.body_rate_flu_rad_s).tolist())
     return mav.set_attitude_target_encode(
         _boot_ms(att.t_s), target_system, target_component, mask,
-        [float(v) for v in q], rates[0], rates[1], rates[2],
+        q.tolist(), rates[0], rates[1], rates[2],
         thrust_to_normalized(att.thrust_N, max_total_thrust_N))
 
 
@@ -188,7 +189,7 @@ def encode_position_target(mav, pt: PositionTarget, target_system: int, target_c
     yaw = frames.yaw_nwu_to_ned(pt.yaw_rad) if pt.yaw_rad is not None else 0.0
     return mav.set_position_target_local_ned_encode(
         _boot_ms(pt.t_s), target_system, target_component, MAV_FRAME_LOCAL_NED, position_type_mask(pt),
-        *(float(x) for x in p), *(float(x) for x in v), *(float(x) for x in a), float(yaw), 0.0)
+        *p.tolist(), *v.tolist(), *a.tolist(), float(yaw), 0.0)
 
 
 def encode_set_mode(mav, mode: str, target_system: int, target_component: int, confirmation: int = 0):

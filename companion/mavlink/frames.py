@@ -11,36 +11,50 @@ import numpy as np
 _FLIP = np.array([1.0, -1.0, -1.0])
 
 
+def _flip(v) -> np.ndarray:
+    """(x, y, z) -> float array (x, -y, -z). Tuples and lists (the per-message case, several per
+    MAVLink message at 250 Hz+) are built element-wise, ~2-3x cheaper than asarray * _FLIP; arrays
+    and anything else keep the broadcasting path. Negation is exact, so both give the same bits."""
+    if type(v) is tuple or type(v) is list:
+        x, y, z = v
+        return np.array((x, -y, -z), dtype=float)
+    return np.asarray(v, dtype=float) * _FLIP
+
+
 def nwu_to_ned(v_nwu) -> np.ndarray:
     """World vector NWU -> NED (positions, velocities, accelerations)."""
-    return np.asarray(v_nwu, dtype=float) * _FLIP
+    return _flip(v_nwu)
 
 
 def ned_to_nwu(v_ned) -> np.ndarray:
     """World vector NED -> NWU."""
-    return np.asarray(v_ned, dtype=float) * _FLIP
+    return _flip(v_ned)
 
 
 def flu_to_frd(v_flu) -> np.ndarray:
     """Body vector FLU -> FRD (rates, specific force, torques)."""
-    return np.asarray(v_flu, dtype=float) * _FLIP
+    return _flip(v_flu)
 
 
 def frd_to_flu(v_frd) -> np.ndarray:
     """Body vector FRD -> FLU."""
-    return np.asarray(v_frd, dtype=float) * _FLIP
+    return _flip(v_frd)
+
+
+def _q_flip(q_wxyz) -> np.ndarray:
+    """(w, x, y, z) -> float array (w, x, -y, -z): conjugation of the attitude by T = diag(1, -1, -1)."""
+    w, x, y, z = q_wxyz if type(q_wxyz) is tuple or type(q_wxyz) is list else np.asarray(q_wxyz, dtype=float).tolist()
+    return np.array((w, x, -y, -z), dtype=float)
 
 
 def q_nwu_flu_to_ned_frd(q_wxyz) -> np.ndarray:
     """Attitude quaternion (body FLU -> world NWU) -> (body FRD -> world NED), w-first."""
-    w, x, y, z = np.asarray(q_wxyz, dtype=float)
-    return np.array([w, x, -y, -z])
+    return _q_flip(q_wxyz)
 
 
 def q_ned_frd_to_nwu_flu(q_wxyz) -> np.ndarray:
     """Attitude quaternion (body FRD -> world NED) -> (body FLU -> world NWU), w-first."""
-    w, x, y, z = np.asarray(q_wxyz, dtype=float)
-    return np.array([w, x, -y, -z])
+    return _q_flip(q_wxyz)
 
 
 def yaw_nwu_to_ned(yaw_rad: float) -> float:

@@ -44,3 +44,22 @@ def test_yaw():
     # Facing west is +90 deg in NWU and -90 deg (i.e. 270) in NED.
     assert frames.yaw_nwu_to_ned(np.pi / 2) == -np.pi / 2
     assert frames.yaw_ned_to_nwu(frames.yaw_nwu_to_ned(0.3)) == 0.3
+
+
+@given(vec, st.tuples(finite, finite, finite, finite))
+def test_sequence_and_array_inputs_give_the_same_arrays(v, q):
+    # tuples/lists take an element-wise path, arrays the broadcasting one: same type, same bits
+    for f in (frames.nwu_to_ned, frames.ned_to_nwu, frames.flu_to_frd, frames.frd_to_flu):
+        ref = np.asarray(v, dtype=float) * np.array([1.0, -1.0, -1.0])
+        for x in (v, list(v), np.asarray(v)):
+            got = f(x)
+            assert isinstance(got, np.ndarray) and got.dtype == float and np.array_equal(got, ref)
+    for f in (frames.q_nwu_flu_to_ned_frd, frames.q_ned_frd_to_nwu_flu):
+        ref = np.asarray(q, dtype=float) * np.array([1.0, 1.0, -1.0, -1.0])
+        for x in (q, list(q), np.asarray(q)):
+            got = f(x)
+            assert isinstance(got, np.ndarray) and got.dtype == float and np.array_equal(got, ref)
+
+
+def test_batches_of_vectors_still_broadcast():
+    assert np.array_equal(frames.nwu_to_ned(np.ones((2, 3))), [[1, -1, -1], [1, -1, -1]])
