@@ -1,4 +1,4 @@
-"""Rotations for the companion: w-first unit quaternions and 3x3 matrices, pure and frame-explicit.
+"""Rotations for the companion: w-first unit quaternions, 3x3 matrices and the 3-vector helpers they use.
 
 A quaternion q_wxyz here is the attitude body FLU -> world NWU (Hamilton, w first), and R(q) the
 matching rotation matrix, so v_nwu = R(q) v_flu. The functions are frame-agnostic maths; the names
@@ -70,6 +70,14 @@ def quat_rotate_inv(q_wxyz, v) -> tuple[float, float, float]:
     """R(q)^T v: a world (NWU) vector expressed in the body (FLU) frame (rotation by the conjugate)."""
     w, x, y, z = (float(c) for c in q_wxyz)
     return quat_rotate((w, -x, -y, -z), v)
+
+
+def unit3(v) -> tuple[float, float, float] | None:
+    """v / |v| as a float tuple (same frame as v), or None for a (near-)zero vector (|v| < 1e-12)."""
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if n < 1e-12:
+        return None
+    return (v[0] / n, v[1] / n, v[2] / n)
 
 
 def cross3(a, b) -> np.ndarray:

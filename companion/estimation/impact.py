@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass
 
 from companion.errors import require_positive
-from companion.rotation import quat_rotate, quat_rotate_inv  # noqa: F401 (imu_impact imports quat_rotate from here)
+from companion.rotation import quat_rotate, quat_rotate_inv, unit3  # noqa: F401 (imu_impact imports quat_rotate from here)
 from companion.types import ARM_DIRS_FLU, N_ARMS, ArmState, ImpactEvent, ImpactSource
 
 _E = [tuple(float(c) for c in row) for row in ARM_DIRS_FLU]
@@ -81,13 +81,6 @@ class ImpactConfig:
             raise ValueError("confirm_frames must be >= 1")
 
 
-def _unit(v) -> tuple[float, float, float] | None:
-    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    if n < 1e-12:
-        return None
-    return (v[0] / n, v[1] / n, v[2] / n)
-
-
 def arm_forces_N(arm: ArmState, cfg: ImpactConfig) -> list[float]:
     """Spring + damper force on each arm [N], positive when compressed (eq. 6)."""
     return [cfg.k_l_N_m * arm.deflection_m[j] - cfg.b_l_N_s_m * arm.rate_m_s[j] for j in range(N_ARMS)]
@@ -100,7 +93,7 @@ def hall_direction_flu(forces_N, arms) -> tuple[float, float, float]:
     plane, n is parallel to sum_j F_n,j e_j = sum_j f_j e_j / (e_j . n). Solved by fixed-point
     iteration from the plain sum (converges in a few steps; for one arm it is e_j).
     """
-    n = _unit([sum(forces_N[j] * _E[j][i] for j in arms) for i in range(3)])
+    n = unit3([sum(forces_N[j] * _E[j][i] for j in arms) for i in range(3)])
     if n is None:
         return _E[arms[0]]
     for _ in range(4):
@@ -109,7 +102,7 @@ def hall_direction_flu(forces_N, arms) -> tuple[float, float, float]:
             c = max(_E[j][0] * n[0] + _E[j][1] * n[1], 0.2)
             for i in range(2):
                 acc[i] += forces_N[j] * _E[j][i] / c
-        n = _unit(acc) or n
+        n = unit3(acc) or n
     return n
 
 
@@ -216,7 +209,7 @@ class HallImpactDetector:
         if vels:
             v_flu = quat_rotate_inv(q_wxyz, vels[0])
             if math.sqrt(sum(c * c for c in v_flu)) >= cfg.min_prior_speed_m_s:
-                u = _unit(v_flu)
+                u = unit3(v_flu)
         # Per opposite pair the inertial loads cancel in the sum. The loaded arm of the pair is the one
         # facing the approach when the velocity is known (robust), else the one with the larger force
         # (early in a contact the two differ by little more than the noise).
@@ -237,10 +230,10 @@ class HallImpactDetector:
             force_on[j] = g
         n = hall_direction_flu(force_on, arms)
         if u is not None:
-            n = _unit(constrain_to_arm_cone(u, arms, force_on)) or n
+            n = unit3(constrain_to_arm_cone(u, arms, force_on)) or n
         cos = [max(_E[j][0] * n[0] + _E[j][1] * n[1] + _E[j][2] * n[2], 0.3) for j in arms]
         force = sum(force_on[j] / c for j, c in zip(arms, cos))
-        n_nwu = _unit(quat_rotate(q_wxyz, n)) or n
+        n_nwu = unit3(quat_rotate(q_wxyz, n)) or n
         speed = 0.0
         for v in vels:
             speed = max(speed, sum(float(v[i]) * n_nwu[i] for i in range(3)))

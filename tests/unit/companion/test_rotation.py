@@ -6,7 +6,7 @@ from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
 from companion.rotation import (cross3, matrix_to_quat, pitch_of, quat_rotate, quat_rotate_inv, quat_to_matrix,
-                                tilt_of, yaw_of)
+                                tilt_of, unit3, yaw_of)
 
 quats = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda q: np.linalg.norm(q) > 0.1)
 vecs = st.lists(st.floats(-10, 10), min_size=3, max_size=3)
@@ -74,3 +74,17 @@ def test_named_attitudes():
 @settings(max_examples=50, deadline=None)
 def test_cross3_matches_numpy(a, b):
     assert np.allclose(cross3(a, b), np.cross(a, b), rtol=1e-12, atol=1e-12)
+
+
+@given(vecs)
+@settings(max_examples=50, deadline=None)
+def test_unit3(v):
+    u = unit3(v)
+    if np.linalg.norm(v) < 1e-12:
+        assert u is None
+    else:
+        assert np.allclose(u, np.asarray(v) / np.linalg.norm(v), atol=1e-12) and math.isclose(np.linalg.norm(u), 1.0)
+
+
+def test_unit3_of_zero_is_none():
+    assert unit3((0.0, 0.0, 0.0)) is None and unit3((1e-13, 0.0, 0.0)) is None
