@@ -442,8 +442,8 @@ def friction_study(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq",
 
 
 def plot_friction(trials: dict, out_dir: str) -> str:
-    """Arm 1 length, v_x and a 25 ms moving mean of |a| around the 2 m/s, 0 deg contact for each
-    (robot, friction law, wall mu) -> first Trial (with trace)."""
+    """v_x and, for ARQ, arm 1's length change (for Quad: pitch) around the 2 m/s, 0 deg contact,
+    one curve per wall; trials: {(robot, friction law, wall mu): Trial with trace}."""
     import matplotlib
 
     matplotlib.use("Agg")
