@@ -23,7 +23,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from companion.estimation.direction import fuse_direction_flu  # noqa: E402
+from companion.estimation.impact import constrain_to_arm_cone  # noqa: E402
 from companion.estimation.pipeline import HallPipeline, PipelineConfig  # noqa: E402
+from companion.rotation import quat_rotate, quat_rotate_inv  # noqa: E402
 from companion.hall.codec import BAUD, FRAME_LEN  # noqa: E402
 from companion.types import ARM_DIRS_FLU, StampedHallFrame  # noqa: E402
 from sim_bridge.hall_emulator import HallEmulator  # noqa: E402
@@ -54,12 +57,20 @@ def bench_cost(n=20000):
     return (time.perf_counter() - t0) / len(stamped) * 1e6
 
 
-def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, approach_deg=0.0):
-    """One wall impact; approach_deg tilts the velocity away from the wall normal (in world yaw)."""
+def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, approach_deg=0.0, wall_mu=None,
+                refine_s=0.0):
+    """One wall impact; approach_deg tilts the velocity away from the wall normal (in world yaw).
+
+    Besides the two pipelines' events, the result has "acc" (the accelerometer residual, specific force
+    minus thrust/mass, body FLU, clipped at 16 g, sampled with every Hall frame: an ideal 1 kHz IMU
+    without PX4's low-pass) as (t_s, q_wxyz, residual) from 20 ms before the Hall detection to
+    `refine_s` after it, "v0_nwu" and "t_det".
+    """
     from sim_bridge.dynamics import ARQ, Wall, make_robot
 
     D = 1.0
-    robot = make_robot(ARQ, walls=[Wall((1, 0, 0), D)])
+    wall = Wall((1, 0, 0), D) if wall_mu is None else Wall((1, 0, 0), D, mu=wall_mu)
+    robot = make_robot(ARQ, walls=[wall])
     # Body rotated so the wall normal appears at yaw `yaw_deg` in the body frame: body yaw = -yaw_deg.
     q = q_yaw_pitch(math.radians(-yaw_deg), math.radians(pitch_deg))
     R = robot.initial_state(q_wxyz=q).R
@@ -90,18 +101,32 @@ def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, a
         for p in pipes.values():
             p.update(sf, q, v0)
     t = t_pre
-    while t < t_pre + 0.05 and len(events) < 2:
+    acc = []
+    t_det = None
+    while t < t_pre + 0.05 and (len(events) < 2 or t < t_det + refine_s):
         s = robot.step(s, thrust, dt_s)
         t = t_pre + s.t_s
         if t_contact is None and robot.contacts(s):
             t_contact = t - dt_s / 2  # onset inside this step
         for f in emu.sample(t, s.arm_length_m):
             sf = StampedHallFrame(emu.sample_time_s(f.seq) + WIRE_S, f)
+            res = np.clip(robot.specific_force_flu_m_s2(s, thrust), -sat, sat)
+            res[2] -= sum(thrust) / robot.params.mass_kg
+            cs = robot.contacts(s)
+            f_true = sum((c.force_nwu_N for c in cs), np.zeros(3))
+            vcp = None
+            if cs:  # ground truth: velocity of the (first) touching cage's contact point, world NWU
+                c0 = cs[0]
+                r_b = s.R.T @ (c0.point_nwu_m - s.pos_nwu_m)
+                vcp = s.vel_nwu_m_s + s.R @ (np.cross(s.omega_flu_rad_s, r_b) + s.arm_rate_m_s[c0.arm - 1] *
+                                             np.asarray(ARM_DIRS_FLU[c0.arm - 1], float))
+            acc.append((sf.t_s, tuple(s.q_wxyz), res, f_true, vcp))
             for name, p in pipes.items():
                 vel = s.vel_nwu_m_s if name == "with_velocity" else None
                 _, ev = p.update(sf, tuple(s.q_wxyz), vel)
                 if ev is not None and name not in events:
                     events[name] = ev
+                    t_det = ev.t_s if t_det is None else t_det
                     if name == "hall_only":  # the accelerometer at the same instant, clipped to its range
                         sf_b = np.clip(robot.specific_force_flu_m_s2(s, thrust), -sat, sat)
                         sf_b[2] -= sum(thrust) / robot.params.mass_kg
@@ -111,6 +136,10 @@ def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, a
         out[name] = ((ev.t_s - t_contact) * 1e3 if t_contact is not None else float("nan"),
                      angle_deg(ev.direction_nwu, (1, 0, 0)), ev.arms, ev.speed_m_s)
     out["imu_err_deg"] = imu_err
+    out["events"] = events
+    out["acc"] = [r for r in acc if t_det is not None and t_det - 0.02 <= r[0] <= t_det + refine_s]
+    out["v0_nwu"] = v0
+    out["t_det"] = t_det
     return out
 
 
@@ -141,6 +170,96 @@ def imu_impact_case(speed, imu_hz, seed, dt_s=2e-4):
             if ev is not None:
                 return (ev.t_s - t_contact) * 1e3, angle_deg(ev.direction_nwu, (1, 0, 0))
     return float("inf"), float("nan")
+
+
+ACC_ONSET_M_S2 = 30.0  # the IMU detector's 3 g threshold: the first sample of the contact above it
+
+
+def accel_directions_nwu(r, refine_s):
+    """Force directions (unit(-residual), world NWU) the accelerometer offers for one impact_case result:
+    at the Hall detection, at the first sample above 3 g (from a 20 ms buffer, before detection) and the
+    mean over [detection, detection + refine_s]."""
+    acc, t_det = r["acc"], r["t_det"]
+    world = [(t, np.asarray(quat_rotate(q, tuple(-res)))) for t, q, res, _, _ in acc]
+    before = [x for x in world if x[0] <= t_det + 1e-9]
+    out = {"det": before[-1][1]}
+    onset = [x for x in before if np.linalg.norm(x[1]) > ACC_ONSET_M_S2]
+    out["onset"] = onset[0][1] if onset else before[-1][1]
+    after = [x[1] for x in world if t_det - 1e-9 <= x[0] <= t_det + refine_s]
+    out["mean"] = np.mean(after, axis=0)
+    # Diagnostics (simulator ground truth, not available in flight): the true total contact force,
+    # negated, at its first frame and at the detection frame.
+    touching = [(t, -f) for t, _, _, f, _ in acc if np.linalg.norm(f) > 0.0]
+    out["TRUE_first"] = touching[0][1]
+    out["TRUE_det"] = [f for t, f in touching if t <= t_det + 1e-9][-1]
+    return out
+
+
+def oblique_errors(speed, yaw_deg, pitch_deg, approach_deg, seed, mu_assumed, wall_mu=None, refine_s=0.005,
+                   noise_volts=0.005):
+    """Direction error [deg] of each source and of the fused estimate for one oblique impact (None: missed)."""
+    r = impact_case(speed, yaw_deg, pitch_deg, seed, noise_volts=noise_volts, approach_deg=approach_deg,
+                    wall_mu=wall_mu, refine_s=refine_s)
+    if "hall_only" not in r or "with_velocity" not in r:
+        return None
+    ev = r["events"]["with_velocity"]
+    # The fused estimate in the body frame at detection (the Hall sector is a body-frame constraint).
+    q_det = next(q for t, q, _, _, _ in reversed(r["acc"]) if t <= r["t_det"] + 1e-9)
+    v_flu = quat_rotate_inv(q_det, r["v0_nwu"])
+    arms = [j - 1 for j in ev.arms]
+    unit_f = [1.0 if j in arms else 0.0 for j in range(4)]
+
+    def in_sector(n):
+        return angle_deg(constrain_to_arm_cone(n, arms, unit_f), n) < 1e-6
+
+    out = {"hall": r["hall_only"][1], "velocity": r["with_velocity"][1]}
+    for name, d_nwu in accel_directions_nwu(r, refine_s).items():
+        out["acc_" + name] = angle_deg(d_nwu, (1, 0, 0))
+        n_flu = fuse_direction_flu(quat_rotate_inv(q_det, tuple(d_nwu)), v_flu, mu_assumed, in_sector)
+        out["fused_" + name] = angle_deg(quat_rotate(q_det, n_flu), (1, 0, 0))
+    # Diagnostic: the true force and the true contact-point velocity at detection (model check).
+    t_f, f_d, v_d = [(t, -f, v) for t, _, _, f, v in r["acc"] if v is not None and t <= r["t_det"] + 1e-9][-1]
+    n_w = fuse_direction_flu(tuple(f_d), tuple(v_d), mu_assumed)
+    out["fused_TRUE_det_vcp"] = angle_deg(n_w, (1, 0, 0))
+    return out
+
+
+def oblique_grid(quick=False, mu_assumed=0.8, wall_mu=None, noise_volts=0.005):
+    """Errors over approach 0/10/20/30 deg off the normal x wall-normal yaw x pitch in the body, 2 m/s."""
+    yaws = (0, 20, 45) if quick else (0, 15, 30, 45)
+    pitches = (-45, 0, 30) if quick else (-45, -30, -15, 0, 15, 30)
+    rows = {}
+    for a in (0, 10, 20, 30):
+        for i, y in enumerate(yaws):
+            for j, p in enumerate(pitches):
+                rows[(a, y, p)] = oblique_errors(2.0, y, p, a, 3000 + 100 * a + 10 * i + j, mu_assumed, wall_mu,
+                                                 noise_volts=noise_volts)
+    return rows
+
+
+def bench_fuse_cost(n=20000):
+    """Cost of one fuse_direction_flu call [us]."""
+    rng = np.random.default_rng(0)
+    a = [tuple(x) for x in rng.normal(size=(n, 3))]
+    v = [tuple(x) for x in rng.normal(size=(n, 3))]
+    t0 = time.perf_counter()
+    for i in range(n):
+        fuse_direction_flu(a[i], v[i], 0.8)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def print_oblique(rows, title):
+    keys = ("hall", "velocity", "acc_det", "acc_onset", "acc_mean", "fused_det", "fused_onset", "fused_mean",
+            "acc_TRUE_first", "fused_TRUE_first", "acc_TRUE_det", "fused_TRUE_det", "fused_TRUE_det_vcp")
+    missed = sum(r is None for r in rows.values())
+    print(title + (f" ({missed} missed)" if missed else ""))
+    print("  source        " + "  ".join(f"appr {a:2d}: med / max" for a in (0, 10, 20, 30)) + "    all: med / max")
+    for k in keys:
+        cells = []
+        for a in (0, 10, 20, 30, None):
+            e = [r[k] for (aa, _, _), r in rows.items() if r is not None and (a is None or aa == a)]
+            cells.append(f"{np.median(e):13.1f} / {max(e):5.1f}")
+        print(f"  {k:12s}" + " ".join(cells))
 
 
 class FreeFlight:
@@ -216,7 +335,8 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="fewer cases, 10 s of free flight")
     ap.add_argument("--noise", type=float, default=0.005, help="sensor noise [V rms] (default 0.005)")
     args = ap.parse_args()
-    print(f"filter + detector per frame: {bench_cost():.1f} us (target <= 50 us)")
+    print(f"filter + detector per frame: {bench_cost():.1f} us (target <= 50 us); "
+          f"fuse_direction_flu per call: {bench_fuse_cost():.1f} us")
     phases = 2 if args.quick else 5
     print(f"\nwall impacts at yaw 0, pitch 0, sensor noise {args.noise * 1e3:.1f} mV: latency from first contact "
           f"[ms] over {phases} Nano clock phases")
@@ -258,6 +378,13 @@ def main() -> int:
         if "hall_only" in r:
             print(f"  approach {a:2d} deg off normal: hall only {r['hall_only'][1]:5.1f}, velocity prior "
                   f"{r['with_velocity'][1]:5.1f}, accelerometer {r['imu_err_deg']:5.1f} deg")
+    print("\noblique approaches, 2 m/s: direction error [deg], median / max over wall-normal yaw x pitch in the body.\n"
+          "  acc_*: accelerometer (ideal 1 kHz, 16 g) at detection / first sample > 3 g / mean over detection + 5 ms;\n"
+          "  fused_*: companion.estimation.direction.fuse_direction_flu on that force direction, the pre-impact\n"
+          "  velocity and the Hall sector; *_TRUE_*: the same on simulator ground truth (diagnostic only)")
+    for wall_mu, mu_a in ((0.8, 0.8), (0.3, 0.8), (0.3, 0.3)):
+        print_oblique(oblique_grid(args.quick, mu_assumed=mu_a, wall_mu=wall_mu, noise_volts=args.noise),
+                      f" wall mu {wall_mu}, estimator assumes mu {mu_a}")
     print(f"\nrigid Quad, accelerometer detector (ImuImpactDetector), head-on, {phases} sampling phases: "
           "latency max [ms] / direction error max [deg]")
     for hz in (50, 250, 1000):
