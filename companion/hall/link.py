@@ -206,9 +206,6 @@ class HallLink:
             t = self.clock()
             self.stats.bytes_read += len(data)
             frames = decoder.feed(data)
-            self.stats.frames_ok = self._dec_totals[0] + decoder.frames_ok
-            self.stats.bad_frames = self._dec_totals[1] + decoder.bad_frames
-            self.stats.bytes_skipped = self._dec_totals[2] + decoder.bytes_skipped
             q = self._queue
             for f in frames:
                 q.append(StampedHallFrame(t, f))
@@ -220,6 +217,10 @@ class HallLink:
                     break
                 over -= 1
                 self.stats.frames_dropped += 1
+            # Counters after the queue: a reader of stats.frames_ok can then poll() every counted frame.
+            self.stats.frames_ok = self._dec_totals[0] + decoder.frames_ok
+            self.stats.bad_frames = self._dec_totals[1] + decoder.bad_frames
+            self.stats.bytes_skipped = self._dec_totals[2] + decoder.bytes_skipped
         self._fold(decoder)
 
     def _fold(self, decoder: FrameDecoder) -> None:
