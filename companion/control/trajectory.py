@@ -156,7 +156,7 @@ class WallApproach:
         self.speed = float(speed_m_s)
         self.a_c = GRAVITY_M_S2 * math.tan(math.radians(pitch_deg))
         self.a_r = float(accel_m_s2)
-        self.lead_s = self._lead(self.speed, self.a_c, lead_s)
+        self.lead_s = self.effective_lead_s(self.speed, self.a_c, lead_s)
         self.v_cruise = self.speed - 0.5 * self.a_c * self.lead_s
         self.post_s = post_s
         s_plan = float(plan_point_m - self.start @ self.dir)
@@ -173,8 +173,15 @@ class WallApproach:
         self.t_plan_rel = float(t[i_plan])
 
     @staticmethod
-    def _lead(speed, a_c, lead_s):
-        return min(lead_s, 1.6 * speed / a_c) if a_c > 0 else lead_s  # keep a positive cruise speed
+    def effective_lead_s(speed_m_s: float, a_c_m_s2: float, lead_s: float) -> float:
+        """Duration of the lead segment actually flown, s.
+
+        The contact acceleration `a_c_m_s2` (along the approach direction, m/s^2) is blended in over
+        `lead_s` before the plan point, which costs 0.5 * a_c * lead of speed; for a forward (a_c > 0)
+        push the lead is shortened to at most 1.6 * speed / a_c so the cruise speed
+        speed - 0.5 * a_c * lead stays positive (>= 0.2 * speed). A braking plan (a_c <= 0) keeps `lead_s`.
+        """
+        return min(lead_s, 1.6 * speed_m_s / a_c_m_s2) if a_c_m_s2 > 0 else lead_s
 
     def _profile(self, t_cruise_s: float):
         """Acceleration samples on the grid; the plan point is the end of the lead segment."""
@@ -212,7 +219,7 @@ class WallApproach:
         w = WallApproach.__new__(WallApproach)
         w.a_c = GRAVITY_M_S2 * math.tan(math.radians(pitch_deg))
         w.a_r, w.speed, w.post_s = float(accel_m_s2), float(speed_m_s), 0.0
-        w.lead_s = WallApproach._lead(w.speed, w.a_c, lead_s)
+        w.lead_s = WallApproach.effective_lead_s(w.speed, w.a_c, lead_s)
         w.v_cruise = w.speed - 0.5 * w.a_c * w.lead_s
         t, a = w._profile(0.0)
         _, s, i = w._integrate(t, a)

@@ -82,7 +82,7 @@ def plan_for(robot: str, speed: float, angle: float):
     mc = cfg.mission
     need = WallApproach.required_runup_m(speed, angle, mc.wall_accel_m_s2, mc.wall_lead_s)
     a_c = 9.81 * math.tan(math.radians(angle))
-    v_c = speed - 0.5 * a_c * WallApproach._lead(speed, a_c, mc.wall_lead_s)
+    v_c = speed - 0.5 * a_c * WallApproach.effective_lead_s(speed, a_c, mc.wall_lead_s)
     start_x = min(0.0, plan_x - need - 0.5 * v_c)
     return plan_x, start_x
 
