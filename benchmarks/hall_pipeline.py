@@ -7,6 +7,10 @@ Impacts: sim_bridge.dynamics ARQ (compliant, Euler-Lagrange) against a rigid wal
 hover thrust, initial velocity along the wall normal, body yawed/pitched; the emulated Nano samples
 the true arm lengths at 1 kHz (5 mV noise, 10-bit), frames are stamped at sample time + their
 180 us wire time; latency = event stamp - first ground-truth contact (robot.contacts).
+Oblique approaches (`oblique_grid`): approach 0/10/20/30 deg off the wall normal x the direction grid,
+error of each source (Hall, velocity prior, accelerometer at/after detection) and of the friction-aware
+solve companion.estimation.direction.fuse_direction_flu, for wall mu 0.8 and 0.3; rows marked TRUE/REC
+use simulator ground truth and are diagnostics only.
 Free flight: the same dynamics flown by a small controller of this script (SE(3) position loop of
 companion.control.se3 + a PD attitude loop + the eq. 2 mixer) along a 1 m circle of period pi s and
 step setpoints, 60 s in all, sensor noise on.
@@ -120,7 +124,7 @@ def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, a
                 r_b = s.R.T @ (c0.point_nwu_m - s.pos_nwu_m)
                 vcp = s.vel_nwu_m_s + s.R @ (np.cross(s.omega_flu_rad_s, r_b) + s.arm_rate_m_s[c0.arm - 1] *
                                              np.asarray(ARM_DIRS_FLU[c0.arm - 1], float))
-            acc.append((sf.t_s, tuple(s.q_wxyz), res, f_true, vcp))
+            acc.append((sf.t_s, tuple(s.q_wxyz), res, f_true, vcp, s.arm_rate_m_s.copy()))
             for name, p in pipes.items():
                 vel = s.vel_nwu_m_s if name == "with_velocity" else None
                 _, ev = p.update(sf, tuple(s.q_wxyz), vel)
@@ -180,7 +184,7 @@ def accel_directions_nwu(r, refine_s):
     at the Hall detection, at the first sample above 3 g (from a 20 ms buffer, before detection) and the
     mean over [detection, detection + refine_s]."""
     acc, t_det = r["acc"], r["t_det"]
-    world = [(t, np.asarray(quat_rotate(q, tuple(-res)))) for t, q, res, _, _ in acc]
+    world = [(t, np.asarray(quat_rotate(q, tuple(-res)))) for t, q, res, _, _, _ in acc]
     before = [x for x in world if x[0] <= t_det + 1e-9]
     out = {"det": before[-1][1]}
     onset = [x for x in before if np.linalg.norm(x[1]) > ACC_ONSET_M_S2]
@@ -189,8 +193,23 @@ def accel_directions_nwu(r, refine_s):
     out["mean"] = np.mean(after, axis=0)
     # Diagnostics (simulator ground truth, not available in flight): the true total contact force,
     # negated, at its first frame and at the detection frame.
-    touching = [(t, -f) for t, _, _, f, _ in acc if np.linalg.norm(f) > 0.0]
+    touching = [(t, -f) for t, _, _, f, _, _ in acc if np.linalg.norm(f) > 0.0]
     out["TRUE_first"] = touching[0][1]
+    # The accelerometer corrected for the arms' axial inertia: F = M r + m_a sum_j l_ddot_j e_j (body),
+    # with l_ddot from the simulator's arm rates (frame differences), at the first frame where it
+    # exceeds 3 g. Early in a contact the cage's arm is stopped by the wall while the body still moves,
+    # so the accelerometer alone misses most of the axial force.
+    from sim_bridge.dynamics import ARQ
+
+    E = np.asarray(ARM_DIRS_FLU, float)
+    rec = []
+    for (t0, _, _, _, _, r0), (t, q, res, _, _, r1) in zip(acc, acc[1:]):
+        if t <= t0:
+            continue
+        f_b = ARQ.mass_kg * res + ARQ.arm_mass_kg * ((r1 - r0) / (t - t0)) @ E
+        rec.append((t, np.asarray(quat_rotate(q, tuple(-f_b)))))
+    early = [x for x in rec if x[0] <= t_det + 1e-9 and np.linalg.norm(x[1]) > ACC_ONSET_M_S2 * ARQ.mass_kg]
+    out["REC_onset"] = early[0][1] if early else out["det"]
     out["TRUE_det"] = [f for t, f in touching if t <= t_det + 1e-9][-1]
     return out
 
@@ -204,7 +223,7 @@ def oblique_errors(speed, yaw_deg, pitch_deg, approach_deg, seed, mu_assumed, wa
         return None
     ev = r["events"]["with_velocity"]
     # The fused estimate in the body frame at detection (the Hall sector is a body-frame constraint).
-    q_det = next(q for t, q, _, _, _ in reversed(r["acc"]) if t <= r["t_det"] + 1e-9)
+    q_det = next(q for t, q, _, _, _, _ in reversed(r["acc"]) if t <= r["t_det"] + 1e-9)
     v_flu = quat_rotate_inv(q_det, r["v0_nwu"])
     arms = [j - 1 for j in ev.arms]
     unit_f = [1.0 if j in arms else 0.0 for j in range(4)]
@@ -218,7 +237,7 @@ def oblique_errors(speed, yaw_deg, pitch_deg, approach_deg, seed, mu_assumed, wa
         n_flu = fuse_direction_flu(quat_rotate_inv(q_det, tuple(d_nwu)), v_flu, mu_assumed, in_sector)
         out["fused_" + name] = angle_deg(quat_rotate(q_det, n_flu), (1, 0, 0))
     # Diagnostic: the true force and the true contact-point velocity at detection (model check).
-    t_f, f_d, v_d = [(t, -f, v) for t, _, _, f, v in r["acc"] if v is not None and t <= r["t_det"] + 1e-9][-1]
+    t_f, f_d, v_d = [(t, -f, v) for t, _, _, f, v, _ in r["acc"] if v is not None and t <= r["t_det"] + 1e-9][-1]
     n_w = fuse_direction_flu(tuple(f_d), tuple(v_d), mu_assumed)
     out["fused_TRUE_det_vcp"] = angle_deg(n_w, (1, 0, 0))
     return out
@@ -250,7 +269,7 @@ def bench_fuse_cost(n=20000):
 
 def print_oblique(rows, title):
     keys = ("hall", "velocity", "acc_det", "acc_onset", "acc_mean", "fused_det", "fused_onset", "fused_mean",
-            "acc_TRUE_first", "fused_TRUE_first", "acc_TRUE_det", "fused_TRUE_det", "fused_TRUE_det_vcp")
+            "acc_REC_onset", "fused_REC_onset", "acc_TRUE_first", "fused_TRUE_first", "acc_TRUE_det", "fused_TRUE_det", "fused_TRUE_det_vcp")
     missed = sum(r is None for r in rows.values())
     print(title + (f" ({missed} missed)" if missed else ""))
     print("  source        " + "  ".join(f"appr {a:2d}: med / max" for a in (0, 10, 20, 30)) + "    all: med / max")
