@@ -73,8 +73,14 @@ class LockstepRun:
     """A companion mission flown in lockstep. `run(t_max_s, stop=...)` -> RunResult."""
 
     def __init__(self, robot: str, mission: str, config: CompanionConfig, seed: int = 0, walls=None,
-                 start_pos_nwu_m=(0.0, 0.0, 0.0), physics_hz: int = 1000, **world_kw):
-        """world_kw: passed to Lockstep/WorldConfig (e.g. autopilot=AutopilotConfig(...) for sensitivity runs)."""
+                 start_pos_nwu_m=(0.0, 0.0, 0.0), physics_hz: int = 1000, hall_cut_at_s: float | None = None,
+                 **world_kw):
+        """world_kw: passed to Lockstep/WorldConfig (e.g. autopilot=AutopilotConfig(...) for sensitivity runs).
+
+        hall_cut_at_s: from this simulated time on (s), the emulated Nano's serial bytes are read and
+        discarded instead of reaching the companion -- a cut Hall cable in flight (fault-injection tests).
+        None (default): every byte is delivered.
+        """
         from sim_bridge.lockstep import Lockstep
 
         self.cfg = config
@@ -83,6 +89,7 @@ class LockstepRun:
         if abs(self.steps_per_cycle - round(self.steps_per_cycle)) > 1e-9:
             raise ValueError(f"physics_hz={physics_hz} is not a multiple of the control rate {rate:g} Hz")
         self.dt_s = round(self.steps_per_cycle) / physics_hz
+        self.hall_cut_at_s = hall_cut_at_s
         self.ls = Lockstep(robot=robot, walls=walls, seed=seed, physics_hz=physics_hz, start_pos_nwu_m=start_pos_nwu_m,
                            **world_kw)
         self.wire = _Wire()
@@ -100,6 +107,8 @@ class LockstepRun:
         """One control cycle: bytes in -> core.step -> bytes out -> advance the world by 1/rate."""
         ls, t = self.ls, self.ls.t_s
         mav_bytes, hall_bytes = ls.mavlink_out(), ls.hall_out()
+        if self.hall_cut_at_s is not None and t >= self.hall_cut_at_s:
+            hall_bytes = b""  # drained all the same: the Nano keeps sending into a cut cable
         t0 = time.perf_counter() if self.companion_s is not None else 0.0
         for msg in self.mav.parse_buffer(mav_bytes) or ():
             self.session.receive(t, msg)
