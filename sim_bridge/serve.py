@@ -307,6 +307,12 @@ def build_server(args: argparse.Namespace, log_stream=sys.stderr) -> Server:
     # real time has CPU to spare: hand Hall frames to the pty every 2 ms even while the arms are still
     world = World(WorldConfig(robot=args.robot, walls=tuple(walls), seed=args.seed, links=link_profiles, signing_key=key,
                               hall_idle_s=0.002))
+    if key is not None:
+        # signing timestamps count 10 us since 2015-01-01 UTC, as PX4's do: pymavlink (and PX4) drop a
+        # new stream more than 60 s older than their own clock, so the emulator must not start at 1
+        ts0 = int((time.time() - 1420070400) * 100_000)
+        for lk in world.endpoint.links.values():
+            lk.mav.signing.timestamp = ts0
     links: dict[str, UdpLink] = {}
     hall_port = None
     try:
