@@ -106,8 +106,19 @@ class OffboardSession:
         return msgs
 
     def command(self, t_s: float, label: str, msg) -> object:
-        """Track a COMMAND_LONG until acknowledged (a newer one with the same id replaces it)."""
-        self.pending[msg.command] = _Pending(label, msg, t_s, 1)
+        """Track a COMMAND_LONG until acknowledged (a newer one with the same id replaces it).
+
+        The core re-requests an action it still wants; a re-request of the same, still unacknowledged
+        command continues its attempt count (else the core's own retries would reset the limit
+        forever and a silent autopilot would never be reported).
+        """
+        prev = self.pending.get(msg.command)
+        attempts = prev.attempts + 1 if prev is not None and prev.label == label else 1
+        msg.confirmation = min(attempts - 1, 255)
+        self.pending[msg.command] = _Pending(label, msg, t_s, attempts)
+        if attempts > MAX_ATTEMPTS:
+            del self.pending[msg.command]
+            self.failures.append(f"autopilot did not acknowledge {label} ({MAX_ATTEMPTS} attempts)")
         return msg
 
     def request_message(self, t_s: float, req: Request):

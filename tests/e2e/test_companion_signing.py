@@ -95,8 +95,10 @@ def test_wrong_key_never_hears_the_autopilot(tmp_path):
 
 def test_unsigned_companion_cannot_take_control(tmp_path):
     comp, serve_log = _fly(tmp_path, None)
-    assert comp.returncode == 5, comp.stderr
+    # The autopilot drops unsigned messages, as PX4 does: the companion's commands go unanswered,
+    # which it reports as such (exit 3, docs/companion.md) after MAVSDK's three attempts.
+    assert comp.returncode == 3, comp.stderr
     err = comp.stderr.strip().splitlines()
-    assert len(err) == 1 and "did not confirm OFFBOARD and armed" in err[0]
+    assert len(err) == 1 and "did not acknowledge" in err[0]
     assert json.loads(comp.stdout)["completed"] is False
     assert "Armed by external command" not in serve_log and "-> OFFBOARD" not in serve_log

@@ -53,6 +53,24 @@ def test_unacknowledged_command_is_retried_then_fails():
     assert sess.failures == ["autopilot did not acknowledge arm (3 attempts)"]
 
 
+def test_core_re_requests_count_towards_the_attempt_limit():
+    # The core asks again every second; an autopilot that never answers must still be reported.
+    sess, _, _ = make()
+    for t in (0.0, 1.0, 2.0):
+        sess.apply(t, CoreOutputs(requests=(Request.ARM,)))
+    assert sess.failures == []
+    sess.apply(3.0, CoreOutputs(requests=(Request.ARM,)))
+    assert sess.failures == ["autopilot did not acknowledge arm (3 attempts)"]
+
+
+def test_a_different_command_with_the_same_id_starts_its_own_count():
+    sess, _, _ = make()
+    sess.apply(0.0, CoreOutputs(requests=(Request.ARM,)))
+    sess.apply(0.1, CoreOutputs(requests=(Request.ARM,)))
+    msg = sess.request_message(0.2, Request.DISARM)
+    assert msg.confirmation == 0 and sess.failures == []
+
+
 def test_heartbeat_once_a_second():
     sess, _, _ = make()
     beats = sum(m.get_type() == "HEARTBEAT" for t in range(0, 300) for m in sess.due(t / 100))
