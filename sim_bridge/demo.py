@@ -48,13 +48,19 @@ def demo_config(path: Path, robot: str, speed: float) -> Path:
     return path
 
 
-def start_serve(out: Path, robot: str, port: int, duration_s: float) -> tuple[subprocess.Popen, Path]:
+def start_serve(out: Path, robot: str, port: int, duration_s: float,
+                extra_args: tuple[str, ...] = ()) -> tuple[subprocess.Popen, Path]:
+    """Start `arq-sim serve` sending to 127.0.0.1:port (plus `extra_args`); wait for its banner.
+
+    Returns the process and the Nano's pty symlink OUT/nano; output goes to OUT/serve.log.
+    """
     link = out / "nano"
     if link.is_symlink() or link.exists():
         link.unlink()
     cmd = [sys.executable, "-m", "sim_bridge.cli", "serve", "--robot", robot,
            "--mavlink", f"udp://127.0.0.1:{port}", "--mavlink-bind", "udp://127.0.0.1:0", "--gcs", "none",
-           "--hall-link", str(link), "--truth-log", str(out / "truth.csv"), "--duration", f"{duration_s:g}"]
+           "--hall-link", str(link), "--truth-log", str(out / "truth.csv"), "--duration", f"{duration_s:g}",
+           *extra_args]
     log = open(out / "serve.log", "w")
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     deadline = time.monotonic() + SERVE_START_TIMEOUT_S

@@ -7,17 +7,14 @@ sends and drops unsigned or badly signed input. So
 - a different key: the companion's pymavlink rejects every (wrongly signed) autopilot message, sees
   no heartbeat and exits 2 with the one-line "no autopilot heartbeat" error;
 - no key: the companion hears the autopilot (pymavlink without a key parses signed input), but its
-  unsigned commands and setpoints are dropped: the core keeps re-requesting OFFBOARD (every 1 s, so a
-  command's 3-attempt ACK failure never fires) until `arming_timeout_s`, then exits 5 (mission not
-  completed) with one line saying OFFBOARD/armed was never confirmed; the emulator never armed.
+  unsigned commands and setpoints are dropped: after three unacknowledged attempts (the core's
+  re-requests included) it exits 3 with one line saying so; the emulator never armed.
 Real processes in real time: marked e2e + slow.
 """
 from __future__ import annotations
 
 import json
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -31,22 +28,11 @@ OTHER_KEY = bytes(range(100, 132))
 
 
 def _serve_signed(tmp_path: Path):
-    """serve with --signing-key; demo.start_serve plus the option (same banner wait)."""
+    """serve with --signing-key (demo.start_serve waits for the banner and the pty)."""
     key_file = tmp_path / "mavlink.key"
     key_file.write_text(KEY.hex() + "\n")
     port = demo.free_udp_port()
-    link = tmp_path / "nano"
-    cmd = [sys.executable, "-m", "sim_bridge.cli", "serve", "--robot", "arq",
-           "--mavlink", f"udp://127.0.0.1:{port}", "--mavlink-bind", "udp://127.0.0.1:0", "--gcs", "none",
-           "--hall-link", str(link), "--duration", "120", "--signing-key", str(key_file)]
-    log = open(tmp_path / "serve.log", "w")
-    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    deadline = time.monotonic() + demo.SERVE_START_TIMEOUT_S
-    while "arq-sim serve: robot" not in (tmp_path / "serve.log").read_text(errors="replace") or not link.exists():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            demo.stop(proc)
-            raise AssertionError("serve did not start: " + (tmp_path / "serve.log").read_text()[-2000:])
-        time.sleep(0.1)
+    proc, link = demo.start_serve(tmp_path, "arq", port, 120.0, ("--signing-key", str(key_file)))
     return proc, port, link
 
 
