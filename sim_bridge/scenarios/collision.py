@@ -260,23 +260,7 @@ def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: st
     ax[0].legend(loc="lower right")
     ax[-1].set_xlabel("t - t_contact [s]")
     sk = fig.add_subplot(1, 2, 2)
-    Ls = L_m / math.sqrt(2)
-    idx = np.nonzero((t >= 0) & (t <= 1.5))[0][::30]
-    cmap = plt.get_cmap("viridis")
-    for n, i in enumerate(idx):
-        x, z = tr["pos"][i, 0], tr["pos"][i, 2]
-        th = math.radians(tr["pitch_deg"][i])
-        bx = np.array([math.cos(th), -math.sin(th)])  # body x in the x-z plane (pitch + = nose down)
-        bz = np.array([math.sin(th), math.cos(th)])
-        c = cmap(n / max(len(idx) - 1, 1))
-        a1, a2 = np.array([x, z]) + Ls * bx, np.array([x, z]) - Ls * bx
-        sk.plot([a1[0], a2[0]], [a1[1], a2[1]], color=c, lw=1)
-        sk.plot(*a1, "o", ms=4, mfc="none", color=c)
-        sk.plot(*a2, "o", ms=4, mfc="none", color=c)
-        sk.plot(x, z, "o", ms=9, mfc="none", color=c)
-        sk.plot([x, x + 0.06 * bz[0]], [z, z + 0.06 * bz[1]], "k-", lw=0.8)
-    sk.axvline(WALL_X_M, color="r", lw=1.5)
-    sk.set_aspect("equal")
+    _orientation_sketch(sk, tr, t, L_m, arm_marks=True)
     sk.set_xlabel("e_X [m]")
     sk.set_ylabel("e_Z [m]")
     sk.set_title("orientation, 0-1.5 s after contact (colour: time)")
@@ -319,6 +303,34 @@ def cli_collision(args) -> int:
     return 0
 
 
+def _orientation_sketch(sk, tr: dict, t, L_m: float, arm_marks: bool) -> None:
+    """Fig. 9b-like projection on the e_X-e_Z plane, 0-1.5 s after contact, colour = time.
+
+    The arms are drawn with the constant projected length L* = L/sqrt2 (as the paper does), the
+    body's e_z axis as a short black line; `arm_marks` adds small circles for the arm tips.
+    """
+    import matplotlib.pyplot as plt
+
+    Ls = L_m / math.sqrt(2)
+    idx = np.nonzero((t >= 0) & (t <= 1.5))[0][::30]
+    cmap = plt.get_cmap("viridis")
+    for n, i in enumerate(idx):
+        x, z = tr["pos"][i, 0], tr["pos"][i, 2]
+        th = math.radians(tr["pitch_deg"][i])
+        bx = np.array([math.cos(th), -math.sin(th)])  # body x in the x-z plane (pitch + = nose down)
+        bz = np.array([math.sin(th), math.cos(th)])
+        c = cmap(n / max(len(idx) - 1, 1))
+        a1, a2 = np.array([x, z]) + Ls * bx, np.array([x, z]) - Ls * bx
+        sk.plot([a1[0], a2[0]], [a1[1], a2[1]], color=c, lw=1)
+        if arm_marks:
+            sk.plot(*a1, "o", ms=4, mfc="none", color=c)
+            sk.plot(*a2, "o", ms=4, mfc="none", color=c)
+        sk.plot(x, z, "o", ms=9 if arm_marks else 8, mfc="none", color=c)
+        sk.plot([x, x + 0.06 * bz[0]], [z, z + 0.06 * bz[1]], "k-", lw=0.8)
+    sk.axvline(WALL_X_M, color="r", lw=1.5)
+    sk.set_aspect("equal")
+
+
 def plot_comparison(trials: dict, speed: float, angle: float, out_dir: str, L_m: float = 0.19) -> str:
     """Fig. 11-like: ARQ and Quad at the same condition, states overlaid and both orientation sketches."""
     import matplotlib
@@ -337,21 +349,7 @@ def plot_comparison(trials: dict, speed: float, angle: float, out_dir: str, L_m:
         for a, y in zip(ax, (tr["pos"][sel, 0], tr["vel"][sel, 0], tr["pitch_deg"][sel])):
             a.plot(t[sel], y, color=colours[robot], lw=1.5, label=robot.upper())
         sk = fig.add_subplot(2, 2, 2 + 2 * k)
-        Ls = L_m / math.sqrt(2)
-        idx = np.nonzero((t >= 0) & (t <= 1.5))[0][::30]
-        cmap = plt.get_cmap("viridis")
-        for n, i in enumerate(idx):
-            x, z = tr["pos"][i, 0], tr["pos"][i, 2]
-            th = math.radians(tr["pitch_deg"][i])
-            bx = np.array([math.cos(th), -math.sin(th)])
-            bz = np.array([math.sin(th), math.cos(th)])
-            c = cmap(n / max(len(idx) - 1, 1))
-            a1, a2 = np.array([x, z]) + Ls * bx, np.array([x, z]) - Ls * bx
-            sk.plot([a1[0], a2[0]], [a1[1], a2[1]], color=c, lw=1)
-            sk.plot(x, z, "o", ms=8, mfc="none", color=c)
-            sk.plot([x, x + 0.06 * bz[0]], [z, z + 0.06 * bz[1]], "k-", lw=0.8)
-        sk.axvline(WALL_X_M, color="r", lw=1.5)
-        sk.set_aspect("equal")
+        _orientation_sketch(sk, tr, t, L_m, arm_marks=False)
         sk.set_xlim(1.8, 2.8)
         sk.set_ylim(0.6, 1.4)
         sk.set_ylabel("e_Z [m]")
