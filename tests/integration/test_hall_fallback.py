@@ -51,6 +51,8 @@ def test_hall_cut_before_impact_falls_back_to_imu_and_recovers():
     assert len(impacts) >= 1 and impacts[0].source is ImpactSource.IMU
     assert 0.0 <= impacts[0].t_s - fc <= 0.05  # S1 (50 ms) as in the collision experiment
     assert impacts[0].direction_nwu[0] > 0.9  # towards the wall (+x)
+    # the approach speed before the contact slowed the robot (flown at 2.0 m/s; the estimate lags)
+    assert 1.8 <= impacts[0].speed_m_s <= 2.2, impacts[0].speed_m_s
 
     # the mission ran to the end (recovery, hover, landing) and the summary reports success
     assert run.core.done
