@@ -100,10 +100,12 @@ def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, a
     sat = 16 * 9.81  # Pixhawk 4 Mini accelerometer range per axis
     # 1 s of flight before the approach (arms at rest): the pipeline is warm and its noise estimate settled.
     t_pre = 1.0
+    trace = []  # per frame: (stamp, true arm lengths [m], counts, S - S_base of the hall_only pipeline [N])
     for f in emu.sample(0.0, s.arm_length_m) + emu.sample(t_pre, s.arm_length_m):
         sf = StampedHallFrame(emu.sample_time_s(f.seq) + WIRE_S, f)
         for p in pipes.values():
             p.update(sf, q, v0)
+        trace.append((sf.t_s, s.arm_length_m.copy(), f.adc, pipes["hall_only"].detector.last_stat_N))
     t = t_pre
     acc = []
     t_det = None
@@ -135,6 +137,7 @@ def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, a
                         sf_b = np.clip(robot.specific_force_flu_m_s2(s, thrust), -sat, sat)
                         sf_b[2] -= sum(thrust) / robot.params.mass_kg
                         imu_err = angle_deg(s.R @ (-sf_b), (1, 0, 0))
+            trace.append((sf.t_s, s.arm_length_m.copy(), f.adc, pipes["hall_only"].detector.last_stat_N))
     out = {}
     for name, ev in events.items():
         out[name] = ((ev.t_s - t_contact) * 1e3 if t_contact is not None else float("nan"),
@@ -144,6 +147,8 @@ def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, a
     out["acc"] = [r for r in acc if t_det is not None and t_det - 0.02 <= r[0] <= t_det + refine_s]
     out["v0_nwu"] = v0
     out["t_det"] = t_det
+    out["t_contact"] = t_contact
+    out["trace"] = trace
     return out
 
 
@@ -311,7 +316,8 @@ class FreeFlight:
         return np.clip(u, 0.0, 12.0)
 
 
-def free_flight(duration_s=60.0, seed=1, noise_volts=0.005):
+def free_flight(duration_s=60.0, seed=1, noise_volts=0.005, trace=None):
+    """trace: a list to append (stamp, None, counts, S - S_base) per frame to (sequential_study)."""
     from companion.types import FlatOutput
 
     ff = FreeFlight()
@@ -344,16 +350,134 @@ def free_flight(duration_s=60.0, seed=1, noise_volts=0.005):
         for f in emu.sample(t, s.arm_length_m):
             st, ev = pipe.update(StampedHallFrame(emu.sample_time_s(f.seq) + WIRE_S, f), tuple(s.q_wxyz), s.vel_nwu_m_s)
             false += ev is not None
+            if trace is not None:
+                trace.append((st.t_s, None, f.adc, pipe.detector.last_stat_N))
             max_f = max(max_f, max(pipe.detector.last_forces_N))
         max_d = max(max_d, float(np.max(np.abs(0.19 - s.arm_length_m))))
     return false, max_f, max_d, math.sqrt(err2 / max(n_err, 1)), pipe.detector.threshold_N
+
+
+# --- sequential detection study (issue 3 follow-up; evaluated, not wired in: docs/results.md) -------------
+#: Design in-control average run length [frames]: 1e9 frames = one false alarm per 280 h at 1 kHz, the
+#: same as the threshold detector's 6-sigma one-sided Gaussian tail per frame (9.9e-10).
+ARL0_DESIGN_FRAMES = 1e9
+
+
+def cusum_h_for_arl(k_ref, arl0_frames=ARL0_DESIGN_FRAMES):
+    """Threshold h [sigma] of a one-sided CUSUM with reference k_ref [sigma] whose in-control ARL on i.i.d.
+    N(0, 1) input is arl0_frames (Siegmund's approximation, b = h + 1.166)."""
+    from scipy.optimize import brentq
+
+    def log_arl(h):
+        b = 2 * k_ref * (h + 1.166)
+        big = b > 50.0  # log(e^b - b - 1) = b to double precision
+        return (b if big else math.log(math.expm1(b) - b)) - math.log(2 * k_ref * k_ref)
+
+    return brentq(lambda h: log_arl(h) - math.log(arl0_frames), 0.01, 200.0)
+
+
+def cusum_alarms(t_s, x, k_ref, h, warm, tau_s=2.0, sigma0=1.0):
+    """Indices where a one-sided CUSUM on x (standardized by a running offset and noise estimate with time
+    constant tau_s, both frozen while the CUSUM is above 0, each sample clipped at 6 sigma) exceeds h.
+    The CUSUM restarts at 0 after an alarm; alarms before index `warm` are not reported."""
+    base, var, g, t_prev, alarms = float(x[0]), sigma0 * sigma0, 0.0, None, []
+    for i in range(len(x)):
+        dt = 0.0 if t_prev is None else min(max(t_s[i] - t_prev, 0.0), 0.1)
+        t_prev = t_s[i]
+        z = (x[i] - base) / math.sqrt(var)
+        g = max(0.0, g + z - k_ref)
+        if g > h:
+            if i >= warm:
+                alarms.append(i)
+            g = 0.0
+            continue
+        if g == 0.0:
+            a = dt / tau_s
+            d = x[i] - base
+            base += a * d
+            var += a * (min(d * d, 36.0 * var) - var)
+    return alarms
+
+
+def raw_spring_sum_N(trace, pipe):
+    """sum_j k_l (L - l_j) from the raw counts (calibration table, no filter) per frame [N]."""
+    k, L, lut = pipe.cfg.impact.k_l_N_m, pipe.L, pipe._len_lut
+    return np.array([k * sum(L - lut[j][c[j]] for j in range(4)) for _, _, c, _ in trace])
+
+
+def sequential_study(noise_volts=0.005, phases=5, flight_s=60.0):
+    """CUSUM on the filtered force sum S and on the raw spring-force sum vs the threshold detector, and the
+    clairvoyant matched-filter SNR of the counts within 5 ms of contact (an upper bound for any detector)."""
+    from statistics import NormalDist
+
+    pipe = HallPipeline(config=PipelineConfig(noise_volts=noise_volts))
+    # refine_s: the trace runs on 10 ms past the threshold detector's event, so a slower CUSUM is timed too.
+    cases = {(v, k): impact_case(v, 0, 0, seed=100 * v + k, noise_volts=noise_volts, refine_s=0.01)
+             for v in (1, 2, 3, 4, 5, 6) for k in range(phases)}
+    ff = []
+    free_flight(flight_s, noise_volts=noise_volts, trace=ff)
+    z_design = -NormalDist().inv_cdf(1.0 / ARL0_DESIGN_FRAMES)
+    z_hour = -NormalDist().inv_cdf(1.0 / 3.6e6)
+    print(f"\nsequential detection, {noise_volts * 1e3:.1f} mV: one-sided CUSUM, h from Siegmund's ARL0 = "
+          f"{ARL0_DESIGN_FRAMES:.0e} frames (i.i.d. Gaussian)\n  (the current threshold detector: latency max per speed "
+          + " ".join(f"{v}:{max(cases[(v, k)]['hall_only'][0] for k in range(phases)):.2f}" for v in range(1, 7)) + " ms)")
+    ff_t = np.array([r[0] for r in ff])
+    signals = {"S (filtered)": (lambda tr: np.array([r[3] for r in tr]), 1.5),
+               "raw spring sum": (lambda tr: raw_spring_sum_N(tr, pipe), 0.5)}
+    for name, (sig, sigma0) in signals.items():
+        x_ff = sig(ff)
+        lag1 = np.corrcoef(x_ff[1000:-1], x_ff[1001:])[0, 1]
+        print(f"  {name}: free-flight std {x_ff[1000:].std():.2f} N, lag-1 autocorrelation {lag1:.2f}")
+        for k_ref in (0.5, 1.0, 2.0, 3.0):
+            h = cusum_h_for_arl(k_ref)
+            n_false = len(cusum_alarms(ff_t, x_ff, k_ref, h, warm=1000, sigma0=sigma0))
+            cells = []
+            for v in range(1, 7):
+                lats = []
+                for k in range(phases):
+                    r = cases[(v, k)]
+                    t = np.array([row[0] for row in r["trace"]])
+                    al = [i for i in cusum_alarms(t, sig(r["trace"]), k_ref, h, warm=500, sigma0=sigma0)]
+                    pre = [i for i in al if t[i] < r["t_contact"]]
+                    post = [i for i in al if t[i] >= r["t_contact"]]
+                    lats.append(float("nan") if pre else (t[post[0]] - r["t_contact"]) * 1e3 if post else float("inf"))
+                cells.append(f"{v}:{max(lats):5.2f}")
+            print(f"    k {k_ref:3.1f} h {h:5.2f}: {n_false:4d} false alarms in {flight_s:.0f} s of flight; latency max "
+                  "(nan: false alarm before contact) " + " ".join(cells))
+    print(f"  clairvoyant bound: matched filter on the counts' pair sums g_13, g_24 with the true (noise-free) "
+          f"spring-force signal, frames stamped <= 5 ms after contact, noise from the pre-contact counts.\n"
+          f"  A detector with a per-frame false-alarm probability of 1e-9 (one per 280 h) needs SNR >= {z_design:.1f} "
+          f"for 50 % detection; one per hour needs {z_hour:.1f}.")
+    for v in (1, 2, 3):
+        snrs = []
+        for k in range(phases):
+            r = cases[(v, k)]
+            tr, tc = r["trace"], r["t_contact"]
+            t = np.array([row[0] for row in tr])
+            k_l, L = pipe.cfg.impact.k_l_N_m, pipe.L
+            raw = np.array([[k_l * (L - pipe._len_lut[j][c[j]]) for j in range(4)] for _, _, c, _ in tr])
+            true = np.array([k_l * (L - np.asarray(l)) for _, l, _, _ in tr])
+            quiet = (t > 0.5) & (t < tc - 0.002)
+            sigma_arm = raw[quiet].std(axis=0)
+            g_true = np.stack([true[:, 0] + true[:, 2], true[:, 1] + true[:, 3]], axis=1)
+            g_true -= g_true[quiet].mean(axis=0)
+            var_g = np.array([sigma_arm[0] ** 2 + sigma_arm[2] ** 2, sigma_arm[1] ** 2 + sigma_arm[3] ** 2])
+            win = (t > tc) & (t <= tc + 0.005)
+            snrs.append(math.sqrt(float(np.sum(g_true[win] ** 2 / var_g))))
+        print(f"    {v} m/s: SNR over {phases} phases " + " ".join(f"{x:4.1f}" for x in snrs)
+              + f"   (per-arm count noise {np.mean(sigma_arm):.2f} N)")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer cases, 10 s of free flight")
     ap.add_argument("--noise", type=float, default=0.005, help="sensor noise [V rms] (default 0.005)")
+    ap.add_argument("--sequential", action="store_true",
+                    help="only the sequential-detection (CUSUM) study and the matched-filter bound")
     args = ap.parse_args()
+    if args.sequential:
+        sequential_study(args.noise)
+        return 0
     print(f"filter + detector per frame: {bench_cost():.1f} us (target <= 50 us); "
           f"fuse_direction_flu per call: {bench_fuse_cost():.1f} us")
     phases = 2 if args.quick else 5
