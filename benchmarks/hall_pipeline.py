@@ -405,6 +405,34 @@ def raw_spring_sum_N(trace, pipe):
     return np.array([k * sum(L - lut[j][c[j]] for j in range(4)) for _, _, c, _ in trace])
 
 
+def glr_ramp_alarms(t_s, x, sigma, window=8, n_base=32, tests=None, arl0_frames=ARL0_DESIGN_FRAMES):
+    """Frames where a matched-filter GLR for a quadratic onset (spring force of a linearly building
+    contact force) on x exceeds its threshold; x sampled at 1 kHz, sigma its i.i.d. noise [same unit].
+
+    At frame n and for each onset tau_m = t_{n-m} - 0.5 ms (m < window), the template s_i = (t_i - tau_m)^2
+    over frames n-m..n, baseline b = mean of the n_base frames before the window:
+        T = sum s_i (x_i - b) / (sigma sqrt(sum s_i^2 + (sum s_i)^2 / n_base))  ~ N(0, 1) under H0.
+    The threshold takes a union bound over the `window` onsets per frame: window * Q(z) = 1 / arl0_frames,
+    conservative (the tests overlap), so the design false-alarm rate holds.
+    """
+    from statistics import NormalDist
+
+    z_thr = -NormalDist().inv_cdf(1.0 / (arl0_frames * window))
+    x = np.asarray(x, float)
+    t = np.asarray(t_s, float)
+    n = len(x)
+    best = np.full(n, -np.inf)
+    for m in range(window):
+        for i in range(n_base + window, n):
+            seg_t = t[i - m:i + 1]
+            tau = t[i - m] - 5e-4
+            sgn = (seg_t - tau) ** 2
+            b = x[i - window - n_base + 1:i - window + 1].mean()
+            den = sigma * math.sqrt(float(sgn @ sgn) + float(sgn.sum()) ** 2 / n_base)
+            best[i] = max(best[i], float(sgn @ (x[i - m:i + 1] - b)) / den)
+    return np.flatnonzero(best > z_thr), z_thr, best
+
+
 def sequential_study(noise_volts=0.005, phases=5, flight_s=60.0):
     """CUSUM on the filtered force sum S and on the raw spring-force sum vs the threshold detector, and the
     clairvoyant matched-filter SNR of the counts within 5 ms of contact (an upper bound for any detector)."""
@@ -444,6 +472,26 @@ def sequential_study(noise_volts=0.005, phases=5, flight_s=60.0):
                 cells.append(f"{v}:{max(lats):5.2f}")
             print(f"    k {k_ref:3.1f} h {h:5.2f}: {n_false:4d} false alarms in {flight_s:.0f} s of flight; latency max "
                   "(nan: false alarm before contact) " + " ".join(cells))
+    # GLR for a quadratic onset on the raw spring sum, noise sigma from the quiet part of the flight.
+    x_ff = raw_spring_sum_N(ff, pipe)
+    sigma = float(x_ff[1000:].std())
+    al_ff, z_thr, best_ff = glr_ramp_alarms(ff_t, x_ff, sigma)
+    al_ff = al_ff[al_ff >= 1000]
+    cells = []
+    for v in range(1, 7):
+        lats = []
+        for k in range(phases):
+            r = cases[(v, k)]
+            t = np.array([row[0] for row in r["trace"]])
+            al, _, _ = glr_ramp_alarms(t, raw_spring_sum_N(r["trace"], pipe), sigma)
+            al = al[al >= 500]
+            pre = [i for i in al if t[i] < r["t_contact"]]
+            post = [i for i in al if t[i] >= r["t_contact"]]
+            lats.append(float("nan") if pre else (t[post[0]] - r["t_contact"]) * 1e3 if post else float("inf"))
+        cells.append(f"{v}:{max(lats):5.2f}" + (f" (med {np.median(lats):.2f})" if v == 1 else ""))
+    print(f"  GLR quadratic onset on the raw spring sum (sigma {sigma:.2f} N, 8 onsets, union-bound threshold "
+          f"{z_thr:.2f}): {len(al_ff)} false alarms in {flight_s:.0f} s (largest statistic {best_ff[1000:].max():.2f}); "
+          "latency max " + " ".join(cells))
     print(f"  clairvoyant bound: matched filter on the counts' pair sums g_13, g_24 with the true (noise-free) "
           f"spring-force signal, frames stamped <= 5 ms after contact, noise from the pre-contact counts.\n"
           f"  A detector with a per-frame false-alarm probability of 1e-9 (one per 280 h) needs SNR >= {z_design:.1f} "
