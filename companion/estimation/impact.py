@@ -17,7 +17,10 @@ Detection: S - S_base > max(min_threshold_N, k_sigma * sigma_S) on confirm_frame
 S_base and sigma_S are slow running estimates (time constant noise_tau_s) of the offset (calibration
 error, Hall drift with temperature, sustained yaw-rate loads) and of the noise of S, frozen during a
 contact: the threshold follows the real sensor noise instead of a number tuned on one robot. After an
-event the detector re-arms once S - S_base stayed below rearm_fraction * threshold for rearm_time_s.
+event the detector re-arms once S - S_base stayed below rearm_fraction * threshold for rearm_time_s,
+or once a block of rearm_time_s had its mean below rearm_fraction * threshold and no sample above the
+threshold. The second rule keeps a detector whose noise prior was far too low (a warm-up false alarm,
+noise estimate frozen while disarmed) from staying disarmed for good; a contact keeps the mean high.
 
 Direction (unit vector, centre -> contact, as ImpactEvent documents):
 - Hall only: per pair the loaded arm (the one facing the approach when the velocity is known, else
@@ -147,9 +150,14 @@ class HallImpactDetector:
         self._count = 0
         self._armed = True
         self._quiet_since: float | None = None
+        self._block_start_disarmed()
         self._t_prev: float | None = None
         if hasattr(self, "_vel_hist"):
             self._vel_hist.clear()
+
+    def _block_start_disarmed(self, t_s: float | None = None) -> None:
+        # Block of disarmed frames for the mean re-arm rule: start time, sum and count of z, its max.
+        self._blk_t0, self._blk_sum, self._blk_n, self._blk_max = t_s, 0.0, 0, -math.inf
 
     @property
     def threshold_N(self) -> float:
@@ -185,6 +193,16 @@ class HallImpactDetector:
                     self._quiet_since = None
             else:
                 self._quiet_since = None
+            if self._blk_t0 is None:
+                self._blk_t0 = arm.t_s
+            self._blk_sum += z
+            self._blk_n += 1
+            self._blk_max = max(self._blk_max, z)
+            if arm.t_s - self._blk_t0 >= cfg.rearm_time_s:
+                if self._blk_sum / self._blk_n < cfg.rearm_fraction * thr and self._blk_max <= thr:
+                    self._armed = True
+                    self._quiet_since = None
+                self._block_start_disarmed()
             return None
         if z > thr:
             self._count += 1
@@ -192,6 +210,7 @@ class HallImpactDetector:
                 self._count = 0
                 self._armed = False
                 self._quiet_since = None
+                self._block_start_disarmed()
                 return self._characterize(arm, f, q_wxyz, vel_nwu_m_s, pos_nwu_m)
             return None
         self._count = 0
