@@ -433,6 +433,15 @@ def glr_ramp_alarms(t_s, x, sigma, window=8, n_base=32, tests=None, arl0_frames=
     return np.flatnonzero(best > z_thr), z_thr, best
 
 
+def _alarm_latency_ms(t, alarms, t_contact: float) -> float:
+    """Latency [ms] of the first alarm at or after contact; nan if one came before (a false alarm),
+    inf if none came at all."""
+    if any(t[i] < t_contact for i in alarms):
+        return float("nan")
+    post = [i for i in alarms if t[i] >= t_contact]
+    return (t[post[0]] - t_contact) * 1e3 if post else float("inf")
+
+
 def sequential_study(noise_volts=0.005, phases=5, flight_s=60.0):
     """CUSUM on the filtered force sum S and on the raw spring-force sum vs the threshold detector, and the
     clairvoyant matched-filter SNR of the counts within 5 ms of contact (an upper bound for any detector)."""
@@ -466,9 +475,7 @@ def sequential_study(noise_volts=0.005, phases=5, flight_s=60.0):
                     r = cases[(v, k)]
                     t = np.array([row[0] for row in r["trace"]])
                     al = [i for i in cusum_alarms(t, sig(r["trace"]), k_ref, h, warm=500, sigma0=sigma0)]
-                    pre = [i for i in al if t[i] < r["t_contact"]]
-                    post = [i for i in al if t[i] >= r["t_contact"]]
-                    lats.append(float("nan") if pre else (t[post[0]] - r["t_contact"]) * 1e3 if post else float("inf"))
+                    lats.append(_alarm_latency_ms(t, al, r["t_contact"]))
                 cells.append(f"{v}:{max(lats):5.2f}")
             print(f"    k {k_ref:3.1f} h {h:5.2f}: {n_false:4d} false alarms in {flight_s:.0f} s of flight; latency max "
                   "(nan: false alarm before contact) " + " ".join(cells))
@@ -485,9 +492,7 @@ def sequential_study(noise_volts=0.005, phases=5, flight_s=60.0):
             t = np.array([row[0] for row in r["trace"]])
             al, _, _ = glr_ramp_alarms(t, raw_spring_sum_N(r["trace"], pipe), sigma)
             al = al[al >= 500]
-            pre = [i for i in al if t[i] < r["t_contact"]]
-            post = [i for i in al if t[i] >= r["t_contact"]]
-            lats.append(float("nan") if pre else (t[post[0]] - r["t_contact"]) * 1e3 if post else float("inf"))
+            lats.append(_alarm_latency_ms(t, al, r["t_contact"]))
         cells.append(f"{v}:{max(lats):5.2f}" + (f" (med {np.median(lats):.2f})" if v == 1 else ""))
     print(f"  GLR quadratic onset on the raw spring sum (sigma {sigma:.2f} N, 8 onsets, union-bound threshold "
           f"{z_thr:.2f}): {len(al_ff)} false alarms in {flight_s:.0f} s (largest statistic {best_ff[1000:].max():.2f}); "

@@ -28,11 +28,10 @@ SERVE_START_TIMEOUT_S = 120.0  # first run compiles the dynamics kernels (numba)
 
 
 def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+    """A loopback UDP port nobody uses right now (bind to 0, read it back)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def demo_config(path: Path, robot: str, speed: float) -> Path:

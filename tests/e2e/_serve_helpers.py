@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -11,18 +10,13 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from sim_bridge.demo import free_udp_port
+
 REPO = Path(__file__).resolve().parents[2]
 ARQ_SIM = [sys.executable, "-m", "sim_bridge.cli"]
 #: serve prints its banner once sockets are open and the jitted dynamics is loaded; a numba cache
 #: rebuild (after a change to the dynamics kernels) can take a minute on a busy machine.
 STARTUP_TIMEOUT_S = 180.0
-
-
-def free_udp_port() -> int:
-    """A UDP port nobody uses right now (bind to 0, read it back)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @contextmanager

@@ -2,21 +2,13 @@
 with one line naming it, exit 3, and complete logs."""
 from __future__ import annotations
 
-import socket
 import threading
 import time
 
 from pymavlink import mavutil
 
 from companion.cli import main
-
-
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+from sim_bridge.demo import free_udp_port
 
 
 def _fake_px4(port: int, stop: threading.Event) -> None:
@@ -38,7 +30,7 @@ def _fake_px4(port: int, stop: threading.Event) -> None:
 
 
 def test_refused_offboard_is_one_line_and_exit_3(tmp_path, capsys):
-    port = _free_port()
+    port = free_udp_port()
     stop = threading.Event()
     th = threading.Thread(target=_fake_px4, args=(port, stop), daemon=True)
     th.start()
