@@ -242,35 +242,38 @@ class Server:
         t0 = self.clock() - w.t_s
         socks = [l.sock for l in self.links.values()]
         last_print = 0.0
-        while not self._stop and (duration_s is None or w.t_s < duration_s - 1e-9):
-            now = self.clock() - t0
-            next_step = w.t_s + dt  # wall time at which the state at w.t_s + dt is due
-            if now < next_step:
-                # wait for input or the next step, whichever comes first
-                r, _, _ = select.select(socks, [], [], max(0.0, next_step - now))
-                if r:
+        # try/finally: SIGINT (KeyboardInterrupt) must not lose the last log lines or the stats
+        try:
+            while not self._stop and (duration_s is None or w.t_s < duration_s - 1e-9):
+                now = self.clock() - t0
+                next_step = w.t_s + dt  # wall time at which the state at w.t_s + dt is due
+                if now < next_step:
+                    # wait for input or the next step, whichever comes first
+                    r, _, _ = select.select(socks, [], [], max(0.0, next_step - now))
+                    if r:
+                        self._pump_in()
+                    continue
+                # run every step whose time has come (catch up), reading input in between
+                n = 0
+                while w.t_s + dt <= (self.clock() - t0) + 1e-9 and n < 50:
+                    c0 = self.clock()
                     self._pump_in()
-                continue
-            # run every step whose time has come (catch up), reading input in between
-            n = 0
-            while w.t_s + dt <= (self.clock() - t0) + 1e-9 and n < 50:
-                c0 = self.clock()
-                self._pump_in()
-                w.step()
-                c1 = self.clock()
-                self.stats.record(c1 - t0 - w.t_s)
-                if self._truth_writer is not None and w.k % self._truth_every == 0:
-                    self._truth_writer.writerow([f"{v:.6g}" for v in w.truth_row()])
-                self._pump_out()
-                self.stats.busy_s += self.clock() - c0
-                n += 1
-                if duration_s is not None and w.t_s >= duration_s - 1e-9:
-                    break
-            if now - last_print > 0.2:
-                self._print_logs()
-                last_print = now
-        self.stats.wall_s = self.clock() - t0
-        self._print_logs()
+                    w.step()
+                    c1 = self.clock()
+                    self.stats.record(c1 - t0 - w.t_s)
+                    if self._truth_writer is not None and w.k % self._truth_every == 0:
+                        self._truth_writer.writerow([f"{v:.6g}" for v in w.truth_row()])
+                    self._pump_out()
+                    self.stats.busy_s += self.clock() - c0
+                    n += 1
+                    if duration_s is not None and w.t_s >= duration_s - 1e-9:
+                        break
+                if now - last_print > 0.2:
+                    self._print_logs()
+                    last_print = now
+        finally:
+            self.stats.wall_s = self.clock() - t0
+            self._print_logs()
 
     def close(self) -> None:
         for link in self.links.values():
