@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VPY) -m sim_bridge.demo --out $(OUT)/demo
+	$(VPY) -m arq_experiments.demo --out $(OUT)/demo
 
 test: $(STAMP)
 	$(VPY) -m pytest -q

@@ -1,14 +1,14 @@
 """Wall time of 10 lockstep collision trials (target: < 30 s), per robot, 2 m/s at 0 deg.
 
 Each trial: take-off, hover, run-up, impact, recovery and a 6 s scoring window, with the real
-companion over MAVLink bytes and the emulated Nano's bytes (sim_bridge.scenarios.collision).
+companion over MAVLink bytes and the emulated Nano's bytes (arq_experiments.collision).
 
     .venv/bin/python benchmarks/collision_trials.py [TRIALS]
 """
 import sys
 import time
 
-from sim_bridge.scenarios.collision import run_trial
+from arq_experiments.collision import run_trial
 
 
 def main() -> None:

@@ -12,8 +12,8 @@ import time
 import numpy as np
 
 from companion.config import default_config
-from sim_bridge.scenarios.collision import plan_for
-from sim_bridge.scenarios.runner import LockstepRun
+from arq_experiments.collision import plan_for
+from arq_experiments.runner import LockstepRun
 
 
 def main() -> None:

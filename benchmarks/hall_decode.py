@@ -16,7 +16,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from companion.hall.codec import FRAME_LEN, FrameDecoder, encode_frame  # noqa: E402
-from companion.types import HallFrame  # noqa: E402
+from arq_contracts.types import HallFrame  # noqa: E402
 
 TARGET_FPS = 200_000
 N_FRAMES = 100_000

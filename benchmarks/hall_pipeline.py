@@ -32,7 +32,7 @@ from companion.estimation.impact import constrain_to_arm_cone  # noqa: E402
 from companion.estimation.pipeline import HallPipeline, PipelineConfig  # noqa: E402
 from companion.rotation import quat_rotate, quat_rotate_inv  # noqa: E402
 from companion.hall.codec import BAUD, FRAME_LEN  # noqa: E402
-from companion.types import ARM_DIRS_FLU, StampedHallFrame  # noqa: E402
+from arq_contracts.types import ARM_DIRS_FLU, StampedHallFrame  # noqa: E402
 from sim_bridge.hall_emulator import HallEmulator  # noqa: E402
 
 WIRE_S = FRAME_LEN * 10 / BAUD
@@ -155,7 +155,7 @@ def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, a
 def imu_impact_case(speed, imu_hz, seed, dt_s=2e-4):
     """Quad (rigid) into the wall; the accelerometer (16 g range, 0.05 m/s^2 noise) sampled at imu_hz."""
     from companion.estimation.imu_impact import ImuImpactConfig, ImuImpactDetector
-    from companion.types import ImuSample
+    from arq_contracts.types import ImuSample
     from sim_bridge.dynamics import QUAD, Wall, make_robot
 
     robot = make_robot(QUAD, walls=[Wall((1, 0, 0), 1.0)])
@@ -303,7 +303,7 @@ class FreeFlight:
 
     def thrusts(self, s, ref):
         from companion.control.se3 import quat_to_matrix
-        from companion.types import VehicleState
+        from arq_contracts.types import VehicleState
 
         vs = VehicleState(s.t_s, tuple(s.pos_nwu_m), tuple(s.vel_nwu_m_s), tuple(s.q_wxyz), tuple(s.omega_flu_rad_s))
         cmd = self.ctrl.update(vs, ref, 1e-3)
@@ -318,7 +318,7 @@ class FreeFlight:
 
 def free_flight(duration_s=60.0, seed=1, noise_volts=0.005, trace=None):
     """trace: a list to append (stamp, None, counts, S - S_base) per frame to (sequential_study)."""
-    from companion.types import FlatOutput
+    from arq_contracts.types import FlatOutput
 
     ff = FreeFlight()
     s = ff.robot.initial_state(pos_nwu_m=(1.0, 0.0, 1.0))

@@ -37,7 +37,7 @@ def main() -> int:
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     link = f"/tmp/arq_serve_timing_{os.getpid()}.pty"
-    cmd = [sys.executable, "-m", "sim_bridge.cli", "serve", "--robot", args.robot, "--mavlink", f"udp://127.0.0.1:{port}",
+    cmd = [sys.executable, "-m", "arq_experiments.cli", "serve", "--robot", args.robot, "--mavlink", f"udp://127.0.0.1:{port}",
            "--mavlink-bind", "udp://127.0.0.1:0", "--gcs", "none", "--hall-link", link,
            "--duration", str(args.seconds + 4.0)]
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)

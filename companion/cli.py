@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from typing import Sequence
 
-from companion.clitools import add_handler, run_cli
+from arq_contracts.cli import add_handler, run_cli
 
 
 def build_parser() -> argparse.ArgumentParser:

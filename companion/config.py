@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 
 
 def _num(default: float, lo: float, hi: float, unit: str, doc: str = ""):

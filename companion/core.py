@@ -1,6 +1,6 @@
 """CompanionCore: the companion's whole decision logic, one `step(t_s, inputs)` per control cycle.
 
-No I/O and no clock: the shell (companion/runtime.py in flight, sim_bridge/scenarios/runner.py in
+No I/O and no clock: the shell (companion/runtime.py in flight, arq_experiments/runner.py in
 lockstep) stamps the inputs and passes the time in. The core
 
 1. feeds every Hall frame to the Hall pipeline (ARQ) and every IMU sample to the IMU detector,
@@ -22,12 +22,12 @@ from typing import Any, Callable
 import numpy as np
 
 from companion.config import CompanionConfig
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 from companion.control.recovery import Phase, RecoveryParams, RecoverySupervisor
 from companion.control.se3 import SE3Controller, gains_from_config
 from companion.control.trajectory import Circle, Hover, MinJerk, StepSetpoints, WallApproach
 from companion.rotation import pitch_of, tilt_of, yaw_of
-from companion.types import (
+from arq_contracts.types import (
     ArmState, AttitudeTarget, AutopilotStatus, CoreInputs, CoreOutputs, FlatOutput, ImpactEvent,
     PositionTarget, Request, VehicleState,
 )

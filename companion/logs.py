@@ -12,7 +12,7 @@ import math
 import struct
 from pathlib import Path
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 
 CSV_COLUMNS = (
     "t_s", "phase", "px", "py", "pz", "vx", "vy", "vz", "pitch_deg", "tilt_deg",

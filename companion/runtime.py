@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 
 # 1 is left to Python's own crash exit, so a supervisor (systemd) can tell a crash from an outcome
 EXIT_OK, EXIT_INCOMPLETE, EXIT_REFUSED, EXIT_LINK_LOST = 0, 5, 3, 4
@@ -40,7 +40,7 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
     from companion.logs import SignalCsv, TlogWriter, make_log_dir
     from companion.mavlink.link import MavlinkTransport, parse_url
     from companion.mavlink.session import OffboardSession
-    from companion.types import StampedHallFrame
+    from arq_contracts.types import StampedHallFrame
 
     parse_url(mavlink_url)  # URL errors before anything is opened
     cfg = config
@@ -179,7 +179,7 @@ def _link_lost_reason(silent_s: float) -> str:
 
 
 def _hold_outputs():
-    from companion.types import CoreOutputs, Request
+    from arq_contracts.types import CoreOutputs, Request
 
     return CoreOutputs(requests=(Request.HOLD,))
 
@@ -199,7 +199,7 @@ def _leave_offboard(transport, sess, clock) -> None:
 
 
 def cli_run(args) -> int:
-    from companion.clitools import print_json
+    from arq_contracts.cli import print_json
     from companion.config import load_config
     from companion.mavlink.link import parse_url
 

@@ -24,8 +24,8 @@ from numba import njit
 
 from companion.hall.calibration import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, Calibration,
                                         volts_to_adc)
-from companion.hall.codec import ADC_MAX, NOMINAL_RATE_HZ, SEQ_MODULUS, T_US_MODULUS, encode_frame
-from companion.types import N_ARMS, HallFrame
+from arq_contracts.hall_wire import ADC_MAX, NOMINAL_RATE_HZ, SEQ_MODULUS, T_US_MODULUS, encode_frame
+from arq_contracts.types import N_ARMS, HallFrame
 
 FAULT_LOW = "low"    # channel stuck at 0 V (broken wire, shorted output)
 FAULT_HIGH = "high"  # channel stuck at the 5 V rail (lost ground, short to Vcc)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 from pymavlink.dialects.v20 import common as mavlink2
 
 from companion.mavlink import frames
-from companion.types import ImuSample
+from arq_contracts.types import ImuSample
 
 from .autopilot import Autopilot, CmdResult, OffboardSetpoint, TrajectorySetpoint
 from .autopilot import qmath as qm

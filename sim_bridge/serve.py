@@ -23,7 +23,7 @@ import tomllib
 from dataclasses import dataclass, field
 from urllib.parse import urlparse
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 
 from .world import TRUTH_COLUMNS, World, WorldConfig, default_walls
 

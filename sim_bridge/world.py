@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 
 from .autopilot import Airframe, Autopilot, AutopilotConfig, ImuConfig, ImuModel, MocapConfig, MocapEstimator
 from .autopilot.mixer import MotorModel

@@ -29,7 +29,7 @@ from enum import Enum
 import numpy as np
 
 from companion.control.trajectory import MinJerk
-from companion.types import FlatOutput, ImpactEvent, VehicleState
+from arq_contracts.types import FlatOutput, ImpactEvent, VehicleState
 
 
 class Phase(str, Enum):

@@ -26,7 +26,7 @@ import numpy as np
 from companion.rotation import cross3 as _cross
 # quaternion helpers live in companion.rotation; re-exported for callers that import them from here
 from companion.rotation import matrix_to_quat, pitch_of, quat_to_matrix, tilt_of, yaw_of  # noqa: F401
-from companion.types import GRAVITY_M_S2, FlatOutput, VehicleState
+from arq_contracts.types import GRAVITY_M_S2, FlatOutput, VehicleState
 
 E3 = np.array([0.0, 0.0, 1.0])
 

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.errors import UserError
-from companion.types import GRAVITY_M_S2, FlatOutput
+from arq_contracts.errors import UserError
+from arq_contracts.types import GRAVITY_M_S2, FlatOutput
 
 
 def _v(a) -> tuple[float, float, float]:

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from companion.errors import require_positive
-from companion.types import N_ARMS
+from arq_contracts.errors import require_positive
+from arq_contracts.types import N_ARMS
 
 
 @dataclass(frozen=True)

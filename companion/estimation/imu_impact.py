@@ -17,9 +17,9 @@ import collections
 import math
 from dataclasses import dataclass
 
-from companion.errors import require_positive
+from arq_contracts.errors import require_positive
 from companion.rotation import quat_rotate
-from companion.types import ImpactEvent, ImpactSource, ImuSample
+from arq_contracts.types import ImpactEvent, ImpactSource, ImuSample
 
 
 @dataclass(frozen=True)

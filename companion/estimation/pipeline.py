@@ -17,12 +17,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from companion.errors import require_positive
+from arq_contracts.errors import require_positive
 from companion.estimation.arm_filter import ArmFilter, ArmFilterConfig
 from companion.estimation.impact import HallImpactDetector, ImpactConfig
 from companion.hall.calibration import Calibration
 from companion.hall.codec import ADC_MAX, seq_delta, t_us_delta
-from companion.types import N_ARMS, ArmState, ImpactEvent, StampedHallFrame
+from arq_contracts.types import N_ARMS, ArmState, ImpactEvent, StampedHallFrame
 
 
 @dataclass(frozen=True)

@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 from companion.hall.codec import ADC_MAX, ADC_REF_VOLTS
-from companion.types import N_ARMS
+from arq_contracts.types import N_ARMS
 
 #: Free arm length L [m] (Table I).
 FREE_LENGTH_M = 0.19

@@ -1,17 +1,7 @@
-"""Wire codec for the Nano's Hall frames: pure bytes <-> HallFrame, no I/O, no clock.
+"""Decoder for the Nano's Hall frames: pure bytes -> HallFrame, no I/O, no clock.
 
-The byte layout is specified in docs/protocol.md and mirrored in
-firmware/arduino_hall/hall_protocol.h. One frame is FRAME_LEN = 18 bytes, little-endian:
-
-    offset  size  field
-    0       2     sync 0xA5 0x5A
-    2       2     seq    uint16, +1 per sample, wraps at 2**16
-    4       4     t_us   uint32, Nano clock [us] at the start of the arm-1 conversion, wraps at 2**32
-    8       8     adc    4 x uint16, arms 1..4 (A0..A3), raw 10-bit counts; the top 6 bits must be 0
-    16      2     crc    CRC-16/IBM-3740 (a.k.a. CCITT-FALSE) of bytes 2..15, little-endian
-
-CRC-16/IBM-3740: poly 0x1021, init 0xFFFF, no reflection, xorout 0; check("123456789") = 0x29B1.
-binascii.crc_hqx(data, 0xFFFF) computes it in C.
+The wire format (layout, CRC, constants, the encoder) is the shared contract in
+arq_contracts/hall_wire.py; its names are re-exported here for the companion's callers.
 
 The decoder accepts a frame only when the sync matches, all reserved ADC bits are zero and the
 CRC matches: about 2**-56 per byte position of random data (docs/protocol.md). On a failed
@@ -20,70 +10,12 @@ are only the ones whose own bytes were damaged.
 """
 from __future__ import annotations
 
-import struct
 from binascii import crc_hqx
 
-from companion.types import HallFrame
-
-#: Serial line rate [bit/s], 8N1; exact on a 16 MHz ATmega328P with U2X.
-BAUD = 1_000_000
-#: Frames per second the firmware sends (one frame = one sample of all four channels).
-NOMINAL_RATE_HZ = 1000
-#: Largest raw ADC count (10-bit converter, 5 V reference).
-ADC_MAX = 1023
-#: ADC reference [V]: volts = counts * ADC_REF_VOLTS / 1024 (datasheet transfer function).
-ADC_REF_VOLTS = 5.0
-
-SYNC = b"\xa5\x5a"
-FRAME_LEN = 18
-PAYLOAD_LEN = 14  # seq + t_us + 4 adc, the bytes the CRC covers
-SEQ_MODULUS = 1 << 16
-T_US_MODULUS = 1 << 32
-CRC_INIT = 0xFFFF
-CRC_CHECK_123456789 = 0x29B1
-
-_PAYLOAD = struct.Struct("<HI4H")
-_FRAME = struct.Struct("<2sHI4HH")
-_ADC_RESERVED_MASK = 0xFFFF & ~ADC_MAX  # 0xFC00
-assert _FRAME.size == FRAME_LEN and _PAYLOAD.size == PAYLOAD_LEN
-
-
-def crc16(data: bytes) -> int:
-    """CRC-16/IBM-3740 (CCITT-FALSE) of `data`, the frame check of this protocol."""
-    return crc_hqx(data, CRC_INIT)
-
-
-def encode_frame(frame: HallFrame) -> bytes:
-    """The FRAME_LEN bytes the firmware writes for `frame`.
-
-    `seq` and `t_us` are taken modulo 2**16 and 2**32, as the firmware's counters wrap; the
-    decoded frame carries the wrapped values (use `seq_delta` to compare sequence numbers).
-    Raises ValueError for ADC counts outside 0..ADC_MAX or negative counters (a caller bug).
-    """
-    adc = tuple(frame.adc)
-    if len(adc) != 4:
-        raise ValueError(f"HallFrame.adc needs 4 counts, got {len(adc)}")
-    for j, a in enumerate(adc):
-        if not 0 <= int(a) <= ADC_MAX:
-            raise ValueError(f"HallFrame.adc[{j}] = {a} is outside 0..{ADC_MAX}")
-    if frame.seq < 0 or frame.t_us < 0:
-        raise ValueError(f"HallFrame.seq and t_us must be >= 0, got {frame.seq}, {frame.t_us}")
-    payload = _PAYLOAD.pack(frame.seq % SEQ_MODULUS, frame.t_us % T_US_MODULUS, *(int(a) for a in adc))
-    return SYNC + payload + struct.pack("<H", crc16(payload))
-
-
-def seq_delta(prev_seq: int, seq: int) -> int:
-    """Frames elapsed from `prev_seq` to `seq` on the wrapping 16-bit counter (1 = consecutive).
-
-    0 means a duplicate; a result in 1..2**16-1 counts dropped frames as delta - 1. A gap of
-    2**16 frames or more (65.5 s at 1 kHz) aliases; compare `t_us` for gaps that long.
-    """
-    return (seq - prev_seq) % SEQ_MODULUS
-
-
-def t_us_delta(prev_t_us: int, t_us: int) -> int:
-    """Microseconds from `prev_t_us` to `t_us` on the wrapping 32-bit Nano clock (71.6 min period)."""
-    return (t_us - prev_t_us) % T_US_MODULUS
+from arq_contracts.hall_wire import (ADC_MAX, ADC_REF_VOLTS, ADC_RESERVED_MASK, BAUD, CRC_CHECK_123456789, CRC_INIT,  # noqa: F401
+                                     FRAME_LEN, FRAME_STRUCT, NOMINAL_RATE_HZ, PAYLOAD_LEN, SEQ_MODULUS, SYNC,
+                                     T_US_MODULUS, crc16, encode_frame, seq_delta, t_us_delta)
+from arq_contracts.types import HallFrame
 
 
 class FrameDecoder:
@@ -114,7 +46,7 @@ class FrameDecoder:
         buf = self._buf + bytes(chunk) if self._buf else bytes(chunk)
         out: list[HallFrame] = []
         append = out.append
-        unpack_from = _FRAME.unpack_from
+        unpack_from = FRAME_STRUCT.unpack_from
         find = buf.find
         n = len(buf)
         last_start = n - FRAME_LEN  # a frame must start at or before this index
@@ -134,7 +66,7 @@ class FrameDecoder:
                 pos = i  # incomplete candidate: wait for more bytes
                 break
             _, seq, t_us, a1, a2, a3, a4, crc = unpack_from(buf, i)
-            if (a1 | a2 | a3 | a4) & _ADC_RESERVED_MASK or crc_hqx(buf[i + 2 : i + 16], CRC_INIT) != crc:
+            if (a1 | a2 | a3 | a4) & ADC_RESERVED_MASK or crc_hqx(buf[i + 2 : i + 16], CRC_INIT) != crc:
                 bad += 1
                 skipped += 1  # drop the first sync byte only; the next sync may be inside this one
                 pos = i + 1

@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from companion.clitools import print_json
-from companion.errors import UserError
+from arq_contracts.cli import print_json
+from arq_contracts.errors import UserError
 from companion.hall.codec import FrameDecoder, seq_delta, t_us_delta
 
 _CHUNK = 1 << 20

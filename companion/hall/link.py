@@ -20,9 +20,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 from companion.hall.codec import BAUD, FrameDecoder
-from companion.types import StampedHallFrame
+from arq_contracts.types import StampedHallFrame
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 from companion.estimation.impact import arm_forces_N
 from companion.estimation.pipeline import HallPipeline
 from companion.hall.calibration import Calibration, adc_to_volts

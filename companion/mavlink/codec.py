@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.mavlink import frames
-from companion.types import AttitudeTarget, AutopilotStatus, ImuSample, PositionTarget, VehicleState
+from arq_contracts.types import AttitudeTarget, AutopilotStatus, ImuSample, PositionTarget, VehicleState
 
 # PX4 custom modes: custom_mode = main << 16 | sub << 24 (px4_custom_mode.h)
 PX4_MAIN = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6, "STABILIZED": 7}

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 os.environ.setdefault("MAVLINK20", "1")  # PX4 speaks MAVLink 2 (signing needs it)
 
-from companion.errors import UserError  # noqa: E402
+from arq_contracts.errors import UserError  # noqa: E402
 
 _HOSTPORT = re.compile(r"^\[?([A-Za-z0-9_.:-]*?)\]?:(\d{1,5})$")
 
@@ -131,7 +131,7 @@ class MavlinkTransport:
 # ---- arq-companion link-check --------------------------------------------------------------------
 def cli_link_check(args) -> int:
     """Heartbeat, mode, armed state, health bits and measured stream rates; exit 0 if the link is usable."""
-    from companion.clitools import print_json
+    from arq_contracts.cli import print_json
     from companion.config import default_config
     from companion.mavlink import codec
     from companion.mavlink.session import OffboardSession

@@ -2,7 +2,7 @@
 
 `OffboardSession` is what sits between the MAVLink bytes and CompanionCore, shared by the real-time
 shell (companion/runtime.py over pymavlink sockets/serial) and the lockstep runner
-(sim_bridge/scenarios/runner.py over in-memory bytes), so both exercise the same protocol code:
+(arq_experiments/runner.py over in-memory bytes), so both exercise the same protocol code:
 
 - folds incoming messages into TelemetryState (pose, attitude, IMU, mode, armed, landed),
   remembers when the autopilot was last heard (link-loss detection);
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from companion.config import CompanionConfig
 from companion.mavlink import codec
-from companion.types import CoreInputs, CoreOutputs, ImuSample, Request, StampedHallFrame
+from arq_contracts.types import CoreInputs, CoreOutputs, ImuSample, Request, StampedHallFrame
 
 MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
               5: "IN_PROGRESS", 6: "CANCELLED"}

@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from companion.errors import UserError
-from companion.types import GRAVITY_M_S2
+from arq_contracts.errors import UserError
+from arq_contracts.types import GRAVITY_M_S2
 
 #: First-order motor+propeller time constant [s] when the robot's params do not give one.
 #: 8-10 inch props on ~900 kV motors spin up in 20-40 ms; 30 ms is the middle of that range.

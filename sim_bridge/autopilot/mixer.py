@@ -1,7 +1,7 @@
 """Control allocation for the X quadrotor (eq. 2; eq. 10 with measured arm lengths) and the motors.
 
 Wrench convention: (f_T [N] along body +z, tau_x, tau_y, tau_z [N m] about body FLU axes).
-Rotor j sits at l_j * e_j (e_j of companion.types.ARM_DIRS_FLU); its thrust f_j [N] acts along +z;
+Rotor j sits at l_j * e_j (e_j of arq_contracts.types.ARM_DIRS_FLU); its thrust f_j [N] acts along +z;
 its drag torque is -/+ c_tau f_j about z (signs of eq. 2: rotors 1, 3 give -c_tau, 2, 4 give +c_tau).
 """
 from __future__ import annotations

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from companion.types import GRAVITY_M_S2
+from arq_contracts.types import GRAVITY_M_S2
 
 from . import qmath as qm
 

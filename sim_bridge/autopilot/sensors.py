@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.types import GRAVITY_M_S2, ImuSample
+from arq_contracts.types import GRAVITY_M_S2, ImuSample
 
 from . import qmath as qm
 

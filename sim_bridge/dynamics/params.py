@@ -15,8 +15,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from companion.errors import UserError, require_finite, require_positive
-from companion.types import ARM_DIRS_FLU, GRAVITY_M_S2
+from arq_contracts.errors import UserError, require_finite, require_positive
+from arq_contracts.types import ARM_DIRS_FLU, GRAVITY_M_S2
 
 #: Table I
 TABLE1_MASS_NO_BATTERY_KG = {"arq": 1.034, "quad": 0.844}

@@ -10,8 +10,8 @@ from typing import Sequence
 
 import numpy as np
 
-from companion.errors import UserError, require_finite, require_positive
-from companion.types import ARM_DIRS_FLU
+from arq_contracts.errors import UserError, require_finite, require_positive
+from arq_contracts.types import ARM_DIRS_FLU
 from sim_bridge.dynamics import integrate as _int
 from sim_bridge.dynamics.compliant import energy_compliant
 from sim_bridge.dynamics.contact import (

@@ -10,10 +10,10 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-from sim_bridge.demo import free_udp_port
+from arq_experiments.demo import free_udp_port
 
 REPO = Path(__file__).resolve().parents[2]
-ARQ_SIM = [sys.executable, "-m", "sim_bridge.cli"]
+ARQ_SIM = [sys.executable, "-m", "arq_experiments.cli"]
 #: serve prints its banner once sockets are open and the jitted dynamics is loaded; a numba cache
 #: rebuild (after a change to the dynamics kernels) can take a minute on a busy machine.
 STARTUP_TIMEOUT_S = 180.0

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_bridge import demo
+from arq_experiments import demo
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -46,7 +46,7 @@ def test_wall_mission_over_sockets_matches_lockstep(tmp_path):
 
     # DESIGN.md s.5: the same experiment in lockstep gives the same outcome
     from companion.config import load_config
-    from sim_bridge.scenarios.runner import LockstepRun
+    from arq_experiments.runner import LockstepRun
 
     cfg = load_config(out / "companion.toml")
     res = LockstepRun("arq", "wall", cfg, seed=0).run(60.0)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_bridge import demo
+from arq_experiments import demo
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 

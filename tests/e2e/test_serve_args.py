@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from sim_bridge.cli import main
+from arq_experiments.cli import main
 from sim_bridge.serve import load_signing_key, load_walls
 
 
@@ -78,6 +78,6 @@ def test_signing_key_file_formats(tmp_path):
 
 
 def test_console_script_exit_code_and_single_line():
-    p = subprocess.run([sys.executable, "-m", "sim_bridge.cli", "serve", "--mavlink", "bogus"],
+    p = subprocess.run([sys.executable, "-m", "arq_experiments.cli", "serve", "--mavlink", "bogus"],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and p.stderr.strip().count("\n") == 0 and "--mavlink" in p.stderr

@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from sim_bridge.cli import main as sim_main
-from sim_bridge.scenarios.collision import _second_contact, _settle_time, run_trial
+from arq_experiments.cli import main as sim_main
+from arq_experiments.collision import _second_contact, _settle_time, run_trial
 
 
 @pytest.mark.slow

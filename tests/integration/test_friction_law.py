@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import pytest
 
-from companion.errors import UserError
-from sim_bridge.cli import main as sim_main
-from sim_bridge.scenarios.collision import run_trial, trial_walls
+from arq_contracts.errors import UserError
+from arq_experiments.cli import main as sim_main
+from arq_experiments.collision import run_trial, trial_walls
 
 
 def _pair(robot: str):

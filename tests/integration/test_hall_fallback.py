@@ -1,15 +1,15 @@
 """Hall data stops in flight: the ARQ falls back to IMU impact detection and still recovers.
 
-End to end in lockstep (sim_bridge/scenarios/runner.py): the real CompanionCore flies the wall mission
+End to end in lockstep (arq_experiments/runner.py): the real CompanionCore flies the wall mission
 at 2 m/s, 0 deg; the emulated Nano's bytes stop reaching the companion (`hall_cut_at_s`) about a
 second before the planned contact, as if the Hall cable came loose.
 """
 from __future__ import annotations
 
 from companion.config import default_config
-from companion.types import ImpactSource
-from sim_bridge.scenarios.collision import WALL_X_M, plan_for, trial_walls
-from sim_bridge.scenarios.runner import LockstepRun
+from arq_contracts.types import ImpactSource
+from arq_experiments.collision import WALL_X_M, plan_for, trial_walls
+from arq_experiments.runner import LockstepRun
 
 FALLBACK = "Hall data stopped: falling back to IMU impact detection"
 CUT_S = 5.0  # the wall contact of this seed's flight is at ~6.2 s (mission clock: settle, take-off, hover, approach)

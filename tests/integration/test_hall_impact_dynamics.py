@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from companion.estimation.pipeline import HallPipeline
-from companion.types import ARM_DIRS_FLU, StampedHallFrame
+from arq_contracts.types import ARM_DIRS_FLU, StampedHallFrame
 from sim_bridge.hall_emulator import HallEmulator
 
 dyn = pytest.importorskip("sim_bridge.dynamics")

@@ -6,7 +6,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 from companion.hall.codec import decode_all
 from sim_bridge.autopilot import AutopilotConfig, CommanderConfig
 from sim_bridge.lockstep import Lockstep

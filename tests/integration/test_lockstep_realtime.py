@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from sim_bridge.demo import free_udp_port
+from arq_experiments.demo import free_udp_port
 from sim_bridge.lockstep import Lockstep
 from test_lockstep import ScriptedClient, hover_then_step, run_lockstep
 
@@ -29,7 +29,7 @@ T_END_S = 6.0
 def _realtime_run(tmp_path: Path) -> np.ndarray:
     port = free_udp_port()
     truth = tmp_path / "truth.csv"
-    cmd = [sys.executable, "-m", "sim_bridge.cli", "serve", "--robot", "quad", "--seed", "0",
+    cmd = [sys.executable, "-m", "arq_experiments.cli", "serve", "--robot", "quad", "--seed", "0",
            "--mavlink", f"udp://127.0.0.1:{port}", "--mavlink-bind", "udp://127.0.0.1:0", "--gcs", "none",
            "--truth-log", str(truth), "--duration", str(T_END_S + 5)]
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from sim_bridge.cli import main
-from sim_bridge.scenarios.validation import PAPER, validate
+from arq_experiments.cli import main
+from arq_experiments.validation import PAPER, validate
 
 
 @pytest.fixture(scope="module")

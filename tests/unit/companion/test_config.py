@@ -3,7 +3,7 @@ import pytest
 
 from companion.cli import main
 from companion.config import default_config, load_config
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 
 
 def write(tmp_path, text):

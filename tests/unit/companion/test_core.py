@@ -10,7 +10,7 @@ import numpy as np
 from companion.config import default_config
 from companion.rotation import quat_to_matrix
 from companion.core import CompanionCore
-from companion.types import (
+from arq_contracts.types import (
     ArmState, AutopilotStatus, CoreInputs, ImpactEvent, ImpactSource, ImuSample, Request, StampedHallFrame,
     HallFrame, VehicleState,
 )

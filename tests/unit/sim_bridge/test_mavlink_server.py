@@ -4,7 +4,7 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from companion.types import ImuSample
+from arq_contracts.types import ImuSample
 from sim_bridge.autopilot import Airframe, Autopilot, Estimate
 from sim_bridge.mavlink_server import ONBOARD_RATES_HZ, Px4Endpoint
 

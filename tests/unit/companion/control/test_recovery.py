@@ -2,7 +2,7 @@
 import numpy as np
 
 from companion.control.recovery import Phase, RecoveryParams, RecoverySupervisor, recovery_setpoint
-from companion.types import FlatOutput, ImpactEvent, ImpactSource, VehicleState
+from arq_contracts.types import FlatOutput, ImpactEvent, ImpactSource, VehicleState
 
 P = RecoveryParams()
 

@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from companion.control.se3 import SE3Controller, SE3Gains
 from companion.rotation import pitch_of, quat_to_matrix, tilt_of, yaw_of
-from companion.types import FlatOutput, VehicleState
+from arq_contracts.types import FlatOutput, VehicleState
 
 G = SE3Gains(kx_N_m=14.0, kv_N_s_m=7.0, max_tilt_rad=math.radians(75), min_thrust_N=0.5, max_thrust_N=25.0)
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from companion.control.trajectory import Circle, MinJerk, StepSetpoints, WallApproach
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 
 
 def numdiff(traj, t, h=1e-5):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from companion.estimation.pipeline import HallPipeline
-from companion.types import StampedHallFrame
+from arq_contracts.types import StampedHallFrame
 from sim_bridge.hall_emulator import FAULT_LOW, HallEmulator
 
 L = 0.19

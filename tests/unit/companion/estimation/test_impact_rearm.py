@@ -2,7 +2,7 @@
 import numpy as np
 
 from companion.estimation.impact import HallImpactDetector, ImpactConfig
-from companion.types import ArmState
+from arq_contracts.types import ArmState
 
 Q = (1.0, 0.0, 0.0, 0.0)
 K_L = ImpactConfig().k_l_N_m

@@ -4,7 +4,7 @@ import math
 import numpy as np
 
 from companion.estimation.imu_impact import ImuImpactConfig, ImuImpactDetector
-from companion.types import ImuSample
+from arq_contracts.types import ImuSample
 
 PITCH20 = (math.cos(math.radians(10)), 0.0, math.sin(math.radians(10)), 0.0)  # nose down 20 deg about +y (FLU)
 

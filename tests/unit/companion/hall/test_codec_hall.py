@@ -22,7 +22,7 @@ from companion.hall.codec import (
     seq_delta,
     t_us_delta,
 )
-from companion.types import HallFrame
+from arq_contracts.types import HallFrame
 
 # Deterministic (same examples every run, as the house rules want) and no per-example deadline on
 # the shared CI machine; the properties, not the timing, are under test.

@@ -7,7 +7,7 @@ import pytest
 
 from companion.cli import main
 from companion.hall.codec import encode_frame
-from companion.types import HallFrame
+from arq_contracts.types import HallFrame
 
 
 def _frames(n):

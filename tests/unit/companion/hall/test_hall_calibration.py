@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 from companion.hall.calibration import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, Calibration, adc_to_volts,
                                         volts_to_adc)
 

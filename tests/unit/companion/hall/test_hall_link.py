@@ -7,7 +7,7 @@ import serial
 
 from companion.hall.codec import encode_frame
 from companion.hall.link import HallLink
-from companion.types import HallFrame
+from arq_contracts.types import HallFrame
 
 FRAMES = [HallFrame(i, 1000 * i, (500 + i % 7, 600, 700, 800)) for i in range(300)]
 DATA = b"".join(encode_frame(f) for f in FRAMES)

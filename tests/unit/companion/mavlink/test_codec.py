@@ -7,7 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from companion.mavlink import codec
-from companion.types import AttitudeTarget, PositionTarget
+from arq_contracts.types import AttitudeTarget, PositionTarget
 
 
 def pair():

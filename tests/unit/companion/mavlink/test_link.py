@@ -5,7 +5,7 @@ import time
 import pytest
 
 from companion.cli import main
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 from companion.logs import TlogWriter
 from companion.mavlink.link import MavlinkTransport, parse_url
 

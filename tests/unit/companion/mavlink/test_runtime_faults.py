@@ -8,7 +8,7 @@ import time
 from pymavlink import mavutil
 
 from companion.cli import main
-from sim_bridge.demo import free_udp_port
+from arq_experiments.demo import free_udp_port
 
 
 def _fake_px4(port: int, stop: threading.Event) -> None:

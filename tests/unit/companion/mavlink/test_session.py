@@ -6,7 +6,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from companion.config import default_config
 from companion.mavlink.session import OffboardSession
-from companion.types import AttitudeTarget, CoreOutputs, PositionTarget, Request
+from arq_contracts.types import AttitudeTarget, CoreOutputs, PositionTarget, Request
 
 
 def make():

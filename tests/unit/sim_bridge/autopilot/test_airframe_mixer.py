@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from companion.errors import UserError
-from companion.types import ARM_DIRS_FLU, GRAVITY_M_S2
+from arq_contracts.errors import UserError
+from arq_contracts.types import ARM_DIRS_FLU, GRAVITY_M_S2
 from sim_bridge.autopilot import Airframe
 from sim_bridge.autopilot.mixer import Mixer, MotorModel, effectiveness
 from sim_bridge.dynamics import ARQ, QUAD

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.types import GRAVITY_M_S2
+from arq_contracts.types import GRAVITY_M_S2
 from sim_bridge.autopilot import CmdResult, CommanderConfig, ImuModel, MocapEstimator, custom_mode_of
 from sim_bridge.autopilot.commander import Commander
 from sim_bridge.autopilot.sensors import ImuConfig

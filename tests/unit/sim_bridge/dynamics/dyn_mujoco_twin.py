@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.types import ARM_DIRS_FLU
+from arq_contracts.types import ARM_DIRS_FLU
 from sim_bridge.dynamics import RobotParams
 
 #: Each arm's own (small) inertia about its centre, body-aligned; our I_0 includes it.

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 from sim_bridge.dynamics import ARQ, QUAD, QUAD_SLIDER, Wall, floor, make_robot
-from sim_bridge.scenarios.validation import calibrate_c_a, hunt_crossley_cor, run_impact, surface
+from arq_experiments.validation import calibrate_c_a, hunt_crossley_cor, run_impact, surface
 
 
 @pytest.mark.parametrize("c_a,v0", [(0.05, 0.1), (0.2, 0.1), (0.4682, 1.85)])
@@ -162,7 +162,7 @@ def test_specific_force_of_a_resting_robot_is_plus_g():
 def test_ring_geometry_against_brute_force():
     # The smoothed support function equals the ring's true deepest point (sampled densely) to within
     # r0 * eps (never deeper) at any attitude, and exactly for a level robot against a vertical wall.
-    from companion.types import ARM_DIRS_FLU
+    from arq_contracts.types import ARM_DIRS_FLU
     from sim_bridge.dynamics.contact import cage_contact
 
     rng = np.random.default_rng(7)

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 from sim_bridge.dynamics import ARQ, ARQ_SLIDER, QUAD, QUAD_SLIDER, Wall, battery_mass_from_flight_times, make_robot
 
 

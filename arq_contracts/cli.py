@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Callable, Sequence
 
-from companion.errors import UserError
+from arq_contracts.errors import UserError
 
 
 def add_handler(parser: argparse.ArgumentParser, target: str) -> None:

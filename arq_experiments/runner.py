@@ -21,7 +21,7 @@ from companion.control.se3 import pitch_of, tilt_of
 from companion.core import CompanionCore
 from companion.hall.codec import FrameDecoder
 from companion.mavlink.session import OffboardSession
-from companion.types import StampedHallFrame
+from arq_contracts.types import StampedHallFrame
 
 
 class _Wire:

@@ -1,6 +1,6 @@
 """`make demo`: the emulated robot and the companion as two processes, flying into a wall and back.
 
-    python -m sim_bridge.demo --out DIR [--robot arq|quad] [--mission wall|hover|step|circle] [--speed 2.0]
+    python -m arq_experiments.demo --out DIR [--robot arq|quad] [--mission wall|hover|step|circle] [--speed 2.0]
 
 1. starts `arq-sim serve --robot arq` (emulated PX4 on UDP like PX4 SITL, the emulated Nano on a
    pseudo-terminal symlinked to DIR/nano, ground truth logged to DIR/truth.csv);
@@ -56,7 +56,7 @@ def start_serve(out: Path, robot: str, port: int, duration_s: float,
     link = out / "nano"
     if link.is_symlink() or link.exists():
         link.unlink()
-    cmd = [sys.executable, "-m", "sim_bridge.cli", "serve", "--robot", robot,
+    cmd = [sys.executable, "-m", "arq_experiments.cli", "serve", "--robot", robot,
            "--mavlink", f"udp://127.0.0.1:{port}", "--mavlink-bind", "udp://127.0.0.1:0", "--gcs", "none",
            "--hall-link", str(link), "--truth-log", str(out / "truth.csv"), "--duration", f"{duration_s:g}",
            *extra_args]
@@ -172,7 +172,7 @@ def _truth_time_of_impact(t, truth) -> float:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sim_bridge.demo", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m arq_experiments.demo", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/demo", help="directory for logs, truth and the plot")
     ap.add_argument("--robot", choices=["arq", "quad"], default="arq")
     ap.add_argument("--mission", choices=["wall", "hover", "step", "circle"], default="wall")

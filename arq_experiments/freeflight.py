@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from companion.config import default_config
-from sim_bridge.scenarios.runner import LockstepRun
+from arq_experiments.runner import LockstepRun
 
 PAPER_STEP = {  # Table IV
     "quad": {"rise_time_s": {"x": 0.649, "y": 0.662, "z": 0.625}, "mse_m": {"x": 0.090, "y": 0.094, "z": 0.059}},
@@ -164,7 +164,7 @@ def _plot_circle(robot: str, res: dict, plots: str) -> str:
 
 
 def cli_step(args) -> int:
-    from companion.clitools import print_json
+    from arq_contracts.cli import print_json
 
     res = step_experiment(args.robot, args.seed)
     if args.plots:
@@ -182,7 +182,7 @@ def cli_step(args) -> int:
 
 
 def cli_circle(args) -> int:
-    from companion.clitools import print_json
+    from arq_contracts.cli import print_json
 
     res = circle_experiment(args.robot, args.seed)
     if args.plots:

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from companion.clitools import print_json
-from companion.errors import UserError, require_positive
+from arq_contracts.cli import print_json
+from arq_contracts.errors import UserError, require_positive
 from sim_bridge.dynamics import (
     ARQ_SLIDER, ARQ_SWEEP, MAT_K_C_N_M, QUAD_SLIDER, QUAD_SWEEP, WALL_K_C_N_M, RobotParams, Wall, make_robot,
 )

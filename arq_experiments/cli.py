@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from typing import Sequence
 
-from companion.clitools import add_handler, run_cli
+from arq_contracts.cli import add_handler, run_cli
 
 
 def _speeds(text: str) -> list[float]:
@@ -22,14 +22,14 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--json", action="store_true", help="print one JSON object")
     v.add_argument("--plots", metavar="DIR", help="write Fig. 6/7-like PNGs into DIR")
     v.add_argument("--arms", type=int, choices=[1, 2], default=1, help="cages touching the wall head-on (docs/model.md)")
-    add_handler(v, "sim_bridge.scenarios.validation:cli_validate")
+    add_handler(v, "arq_experiments.validation:cli_validate")
 
     s = sub.add_parser("impact-sweep", help="peak body acceleration vs wall speed (Fig. 8)")
     s.add_argument("--speeds", type=_speeds, default=[1, 2, 3, 4, 5, 6], help="comma-separated m/s")
     s.add_argument("--json", action="store_true")
     s.add_argument("--plots", metavar="DIR")
     s.add_argument("--arms", type=int, choices=[1, 2], default=1, help="cages touching the wall head-on")
-    add_handler(s, "sim_bridge.scenarios.validation:cli_impact_sweep")
+    add_handler(s, "arq_experiments.validation:cli_impact_sweep")
 
     sv = sub.add_parser("serve", help="emulated PX4 + Nano + physics in real time")
     sv.add_argument("--robot", choices=["arq", "quad"], default="arq")
@@ -59,14 +59,14 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--friction", default="coulomb", metavar="coulomb|paper",
                    help="wall friction law: isotropic Coulomb (default) or eq. (14)'s, along world z only")
     c.add_argument("--wall-mu", type=float, metavar="MU", help="wall friction coefficient (default: Table II's 0.8)")
-    add_handler(c, "sim_bridge.scenarios.collision:cli_collision")
+    add_handler(c, "arq_experiments.collision:cli_collision")
     for name, helptext in (("step", "step-setpoint test (Table IV)"), ("circle", "circle tracking (Table IV)")):
         f = esub.add_parser(name, help=helptext)
         f.add_argument("--robot", choices=["arq", "quad"], required=True)
         f.add_argument("--seed", type=int, default=0)
         f.add_argument("--json", action="store_true")
         f.add_argument("--plots", metavar="DIR")
-        add_handler(f, f"sim_bridge.scenarios.freeflight:cli_{name}")
+        add_handler(f, f"arq_experiments.freeflight:cli_{name}")
     return p
 
 

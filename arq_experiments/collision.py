@@ -24,8 +24,8 @@ import numpy as np
 
 from companion.config import default_config
 from companion.control.trajectory import WallApproach
-from companion.errors import UserError
-from sim_bridge.scenarios.runner import LockstepRun
+from arq_contracts.errors import UserError
+from arq_experiments.runner import LockstepRun
 
 WALL_X_M = 2.75
 WINDOW_S = 6.0
@@ -278,7 +278,7 @@ def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: st
 
 
 def cli_collision(args) -> int:
-    from companion.clitools import print_json
+    from arq_contracts.cli import print_json
 
     summary, results = collision_experiment(args.robot, args.speed, args.angle, args.trials, args.seed,
                                             keep_first_trace=bool(args.plots), friction=args.friction,
@@ -375,7 +375,7 @@ PAPER_CONDITIONS = ((2.0, 0.0), (3.5, 0.0), (2.0, -45.0), (2.0, -30.0), (2.0, -1
 def paper_matrix(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq", "quad")) -> dict:
     """Every condition of Section V-B for both robots; writes one figure per condition and matrix.json.
 
-    `python -m sim_bridge.scenarios.collision OUT_DIR [TRIALS]` (what docs/results.md's tables come from).
+    `python -m arq_experiments.collision OUT_DIR [TRIALS]` (what docs/results.md's tables come from).
     """
     import json
     from pathlib import Path
@@ -411,7 +411,7 @@ def friction_study(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq",
     """Every condition of FRICTION_CONDITIONS for both robots; writes friction_matrix.json (+ per-trial
     arm compression) and friction_2ms_0deg.png (first trial of each 2 m/s, 0 deg wall) into out_dir.
 
-    `python -m sim_bridge.scenarios.collision friction OUT_DIR [TRIALS]`.
+    `python -m arq_experiments.collision friction OUT_DIR [TRIALS]`.
     """
     import json
     from pathlib import Path
