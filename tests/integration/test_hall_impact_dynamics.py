@@ -10,9 +10,8 @@ import pytest
 
 from companion.estimation.pipeline import HallPipeline
 from arq_contracts.types import ARM_DIRS_FLU, StampedHallFrame
+from sim_bridge import dynamics as dyn
 from sim_bridge.hall_emulator import HallEmulator
-
-dyn = pytest.importorskip("sim_bridge.dynamics")
 
 
 def q_yaw_pitch(yaw, pitch):
