@@ -1,0 +1,137 @@
+"""Which impact detector to believe: Hall, Hall confirmed by the IMU, or the IMU alone.
+
+The Hall chain is the fast detector (2-4 ms); the accelerometer is the slow one (4-12 ms) that needs
+no serial line. The choice follows the Hall link's state:
+
+| Hall link | mode | Hall event accepted when |
+| --- | --- | --- |
+| frames fresh, stream GOOD | HALL | the pre-impact velocity does not contradict its direction |
+| frames fresh, stream DEGRADED | HALL_CONFIRMED | as above, and the IMU confirms it within `confirm_window_s` |
+| no frame for `hall_timeout_s`, or stream BAD | IMU | never (IMU events only) |
+
+Contradiction by the pose: walls do not move, so a contact lies on the side the robot was moving
+towards. If the fastest pre-impact velocity over `prior_window_s` has a component of at least
+`min_check_speed_m_s` and the direction points away from it (v . d < -`max_away_m_s`), the event is
+rejected. Confirmation by the IMU: the contact pushes the robot away from the obstacle, so the
+accelerometer residual has a component along -d of at least `imu_confirm_m_s2` (or the IMU detector
+fires). Mode changes are reported once each, as warnings naming the reason. Pure: time is passed in.
+"""
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+from arq_contracts.types import ImpactEvent, Vec3
+from companion.estimation.hall_health import HallHealth
+
+
+class DetectorMode(str, Enum):
+    HALL = "hall"
+    HALL_CONFIRMED = "hall_confirmed"
+    IMU = "imu"
+
+
+@dataclass(frozen=True)
+class ArbiterConfig:
+    hall_timeout_s: float = 0.1
+    prior_window_s: float = 0.05
+    #: below this pre-impact speed the pose cannot contradict a direction [m/s]
+    min_check_speed_m_s: float = 0.3
+    #: a direction whose approach component is below -this is contradicted [m/s]
+    max_away_m_s: float = 0.1
+    confirm_window_s: float = 0.03
+    #: accelerometer residual along -d that confirms a contact [m/s^2] (1 g: above hover noise, far
+    #: below the 70-800 m/s^2 of the wall impacts in docs/results.md)
+    imu_confirm_m_s2: float = 9.81
+
+
+@dataclass(frozen=True)
+class ArbiterResult:
+    event: ImpactEvent | None
+    mode: DetectorMode
+    warnings: tuple[str, ...] = ()
+    rejected: tuple[str, ...] = ()
+
+
+def _dot(a: Vec3, b: Vec3) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+class ImpactArbiter:
+    """arbiter.update(t_s, ...) -> ArbiterResult: the accepted event (if any) and the current mode."""
+
+    def __init__(self, cfg: ArbiterConfig | None = None) -> None:
+        self.cfg = cfg or ArbiterConfig()
+        self.mode = DetectorMode.HALL
+        self.mode_changes = 0
+        self.rejections = 0
+        self._vel_hist: collections.deque[tuple[float, Vec3]] = collections.deque(maxlen=512)
+        self._pending: ImpactEvent | None = None
+
+    def _mode_for(self, t_s: float, last_hall_t_s: float | None, health: HallHealth) -> tuple[DetectorMode, str]:
+        if last_hall_t_s is None or t_s - last_hall_t_s > self.cfg.hall_timeout_s:
+            return DetectorMode.IMU, "Hall data stopped"
+        if health is HallHealth.BAD:
+            return DetectorMode.IMU, "Hall stream bad (frames lost or damaged)"
+        if health is HallHealth.DEGRADED:
+            return DetectorMode.HALL_CONFIRMED, "Hall stream degraded"
+        return DetectorMode.HALL, "Hall stream good"
+
+    def contradicted_by_pose(self, t_s: float, event: ImpactEvent) -> bool:
+        """True when the pre-impact velocity points clearly away from the event's direction."""
+        cfg = self.cfg
+        recent = [v for tv, v in self._vel_hist if t_s - tv <= cfg.prior_window_s]
+        if not recent:
+            return False
+        fastest = max(recent, key=lambda v: _dot(v, v))
+        if math.sqrt(_dot(fastest, fastest)) < cfg.min_check_speed_m_s:
+            return False
+        return max(_dot(v, event.direction_nwu) for v in recent) < -cfg.max_away_m_s
+
+    def update(self, t_s: float, *, flying: bool, last_hall_t_s: float | None, health: HallHealth,
+               hall_event: ImpactEvent | None, imu_event: ImpactEvent | None, vel_nwu_m_s: Vec3 | None,
+               imu_residual_flu_m_s2: Vec3 | None) -> ArbiterResult:
+        cfg = self.cfg
+        if vel_nwu_m_s is not None:
+            self._vel_hist.append((t_s, tuple(float(c) for c in vel_nwu_m_s)))
+        warnings: list[str] = []
+        rejected: list[str] = []
+        mode, why = self._mode_for(t_s, last_hall_t_s, health)
+        if mode is not self.mode:
+            if flying:  # on the ground the mode follows silently (frames start arriving, warm-up)
+                self.mode_changes += 1
+                action = {DetectorMode.IMU: "falling back to IMU impact detection",
+                          DetectorMode.HALL_CONFIRMED: "Hall impacts need IMU confirmation",
+                          DetectorMode.HALL: "Hall impact detection again"}[mode]
+                warnings.append(f"{why}: {action}")
+            self.mode = mode
+
+        if mode is DetectorMode.IMU:
+            self._pending = None
+            return ArbiterResult(imu_event, mode, tuple(warnings))
+
+        event = None
+        if hall_event is not None:
+            if self.contradicted_by_pose(t_s, hall_event):
+                rejected.append("Hall impact rejected: its direction points away from the pre-impact velocity")
+            elif mode is DetectorMode.HALL:
+                event = hall_event
+            else:
+                self._pending = hall_event
+        if mode is DetectorMode.HALL_CONFIRMED and self._pending is not None:
+            p = self._pending
+            along = None if imu_residual_flu_m_s2 is None else -_dot(imu_residual_flu_m_s2, p.direction_flu)
+            if imu_event is not None or (along is not None and along >= cfg.imu_confirm_m_s2):
+                event, self._pending = p, None
+            elif t_s - p.t_s > cfg.confirm_window_s:
+                rejected.append("Hall impact rejected: not confirmed by the IMU within "
+                                f"{cfg.confirm_window_s * 1e3:.0f} ms (Hall stream degraded)")
+                self._pending = None
+        elif mode is DetectorMode.HALL:
+            self._pending = None
+        if event is None and imu_event is not None and mode is DetectorMode.HALL_CONFIRMED and self._pending is None:
+            event = imu_event  # the IMU saw a contact the degraded Hall stream did not report
+        self.rejections += len(rejected)
+        return ArbiterResult(event, mode, tuple(warnings), tuple(rejected))
