@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Any
 
 import numpy as np
 
@@ -196,9 +197,48 @@ class Request(str, Enum):
     DISARM = "disarm"
 
 
+def components(word: str, labels: tuple[str, ...]) -> dict[str, Any]:
+    """Field metadata of a tuple-valued signal: one CSV column per component, named by replacing
+    `word` in the field's name with each label, as truth.csv names them (pos_nwu_m -> x_nwu_m, ...)."""
+    return {"components": (word, labels)}
+
+
+_XYZ = ("x", "y", "z")
+_ARMS = ("1", "2", "3", "4")
+
+
+@dataclass(frozen=True)
+class CoreSignals:
+    """The companion's own signals of one control cycle: one row of its signals.csv.
+
+    None: unknown in this cycle (no pose yet, no setpoint, no Hall data yet). companion/logs.py
+    derives the CSV columns from these fields (their `components` metadata for tuples), so the
+    columns cannot drift from the fields.
+    """
+
+    t_s: float
+    phase: str
+    pos_nwu_m: Vec3 | None = field(default=None, metadata=components("pos", _XYZ))  # the autopilot's estimate
+    vel_nwu_m_s: Vec3 | None = field(default=None, metadata=components("vel", ("vx", "vy", "vz")))
+    pitch_deg: float | None = None
+    tilt_deg: float | None = None
+    ref_pos_nwu_m: Vec3 | None = field(default=None, metadata=components("pos", _XYZ))  # controller reference
+    ref_vel_nwu_m_s: Vec3 | None = field(default=None, metadata=components("vel", ("vx", "vy", "vz")))
+    thrust_N: float | None = None  # the attitude setpoint sent: collective thrust along body +z
+    q_des_wxyz: Quat | None = field(default=None, metadata=components("wxyz", ("w", "x", "y", "z")))
+    adc_counts: tuple[int, int, int, int] | None = field(  # raw Hall ADC of arm j (0..1023)
+        default=None, metadata=components("adc", tuple(f"adc{j}" for j in _ARMS)))
+    arm_length_m: tuple[float, float, float, float] | None = field(  # filtered l_j
+        default=None, metadata=components("arm_length", tuple(f"l{j}" for j in _ARMS)))
+    deflection_m: tuple[float, float, float, float] | None = field(  # L - l_j, positive when compressed
+        default=None, metadata=components("deflection", tuple(f"defl{j}" for j in _ARMS)))
+    hall_fallback: bool = False  # Hall data stale: impact detection from the IMU
+    impact_count: int = 0
+
+
 @dataclass(frozen=True)
 class CoreOutputs:
-    """What CompanionCore.step decides: at most one setpoint, requests, events, and its phase."""
+    """What CompanionCore.step decides: at most one setpoint, requests, events, its phase and signals."""
 
     attitude: AttitudeTarget | None = None
     position: PositionTarget | None = None
@@ -207,3 +247,4 @@ class CoreOutputs:
     phase: str = "idle"
     done: bool = False
     warnings: tuple[str, ...] = ()
+    signals: CoreSignals | None = None  # None only for outputs not made by CompanionCore.step

@@ -135,9 +135,9 @@ class LockstepRun:
         tr.tilt_deg.append(math.degrees(tilt_of(q)))
         tr.arm_length_m.append(x[13:17].copy() if len(x) >= 17 else np.full(4, np.nan))
         tr.phase.append(out.phase)
-        s = self.core.signals
-        tr.ref_pos.append((s.get("ref_px", np.nan), s.get("ref_py", np.nan), s.get("ref_pz", np.nan)))
-        tr.est_pos.append((s.get("px", np.nan), s.get("py", np.nan), s.get("pz", np.nan)))
+        s, nan3 = out.signals, (np.nan, np.nan, np.nan)  # the companion's reference and estimate
+        tr.ref_pos.append(s.ref_pos_nwu_m if s is not None and s.ref_pos_nwu_m is not None else nan3)
+        tr.est_pos.append(s.pos_nwu_m if s is not None and s.pos_nwu_m is not None else nan3)
         contacts = w.contacts()  # costly only while some wall is within the robot's reach
         tr.wall_contact.append(any(c.wall_index not in self._floor_idx for c in contacts))
         tr.floor_contact.append(any(c.wall_index in self._floor_idx for c in contacts))

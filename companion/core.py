@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from enum import Enum
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -28,8 +29,8 @@ from companion.control.se3 import SE3Controller, gains_from_config
 from companion.control.trajectory import Circle, Hover, MinJerk, StepSetpoints, WallApproach
 from companion.rotation import pitch_of, tilt_of, yaw_of
 from arq_contracts.types import (
-    ArmState, AttitudeTarget, AutopilotStatus, CoreInputs, CoreOutputs, FlatOutput, ImpactEvent,
-    PositionTarget, Request, VehicleState,
+    ArmState, AttitudeTarget, AutopilotStatus, CoreInputs, CoreOutputs, CoreSignals, FlatOutput, ImpactEvent,
+    PositionTarget, Request, Vec3, VehicleState,
 )
 
 MISSIONS = ("hover", "wall", "step", "circle")
@@ -53,16 +54,65 @@ def default_imu_detector(config: CompanionConfig):
     return ImuImpactDetector(ImuImpactConfig(mass_kg=config.vehicle.mass_kg))
 
 
+class Stage(str, Enum):
+    """Mission stages, in flight order; `CoreOutputs.phase` is the value (or the supervisor's phase).
+
+    A str enum, as Request and Phase: `Stage.LAND == "land"`, so readers that compare with the name work.
+    """
+
+    WAIT = "wait"  # for the autopilot's status: is the vehicle already armed?
+    PRESTREAM = "prestream"  # stream position setpoints, then ask for OFFBOARD and ARM
+    TAKEOFF = "takeoff"
+    HOVER_PRE = "hover_pre"  # settle before the mission
+    MISSION = "mission"  # the queue of mission trajectories (hover | wall | step | circle)
+    HOVER_POST = "hover_post"
+    LAND = "land"  # descend under our control to just above the ground
+    LANDING = "landing"  # PX4's LAND finishes and disarms
+    DONE = "done"
+
+
+ON_GROUND = frozenset({Stage.WAIT, Stage.PRESTREAM})
+IN_AIR = frozenset({Stage.TAKEOFF, Stage.HOVER_PRE, Stage.MISSION, Stage.HOVER_POST, Stage.LAND})
+SUPERVISED = frozenset({Stage.HOVER_PRE, Stage.MISSION, Stage.HOVER_POST})  # the recovery supervisor runs
+
+
+class Trajectory(Protocol):
+    """A reference trajectory (companion.control.trajectory, or _Timed)."""
+
+    def update(self, t_s: float) -> FlatOutput: ...
+
+    def end_time(self) -> float: ...
+
+
+class _MissionPiece(Protocol):
+    """A mission trajectory built when its turn comes, so that it starts where the last one ended."""
+
+    def build(self, t_s: float, here_ref: FlatOutput) -> Trajectory: ...
+
+
 @dataclass
 class _Mission:
     """Mission progress: the current stage, its reference, and when it started."""
 
-    stage: str = "wait"
+    stage: Stage = Stage.WAIT
     t_stage_s: float = 0.0
-    ref: Any = None
+    ref: Trajectory | None = None
     origin_nwu_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    queue: list = field(default_factory=list)  # remaining mission trajectories (step/circle)
+    yaw0_rad: float = 0.0  # the heading on the ground, held for the whole flight
+    queue: list[_MissionPiece] = field(default_factory=list)  # remaining mission trajectories (step/circle)
     failure: str | None = None
+
+
+@dataclass
+class _Cycle:
+    """What one step decides, gathered as the stages run; frozen into CoreOutputs at the end."""
+
+    requests: list[Request] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    position: PositionTarget | None = None  # on the ground before take-off
+    attitude: AttitudeTarget | None = None  # in flight (takes precedence over `position`)
+    reference: FlatOutput | None = None  # what the controller tracked for `attitude`
+    impacts: tuple[ImpactEvent, ...] = ()
 
 
 class CompanionCore:
@@ -92,11 +142,24 @@ class CompanionCore:
         self._t_last_step: float | None = None
         self._t_request: dict[Request, float] = {}
         self._recovered_ok = False
-        self.signals: dict[str, float | str] = {}
+        self.last_signals: CoreSignals | None = None  # of the last step (also in its CoreOutputs)
         self.impact_count = 0
         self.last_adc: tuple[int, int, int, int] | None = None
         self._last_thrust_N = 0.0
         self.pose_stale = False  # the run ended because the pose stopped arriving in flight
+        # one handler per stage: advance it (maybe into another) and return the nominal reference
+        # (None: no attitude setpoint this cycle)
+        self._stage_handlers: dict[Stage, Callable[[float, _Cycle], FlatOutput | None]] = {
+            Stage.WAIT: self._on_wait,
+            Stage.PRESTREAM: self._on_prestream,
+            Stage.TAKEOFF: self._on_takeoff,
+            Stage.HOVER_PRE: self._on_hover_pre,
+            Stage.MISSION: self._on_mission,
+            Stage.HOVER_POST: self._on_hover_post,
+            Stage.LAND: self._on_land,
+            Stage.LANDING: self._on_landing,
+            Stage.DONE: self._on_done,
+        }
 
     # ---- inputs ---------------------------------------------------------------------------------
     def _detect(self, t_s: float, inputs: CoreInputs, warnings: list[str]) -> ImpactEvent | None:
@@ -118,7 +181,7 @@ class CompanionCore:
             imu_event = imu_event or ev
         if self.detector_kind == "hall":
             stale = self.last_hall_t_s is None or t_s - self.last_hall_t_s > self.cfg.recovery.hall_timeout_s
-            flying = self.m.stage not in ("wait", "prestream")
+            flying = self.m.stage not in ON_GROUND
             if stale and flying and not self.hall_fallback:
                 self.hall_fallback = True
                 warnings.append("Hall data stopped: falling back to IMU impact detection")
@@ -140,7 +203,7 @@ class CompanionCore:
             self._t_request[req] = t_s
             out.append(req)
 
-    def _enter(self, stage: str, t_s: float, ref=None) -> None:
+    def _enter(self, stage: Stage, t_s: float, ref: Trajectory | None = None) -> None:
         self.m.stage = stage
         self.m.t_stage_s = t_s
         self.m.ref = ref
@@ -180,7 +243,7 @@ class CompanionCore:
             return str(exc)
         return None
 
-    def _next_mission_ref(self, t_s: float, here_ref: FlatOutput):
+    def _next_mission_ref(self, t_s: float, here_ref: FlatOutput) -> Trajectory | None:
         if not self.m.queue:
             return None
         try:
@@ -190,94 +253,19 @@ class CompanionCore:
             self.m.queue = []
             return None
 
-    def _mission_reference(self, t_s: float, outputs: dict) -> FlatOutput | None:
+    def _mission_reference(self, t_s: float, cyc: _Cycle) -> FlatOutput | None:
         """Advance the mission stages and return the nominal reference (None: no setpoint this cycle)."""
-        mc, cc = self.cfg.mission, self.cfg.control
-        v, st, m = self.vehicle, self.status, self.m
-        reqs: list[Request] = outputs["requests"]
-        here = np.asarray(v.pos_nwu_m)
-        yaw0 = getattr(self, "_yaw0", 0.0)
-        if m.stage == "wait":
-            if st is None:
-                return None  # the heartbeat tells whether the vehicle is already flying
-            if st.armed:
-                # never take over a vehicle that is armed (flying, or a restarted companion mid-flight)
-                m.failure = "vehicle is already armed: refusing to start a mission (disarm it first)"
-                self._enter("done", t_s)
-                return None
-            m.origin_nwu_m = here.copy()
-            self._yaw0 = yaw_of(v.q_wxyz)
-            problem = self._check_plan(here)
-            if problem:
-                m.failure = problem  # before arming: nothing has flown
-                self._enter("done", t_s)
-                return None
-            self._enter("prestream", t_s, Hover(tuple(here), self._yaw0))
-            return None
-        if m.stage == "prestream":
-            m.origin_nwu_m = here.copy() if not (st and st.armed) else m.origin_nwu_m
-            elapsed = t_s - m.t_stage_s
-            if elapsed >= self.cfg.link.offboard_prestream_s:
-                if st is None or st.mode != "OFFBOARD":
-                    self._request(t_s, Request.OFFBOARD, reqs)
-                elif not st.armed:
-                    self._request(t_s, Request.ARM, reqs)
-                else:
-                    o = m.origin_nwu_m
-                    top = o + np.array([0.0, 0.0, mc.takeoff_alt_m])
-                    self.ctrl.reset_integral()
-                    self._enter("takeoff", t_s, MinJerk.at_speed(t_s, tuple(o), tuple(top), mc.takeoff_speed_m_s, yaw0))
-            if elapsed > cc.arming_timeout_s + self.cfg.link.offboard_prestream_s and m.stage == "prestream":
-                m.failure = f"autopilot did not confirm OFFBOARD and armed within {cc.arming_timeout_s:g} s"
-                self._enter("done", t_s)
-            outputs["position"] = PositionTarget(t_s, pos_nwu_m=tuple(m.origin_nwu_m), yaw_rad=yaw0)
-            return None
-        if m.stage == "takeoff":
-            if t_s >= m.ref.end_time():
-                self._enter("hover_pre", t_s, _Timed(Hover(m.ref.update(t_s).pos_nwu_m, yaw0), t_s, mc.settle_s))
-        elif m.stage == "hover_pre":
-            if t_s >= m.ref.end_time():
-                self._build_mission(t_s, here)
-                nxt = self._next_mission_ref(t_s, m.ref.update(t_s))
-                if nxt is None:
-                    outputs["warnings"].append(f"mission not flown: {m.failure}; landing")
-                    self._enter("hover_post", t_s, _Timed(Hover(m.ref.update(t_s).pos_nwu_m, yaw0), t_s, 0.0))
-                else:
-                    self._enter("mission", t_s, nxt)
-        elif m.stage == "mission":
-            end = m.ref.end_time()
-            if isinstance(m.ref, WallApproach):
-                end = m.ref.t_plan_s + mc.wall_timeout_s
-            if t_s >= end:
-                nxt = self._next_mission_ref(t_s, m.ref.update(t_s))
-                if nxt is None:
-                    if self.mission_name == "wall" and not self.sup.impacts:
-                        outputs["warnings"].append("wall mission: no impact detected; hovering and landing")
-                    self._enter("hover_post", t_s, _Timed(Hover(m.ref.update(t_s).pos_nwu_m, yaw0), t_s, mc.hover_s))
-                else:
-                    m.ref = nxt
-        elif m.stage == "hover_post":
-            if t_s >= m.ref.end_time():
-                p = np.asarray(m.ref.update(t_s).pos_nwu_m)
-                ground = np.array([p[0], p[1], m.origin_nwu_m[2]])
-                self._enter("land", t_s, MinJerk.at_speed(t_s, tuple(p), tuple(ground), mc.land_speed_m_s, yaw0))
-        elif m.stage == "land":
-            # Descend under our control to just above the ground, then let PX4's LAND finish and disarm.
-            if t_s >= m.ref.end_time() - 0.3 or (here[2] - m.origin_nwu_m[2]) < 0.15:
-                self._enter("landing", t_s)
-        if m.stage == "landing":
-            landed = st is not None and (st.landed or not st.armed)
-            if landed:
-                self._enter("done", t_s)
-                return None
-            if st is None or st.mode != "LAND":
-                self._request(t_s, Request.LAND, reqs)
-            if t_s - m.t_stage_s > cc.land_timeout_s:
-                m.failure = f"autopilot did not report landed within {cc.land_timeout_s:g} s after LAND"
-                self._enter("done", t_s)
-            return None
-        if m.stage == "done":
-            return None
+        return self._stage_handlers[self.m.stage](t_s, cyc)
+
+    def _here(self) -> np.ndarray:
+        return np.asarray(self.vehicle.pos_nwu_m)
+
+    def _hover_then(self, t_s: float, pos_nwu_m, duration_s: float) -> _Timed:
+        return _Timed(Hover(pos_nwu_m, self.m.yaw0_rad), t_s, duration_s)
+
+    def _track(self, t_s: float) -> FlatOutput:
+        """The current stage's reference at t_s, its acceleration taken early by the look-ahead."""
+        m = self.m
         ref = m.ref.update(t_s)
         la = self.cfg.control.acc_lookahead_s
         if la > 0:
@@ -287,6 +275,113 @@ class CompanionCore:
                              ref.yaw_rate_rad_s)
         return ref
 
+    def _on_wait(self, t_s: float, cyc: _Cycle) -> None:
+        m, st = self.m, self.status
+        if st is None:
+            return None  # the heartbeat tells whether the vehicle is already flying
+        if st.armed:
+            # never take over a vehicle that is armed (flying, or a restarted companion mid-flight)
+            m.failure = "vehicle is already armed: refusing to start a mission (disarm it first)"
+            self._enter(Stage.DONE, t_s)
+            return None
+        here = self._here()
+        m.origin_nwu_m = here.copy()
+        m.yaw0_rad = yaw_of(self.vehicle.q_wxyz)
+        problem = self._check_plan(here)
+        if problem:
+            m.failure = problem  # before arming: nothing has flown
+            self._enter(Stage.DONE, t_s)
+            return None
+        self._enter(Stage.PRESTREAM, t_s, Hover(tuple(here), m.yaw0_rad))
+        return None
+
+    def _on_prestream(self, t_s: float, cyc: _Cycle) -> None:
+        m, st, mc, cc = self.m, self.status, self.cfg.mission, self.cfg.control
+        m.origin_nwu_m = self._here().copy() if not (st and st.armed) else m.origin_nwu_m
+        elapsed = t_s - m.t_stage_s
+        if elapsed >= self.cfg.link.offboard_prestream_s:
+            if st is None or st.mode != "OFFBOARD":
+                self._request(t_s, Request.OFFBOARD, cyc.requests)
+            elif not st.armed:
+                self._request(t_s, Request.ARM, cyc.requests)
+            else:
+                o = m.origin_nwu_m
+                top = o + np.array([0.0, 0.0, mc.takeoff_alt_m])
+                self.ctrl.reset_integral()
+                self._enter(Stage.TAKEOFF, t_s,
+                            MinJerk.at_speed(t_s, tuple(o), tuple(top), mc.takeoff_speed_m_s, m.yaw0_rad))
+        if elapsed > cc.arming_timeout_s + self.cfg.link.offboard_prestream_s and m.stage is Stage.PRESTREAM:
+            m.failure = f"autopilot did not confirm OFFBOARD and armed within {cc.arming_timeout_s:g} s"
+            self._enter(Stage.DONE, t_s)
+        cyc.position = PositionTarget(t_s, pos_nwu_m=tuple(m.origin_nwu_m), yaw_rad=m.yaw0_rad)
+        return None
+
+    def _on_takeoff(self, t_s: float, cyc: _Cycle) -> FlatOutput:
+        m = self.m
+        if t_s >= m.ref.end_time():
+            self._enter(Stage.HOVER_PRE, t_s, self._hover_then(t_s, m.ref.update(t_s).pos_nwu_m, self.cfg.mission.settle_s))
+        return self._track(t_s)
+
+    def _on_hover_pre(self, t_s: float, cyc: _Cycle) -> FlatOutput:
+        m = self.m
+        if t_s >= m.ref.end_time():
+            self._build_mission(t_s, self._here())
+            nxt = self._next_mission_ref(t_s, m.ref.update(t_s))
+            if nxt is None:
+                cyc.warnings.append(f"mission not flown: {m.failure}; landing")
+                self._enter(Stage.HOVER_POST, t_s, self._hover_then(t_s, m.ref.update(t_s).pos_nwu_m, 0.0))
+            else:
+                self._enter(Stage.MISSION, t_s, nxt)
+        return self._track(t_s)
+
+    def _on_mission(self, t_s: float, cyc: _Cycle) -> FlatOutput:
+        m, mc = self.m, self.cfg.mission
+        end = m.ref.end_time()
+        if isinstance(m.ref, WallApproach):
+            end = m.ref.t_plan_s + mc.wall_timeout_s
+        if t_s >= end:
+            nxt = self._next_mission_ref(t_s, m.ref.update(t_s))
+            if nxt is None:
+                if self.mission_name == "wall" and not self.sup.impacts:
+                    cyc.warnings.append("wall mission: no impact detected; hovering and landing")
+                self._enter(Stage.HOVER_POST, t_s, self._hover_then(t_s, m.ref.update(t_s).pos_nwu_m, mc.hover_s))
+            else:
+                m.ref = nxt  # the next piece of the mission: same stage, its own start time
+        return self._track(t_s)
+
+    def _on_hover_post(self, t_s: float, cyc: _Cycle) -> FlatOutput:
+        m = self.m
+        if t_s >= m.ref.end_time():
+            p = np.asarray(m.ref.update(t_s).pos_nwu_m)
+            ground = np.array([p[0], p[1], m.origin_nwu_m[2]])
+            self._enter(Stage.LAND, t_s,
+                        MinJerk.at_speed(t_s, tuple(p), tuple(ground), self.cfg.mission.land_speed_m_s, m.yaw0_rad))
+        return self._track(t_s)
+
+    def _on_land(self, t_s: float, cyc: _Cycle) -> FlatOutput | None:
+        # Descend under our control to just above the ground, then let PX4's LAND finish and disarm.
+        m = self.m
+        if t_s >= m.ref.end_time() - 0.3 or (self._here()[2] - m.origin_nwu_m[2]) < 0.15:
+            self._enter(Stage.LANDING, t_s)
+            return self._on_landing(t_s, cyc)  # LAND is asked for in this same cycle
+        return self._track(t_s)
+
+    def _on_landing(self, t_s: float, cyc: _Cycle) -> None:
+        m, st, cc = self.m, self.status, self.cfg.control
+        landed = st is not None and (st.landed or not st.armed)
+        if landed:
+            self._enter(Stage.DONE, t_s)
+            return None
+        if st is None or st.mode != "LAND":
+            self._request(t_s, Request.LAND, cyc.requests)
+        if t_s - m.t_stage_s > cc.land_timeout_s:
+            m.failure = f"autopilot did not report landed within {cc.land_timeout_s:g} s after LAND"
+            self._enter(Stage.DONE, t_s)
+        return None
+
+    def _on_done(self, t_s: float, cyc: _Cycle) -> None:
+        return None
+
     # ---- the step -------------------------------------------------------------------------------
     def step(self, t_s: float, inputs: CoreInputs) -> CoreOutputs:
         dt = 0.0 if self._t_last_step is None else max(t_s - self._t_last_step, 0.0)
@@ -295,103 +390,104 @@ class CompanionCore:
             self.vehicle = inputs.vehicle
         if inputs.status is not None:
             self.status = inputs.status
-        warnings: list[str] = []
-        event = self._detect(t_s, inputs, warnings)
-        outputs: dict[str, Any] = {"requests": [], "warnings": warnings, "position": None}
-        impacts: tuple[ImpactEvent, ...] = ()
-        if self.vehicle is None or self.m.stage == "done":
-            return self._finish(t_s, outputs, None, None, impacts)
+        cyc = _Cycle()
+        event = self._detect(t_s, inputs, cyc.warnings)
+        if self.vehicle is None or self.m.stage is Stage.DONE:
+            return self._finish(t_s, cyc)
 
         stale = t_s - self.vehicle.t_s > self.cfg.control.telemetry_timeout_s
-        in_air = self.m.stage in ("takeoff", "hover_pre", "mission", "hover_post", "land")
-        if stale and in_air:
+        if stale and self.m.stage in IN_AIR:
             # Without a pose we cannot fly this controller: ask PX4 to hold on its own estimate and stop.
             self.pose_stale = True
             self.m.failure = f"vehicle pose older than {self.cfg.control.telemetry_timeout_s:g} s in flight: HOLD requested"
-            warnings.append(self.m.failure)
-            outputs["requests"].append(Request.HOLD)
-            self._enter("done", t_s)
-            return self._finish(t_s, outputs, None, None, impacts)
+            cyc.warnings.append(self.m.failure)
+            cyc.requests.append(Request.HOLD)
+            self._enter(Stage.DONE, t_s)
+            return self._finish(t_s, cyc)
 
-        nominal = self._mission_reference(t_s, outputs)
+        nominal = self._mission_reference(t_s, cyc)
         if nominal is None:
-            return self._finish(t_s, outputs, None, None, impacts)
+            return self._finish(t_s, cyc)
 
         height = self.vehicle.pos_nwu_m[2] - self.m.origin_nwu_m[2]
-        supervised = self.m.stage in ("hover_pre", "mission", "hover_post")
+        supervised = self.m.stage in SUPERVISED
         if supervised and event is not None and height > AIRBORNE_M:
             n_before = len(self.sup.impacts)
             ref = self.sup.update(t_s, self.vehicle, nominal, event, self._contact_active())
             if len(self.sup.impacts) > n_before:
-                impacts = (event,)
+                cyc.impacts = (event,)
                 self.impact_count += 1
         elif supervised:
             ref = self.sup.update(t_s, self.vehicle, nominal, None, self._contact_active())
         else:
             ref = nominal
-        warnings.extend(self.sup.take_warnings())
-        if self.sup.phase is Phase.HOVER and self.m.stage in ("hover_pre", "mission"):
+        cyc.warnings.extend(self.sup.take_warnings())
+        if self.sup.phase is Phase.HOVER and self.m.stage in (Stage.HOVER_PRE, Stage.MISSION):
             # Recovered: the mission is over; hover at the recovery setpoint, then land.
             self._recovered_ok = not self.sup.timed_out
             p_r = tuple(self.sup.setpoint_nwu_m)
             self.sup.reset()
             self.m.queue = []
-            self._enter("hover_post", t_s, _Timed(Hover(p_r, ref.yaw_rad), t_s, self.cfg.mission.hover_s))
+            self._enter(Stage.HOVER_POST, t_s, _Timed(Hover(p_r, ref.yaw_rad), t_s, self.cfg.mission.hover_s))
             ref = self.m.ref.update(t_s)
 
         integrate = height > AIRBORNE_M and self.sup.phase is Phase.NOMINAL
         cmd = self.ctrl.update(self.vehicle, ref, dt, integrate=integrate)
-        att = AttitudeTarget(t_s, cmd.q_wxyz, cmd.thrust_N)
+        cyc.attitude = AttitudeTarget(t_s, cmd.q_wxyz, cmd.thrust_N)
+        cyc.reference = ref
         self._last_thrust_N = cmd.thrust_N
-        self._log_signals(t_s, ref, cmd)
-        return self._finish(t_s, outputs, att, ref, impacts)
+        return self._finish(t_s, cyc)
 
-    def _finish(self, t_s, outputs, att, ref, impacts) -> CoreOutputs:
-        phase = self.m.stage
-        if self.sup.phase is not Phase.NOMINAL and phase in ("hover_pre", "mission", "hover_post"):
+    def _finish(self, t_s: float, cyc: _Cycle) -> CoreOutputs:
+        phase = self.m.stage.value
+        if self.sup.phase is not Phase.NOMINAL and self.m.stage in SUPERVISED:
             phase = self.sup.phase.value
-        if att is None:
-            self._log_signals(t_s, None, None)
-        self.signals["phase"] = phase
+        self.last_signals = self._signals(t_s, phase, cyc)
         return CoreOutputs(
-            attitude=att,
-            position=outputs["position"] if att is None else None,
-            requests=tuple(outputs["requests"]),
-            impacts=impacts,
+            attitude=cyc.attitude,
+            position=cyc.position if cyc.attitude is None else None,
+            requests=tuple(cyc.requests),
+            impacts=cyc.impacts,
             phase=phase,
-            done=self.m.stage == "done",
-            warnings=tuple(outputs["warnings"]),
+            done=self.m.stage is Stage.DONE,
+            warnings=tuple(cyc.warnings),
+            signals=self.last_signals,
         )
 
-    def _log_signals(self, t_s, ref: FlatOutput | None, cmd) -> None:
-        s: dict[str, float | str] = {"t_s": t_s}
-        v = self.vehicle
-        if v is not None:
-            s.update({"px": v.pos_nwu_m[0], "py": v.pos_nwu_m[1], "pz": v.pos_nwu_m[2],
-                      "vx": v.vel_nwu_m_s[0], "vy": v.vel_nwu_m_s[1], "vz": v.vel_nwu_m_s[2],
-                      "pitch_deg": math.degrees(pitch_of(v.q_wxyz)), "tilt_deg": math.degrees(tilt_of(v.q_wxyz))})
-        if ref is not None:
-            s.update({"ref_px": ref.pos_nwu_m[0], "ref_py": ref.pos_nwu_m[1], "ref_pz": ref.pos_nwu_m[2],
-                      "ref_vx": ref.vel_nwu_m_s[0], "ref_vy": ref.vel_nwu_m_s[1], "ref_vz": ref.vel_nwu_m_s[2]})
-        if cmd is not None:
-            s.update({"thrust_N": cmd.thrust_N, "qd_w": cmd.q_wxyz[0], "qd_x": cmd.q_wxyz[1],
-                      "qd_y": cmd.q_wxyz[2], "qd_z": cmd.q_wxyz[3]})
-        if self.last_adc is not None:
-            for j in range(4):
-                s[f"adc{j + 1}"] = self.last_adc[j]
-        a = self.arm_state
-        if a is not None:
-            for j in range(4):
-                s[f"l{j + 1}_m"] = a.length_m[j]
-                s[f"defl{j + 1}_m"] = a.deflection_m[j]
-        s["hall_fallback"] = int(self.hall_fallback)
-        s["impacts"] = self.impact_count
-        self.signals = s
+    def _signals(self, t_s: float, phase: str, cyc: _Cycle) -> CoreSignals:
+        v, ref, att, a = self.vehicle, cyc.reference, cyc.attitude, self.arm_state
+        return CoreSignals(
+            t_s=t_s,
+            phase=phase,
+            pos_nwu_m=_vec(v.pos_nwu_m) if v is not None else None,
+            vel_nwu_m_s=_vec(v.vel_nwu_m_s) if v is not None else None,
+            pitch_deg=math.degrees(pitch_of(v.q_wxyz)) if v is not None else None,
+            tilt_deg=math.degrees(tilt_of(v.q_wxyz)) if v is not None else None,
+            ref_pos_nwu_m=_vec(ref.pos_nwu_m) if ref is not None else None,
+            ref_vel_nwu_m_s=_vec(ref.vel_nwu_m_s) if ref is not None else None,
+            thrust_N=float(att.thrust_N) if att is not None else None,
+            q_des_wxyz=tuple(float(c) for c in att.q_wxyz) if att is not None else None,  # type: ignore[arg-type]
+            adc_counts=self.last_adc,
+            arm_length_m=tuple(float(c) for c in a.length_m) if a is not None else None,  # type: ignore[arg-type]
+            deflection_m=tuple(float(c) for c in a.deflection_m) if a is not None else None,  # type: ignore[arg-type]
+            hall_fallback=self.hall_fallback,
+            impact_count=self.impact_count,
+        )
+
+    @property
+    def signals(self) -> dict[str, object]:
+        """The last step's signals flattened as {signals.csv column: value}.
+
+        Kept for companion/runtime.py until it writes `CoreOutputs.signals` itself; read those instead.
+        """
+        from companion.logs import signal_values
+
+        return signal_values(self.last_signals) if self.last_signals is not None else {}
 
     # ---- results --------------------------------------------------------------------------------
     @property
     def done(self) -> bool:
-        return self.m.stage == "done"
+        return self.m.stage is Stage.DONE
 
     @property
     def failure(self) -> str | None:
@@ -400,7 +496,7 @@ class CompanionCore:
     @property
     def completed(self) -> bool:
         """Landed as planned; for the wall mission also: an impact was detected and recovered in time."""
-        if self.m.stage != "done" or self.m.failure:
+        if self.m.stage is not Stage.DONE or self.m.failure:
             return False
         if self.mission_name == "wall":
             return bool(self.sup.impacts) and self._recovered_ok
@@ -418,19 +514,23 @@ class CompanionCore:
         }
 
 
+def _vec(v) -> Vec3:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 # ---- mission pieces built when their stage starts (so each starts where the last one ended) -------
 @dataclass
 class _Timed:
     """A trajectory that ends `duration_s` after t0 (Hover has no end of its own)."""
 
-    traj: Any
+    traj: Hover
     t0_s: float
     duration_s: float
 
-    def update(self, t_s):
+    def update(self, t_s: float) -> FlatOutput:
         return self.traj.update(t_s)
 
-    def end_time(self):
+    def end_time(self) -> float:
         return self.t0_s + self.duration_s
 
 

@@ -2,25 +2,51 @@
 
 - `.tlog`: each message as an 8-byte big-endian microsecond Unix timestamp followed by the raw
   MAVLink packet, both directions (what MAVProxy writes; mavlogdump.py and QGroundControl read it).
-- CSV: one row per control cycle with fixed columns (empty when unknown), flushed at least every
-  `flush_s` seconds (<= 1 s), so a crash loses at most the last second. Plain text, no pandas needed.
+- CSV: one row per control cycle (CoreSignals, plus the shell's `cycle_us`), empty when unknown,
+  flushed at least every `flush_s` seconds (<= 1 s), so a crash loses at most the last second.
+  Plain text, no pandas needed. The columns are derived from CoreSignals' fields.
 """
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import struct
+from collections.abc import Mapping
 from pathlib import Path
 
 from arq_contracts.errors import UserError
+from arq_contracts.types import CoreSignals
 
-CSV_COLUMNS = (
-    "t_s", "phase", "px", "py", "pz", "vx", "vy", "vz", "pitch_deg", "tilt_deg",
-    "ref_px", "ref_py", "ref_pz", "ref_vx", "ref_vy", "ref_vz",
-    "thrust_N", "qd_w", "qd_x", "qd_y", "qd_z",
-    "adc1", "adc2", "adc3", "adc4", "l1_m", "l2_m", "l3_m", "l4_m",
-    "defl1_m", "defl2_m", "defl3_m", "defl4_m", "hall_fallback", "impacts", "cycle_us",
-)
+_SIGNAL_FIELDS = dataclasses.fields(CoreSignals)
+
+
+def _field_columns(f: dataclasses.Field) -> tuple[str, ...]:
+    """One column for a scalar field; one per component for a tuple (types.components metadata)."""
+    comp = f.metadata.get("components")
+    if comp is None:
+        return (f.name,)
+    word, labels = comp
+    return tuple(f.name.replace(word, label, 1) for label in labels)
+
+
+_FIELD_COLUMNS = tuple((f.name, _field_columns(f), "components" in f.metadata) for f in _SIGNAL_FIELDS)
+SIGNAL_COLUMNS: tuple[str, ...] = tuple(c for _, cols, _ in _FIELD_COLUMNS for c in cols)
+CSV_COLUMNS: tuple[str, ...] = SIGNAL_COLUMNS + ("cycle_us",)  # cycle_us: the shell's compute time of the step
+
+
+def signal_values(signals: CoreSignals) -> dict[str, object]:
+    """CoreSignals as {column: value}, flattened like the CSV; unknown (None) fields are left out."""
+    out: dict[str, object] = {}
+    for name, cols, is_tuple in _FIELD_COLUMNS:
+        v = getattr(signals, name)
+        if v is None:
+            continue
+        if is_tuple:
+            out.update(zip(cols, v))
+        else:
+            out[cols[0]] = int(v) if isinstance(v, bool) else v
+    return out
 
 
 def make_log_dir(path: str | Path) -> Path:
@@ -59,7 +85,7 @@ class TlogWriter:
 
 
 class SignalCsv:
-    """Fixed-column CSV of CompanionCore.signals; `flush_s` bounds what a crash can lose."""
+    """Fixed-column CSV of the core's signals (CSV_COLUMNS); `flush_s` bounds what a crash can lose."""
 
     def __init__(self, path: Path, flush_s: float = 0.5):
         self.path = Path(path)
@@ -71,12 +97,18 @@ class SignalCsv:
         self._t_flush = -math.inf
         self.rows = 0
 
-    def write(self, t_s: float, signals: dict) -> None:
+    def write(self, t_s: float, signals: CoreSignals | Mapping[str, object] | None,
+              cycle_us: float | None = None) -> None:
+        """One row: `signals` as CoreOutputs.signals, or already flattened as {column: value}."""
         if self._fh is None:
             return
+        # a Mapping: companion/runtime.py's flattened `core.signals` with its own "cycle_us"
+        values = signal_values(signals) if isinstance(signals, CoreSignals) else dict(signals or {})
+        if cycle_us is not None:
+            values["cycle_us"] = cycle_us
         row = []
         for c in CSV_COLUMNS:
-            v = signals.get(c, "")
+            v = values.get(c, "")
             row.append(f"{v:.6g}" if isinstance(v, float) else v)
         self._w.writerow(row)
         self.rows += 1
