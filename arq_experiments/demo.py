@@ -8,7 +8,7 @@
    connects the two processes;
 3. the companion takes off, flies at the wall (x = 2.75 m, unknown to it) at 2 m/s, detects the
    impact from the Hall sensors, recovers to the eq. (17) setpoint, hovers, lands and exits;
-4. prints the companion's JSON summary and writes DIR/demo.png (truth and companion signals).
+4. prints the companion's JSON summary and writes DIR/demo.png (ground truth from DIR/truth.csv).
 Exit status: 0 when the mission completed.
 """
 from __future__ import annotations

@@ -9,7 +9,8 @@ import numpy as np
 
 from companion.config import default_config
 from companion.rotation import quat_to_matrix
-from companion.core import CompanionCore
+from companion.core import CompanionCore, Stage
+from companion.logs import signal_values
 from arq_contracts.types import (
     ArmState, AutopilotStatus, CoreInputs, ImpactEvent, ImpactSource, ImuSample, Request, StampedHallFrame,
     HallFrame, VehicleState,
@@ -152,7 +153,7 @@ def test_stale_pose_in_flight_requests_hold_and_aborts():
     t, frozen, last = 0.0, None, None
     while t < 20 and not core.done:
         inp = plant.inputs(t)
-        if core.m.stage == "hover_pre" and frozen is None:
+        if core.m.stage is Stage.HOVER_PRE and frozen is None:
             frozen = inp.vehicle
         if frozen is not None:
             inp = CoreInputs(vehicle=frozen, status=inp.status)
@@ -195,3 +196,45 @@ def test_refuses_to_take_over_an_armed_vehicle():
     out = core.step(0.0, plant.inputs(0.0))
     assert core.done and "already armed" in core.failure
     assert out.attitude is None and out.position is None and out.requests == ()
+
+
+def test_every_stage_has_a_handler_and_every_phase_names_a_stage_or_the_supervisor():
+    core = CompanionCore(default_config("arq"), "hover", hall_pipeline=object(), imu_detector=FakeImu())
+    assert set(core._stage_handlers) == set(Stage)
+    _, _, _, phases = fly("wall", wall_x=2.75)
+    assert set(phases) <= {s.value for s in Stage} | {"impact", "recover", "hover"}
+
+
+def test_signals_report_what_the_core_saw_and_sent():
+    cfg = default_config("arq")
+    plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N, wall_x=2.75)
+    core = CompanionCore(cfg, "wall", hall_pipeline=FakeHall(plant), imu_detector=FakeImu())
+    seen = {"position": 0, "attitude": 0}
+    t = 0.0
+    while t < 30 and not core.done:
+        inp = plant.inputs(t)
+        out = core.step(t, inp)
+        s = out.signals
+        assert s is not None and s.t_s == t and s.phase == out.phase
+        assert s.pos_nwu_m == inp.vehicle.pos_nwu_m and s.vel_nwu_m_s == inp.vehicle.vel_nwu_m_s
+        assert s.adc_counts == (512,) * 4 and s.impact_count == len(core.sup.impacts)
+        assert s.arm_length_m == core.arm_state.length_m and s.deflection_m == core.arm_state.deflection_m
+        if out.attitude is not None:
+            seen["attitude"] += 1
+            assert s.q_des_wxyz == tuple(out.attitude.q_wxyz) and s.thrust_N == out.attitude.thrust_N
+            assert s.ref_pos_nwu_m is not None and s.ref_vel_nwu_m_s is not None
+        else:  # no setpoint tracked: no reference, no attitude in the signals
+            seen["position"] += out.position is not None
+            assert s.q_des_wxyz is None and s.thrust_N is None and s.ref_pos_nwu_m is None
+        assert core.signals == signal_values(s)  # the flat view companion/runtime.py writes
+        plant.apply(t, out)
+        t += DT
+    assert core.done and core.completed and seen["attitude"] > 1000 and seen["position"] > 10
+    assert out.signals.impact_count == 1
+
+
+def test_signals_before_any_pose_are_unknown_not_zero():
+    core = CompanionCore(default_config("arq"), "hover", hall_pipeline=FakeHall(None), imu_detector=FakeImu())
+    s = core.step(0.0, CoreInputs()).signals
+    assert s.phase == "wait" and s.pos_nwu_m is None and s.pitch_deg is None and s.adc_counts is None
+    assert signal_values(s) == {"t_s": 0.0, "phase": "wait", "hall_fallback": 0, "impact_count": 0}
