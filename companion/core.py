@@ -466,10 +466,10 @@ class CompanionCore:
             ref_pos_nwu_m=_vec(ref.pos_nwu_m) if ref is not None else None,
             ref_vel_nwu_m_s=_vec(ref.vel_nwu_m_s) if ref is not None else None,
             thrust_N=float(att.thrust_N) if att is not None else None,
-            q_des_wxyz=tuple(float(c) for c in att.q_wxyz) if att is not None else None,  # type: ignore[arg-type]
+            q_des_wxyz=tuple(map(float, att.q_wxyz)) if att is not None else None,  # type: ignore[arg-type]
             adc_counts=self.last_adc,
-            arm_length_m=tuple(float(c) for c in a.length_m) if a is not None else None,  # type: ignore[arg-type]
-            deflection_m=tuple(float(c) for c in a.deflection_m) if a is not None else None,  # type: ignore[arg-type]
+            arm_length_m=tuple(map(float, a.length_m)) if a is not None else None,  # type: ignore[arg-type]
+            deflection_m=tuple(map(float, a.deflection_m)) if a is not None else None,  # type: ignore[arg-type]
             hall_fallback=self.hall_fallback,
             impact_count=self.impact_count,
         )
