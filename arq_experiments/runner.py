@@ -1,11 +1,13 @@
 """Lockstep coupling of the real companion with the simulated world, through the real bytes.
 
-The REAL CompanionCore and OffboardSession (companion/mavlink/session.py) talk to
-`sim_bridge.lockstep.Lockstep` exactly as they talk to PX4 in flight: MAVLink 2 packets built and
-parsed by pymavlink, Hall frames decoded from the emulated Nano's serial bytes by the Hall codec.
-Nothing of the simulator's internals reaches the companion; only the experiment code here reads the
-ground truth (to score a trial). Time is the simulation's: every control cycle (1/rate_hz) the
-runner stamps what arrived with `ls.t_s`, steps the core, sends its bytes and advances the world.
+The companion's own control cycle (companion/cycle.py: the REAL CompanionCore and OffboardSession,
+the same code that flies in real time) talks to `sim_bridge.lockstep.Lockstep` exactly as it talks
+to PX4 in flight: MAVLink 2 packets built and parsed by pymavlink, Hall frames decoded from the
+emulated Nano's serial bytes by the Hall codec. Only the ports differ: `LockstepMavlink` here and
+companion.hall.link.HallBytesPort over Lockstep's in-memory byte buffers. Nothing of the
+simulator's internals reaches the companion; only the experiment code here reads the ground truth
+(to score a trial). Time is the simulation's: every control cycle (1/rate_hz) the runner steps the
+cycle at `ls.t_s`, hands its bytes to the world and advances the world.
 """
 from __future__ import annotations
 
@@ -19,9 +21,10 @@ from pymavlink.dialects.v20 import common as mavlink2
 from companion.config import CompanionConfig
 from companion.control.se3 import pitch_of, tilt_of
 from companion.core import CompanionCore
-from companion.hall.codec import FrameDecoder
+from companion.cycle import CompanionCycle, CycleResult
+from companion.hall.link import HallBytesPort
 from companion.mavlink.session import OffboardSession
-from arq_contracts.types import StampedHallFrame
+from companion.outcome import link_lost_reason
 
 
 class _Wire:
@@ -37,6 +40,32 @@ class _Wire:
         out = bytes(self.buf)
         self.buf.clear()
         return out
+
+
+class LockstepMavlink:
+    """The companion's MAVLink port on Lockstep's in-memory link (a companion.transport.MavlinkPort).
+
+    `recv` parses what the emulated PX4 sent since the last call; `send` collects the companion's
+    packets until the runner hands them over with `take_sent()` (once per cycle, as a datagram burst).
+    """
+
+    def __init__(self, ls, system_id: int, component_id: int) -> None:
+        self._ls = ls
+        self._wire = _Wire()
+        self.mav = mavlink2.MAVLink(self._wire, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+
+    def recv(self) -> list:
+        return [m for m in self.mav.parse_buffer(self._ls.mavlink_out()) or () if m.get_type() != "BAD_DATA"]
+
+    def send(self, msg) -> None:
+        self.mav.send(msg)
+
+    def take_sent(self) -> bytes:
+        return self._wire.take()
+
+    def close(self) -> None:
+        pass
 
 
 @dataclass
@@ -92,36 +121,44 @@ class LockstepRun:
         self.hall_cut_at_s = hall_cut_at_s
         self.ls = Lockstep(robot=robot, walls=walls, seed=seed, physics_hz=physics_hz, start_pos_nwu_m=start_pos_nwu_m,
                            **world_kw)
-        self.wire = _Wire()
-        self.mav = mavlink2.MAVLink(self.wire, srcSystem=config.link.system_id, srcComponent=config.link.component_id)
-        self.mav.robust_parsing = True
-        self.session = OffboardSession(self.mav, config)
-        self.decoder = FrameDecoder()
-        self.core = CompanionCore(config, mission)
+        self.mavlink = LockstepMavlink(self.ls, config.link.system_id, config.link.component_id)
+        self.hall = HallBytesPort(self._hall_bytes, lambda: self.ls.t_s)
+        self.companion = CompanionCycle(CompanionCore(config, mission), OffboardSession(self.mavlink.mav, config),
+                                        self.mavlink, self.hall)
         self.trace = Trace()
         self.companion_s: list[float] | None = None  # set to [] to time the companion side of each cycle
+        self.link_lost: str | None = None  # why the run stopped on link loss (never with the emulated PX4)
         names = [w.name for w in self.ls.world.walls]
         self._floor_idx = {i for i, n in enumerate(names) if n == "floor"}
 
-    def cycle(self) -> None:
+    @property
+    def core(self) -> CompanionCore:
+        return self.companion.core
+
+    @property
+    def session(self) -> OffboardSession:
+        return self.companion.session
+
+    def _hall_bytes(self) -> bytes:
+        data = self.ls.hall_out()
+        if self.hall_cut_at_s is not None and self.ls.t_s >= self.hall_cut_at_s:
+            return b""  # drained all the same: the Nano keeps sending into a cut cable
+        return data
+
+    def cycle(self) -> CycleResult:
         """One control cycle: bytes in -> core.step -> bytes out -> advance the world by 1/rate."""
-        ls, t = self.ls, self.ls.t_s
-        mav_bytes, hall_bytes = ls.mavlink_out(), ls.hall_out()
-        if self.hall_cut_at_s is not None and t >= self.hall_cut_at_s:
-            hall_bytes = b""  # drained all the same: the Nano keeps sending into a cut cable
         t0 = time.perf_counter() if self.companion_s is not None else 0.0
-        for msg in self.mav.parse_buffer(mav_bytes) or ():
-            self.session.receive(t, msg)
-        frames = tuple(StampedHallFrame(t, f) for f in self.decoder.feed(hall_bytes)) if hall_bytes else ()
-        out = self.core.step(t, self.session.inputs(frames))
-        for m in self.session.apply(t, out) + self.session.due(t):
-            self.mav.send(m)
-        data = self.wire.take()
+        res = self.companion.step(self.ls.t_s)
+        data = self.mavlink.take_sent()
         if self.companion_s is not None:  # benchmarks only: the companion's compute per cycle
             self.companion_s.append(time.perf_counter() - t0)
-        ls.mavlink_in(data)
-        self._record(out)
-        ls.advance(self.dt_s)
+        if res.link_lost:
+            self.link_lost = link_lost_reason(res.link_silent_s)
+            return res
+        self.ls.mavlink_in(data)
+        self._record(res.outputs)
+        self.ls.advance(self.dt_s)
+        return res
 
     def _record(self, out) -> None:
         w = self.ls.world
@@ -144,15 +181,16 @@ class LockstepRun:
 
     def run(self, t_max_s: float, stop=None) -> RunResult:
         """Cycle until the mission is done, `stop(self)` is true, or t_max_s of simulated time."""
-        for m in self.session.stream_requests():
-            self.mav.send(m)
-        self.ls.mavlink_in(self.wire.take())
+        self.companion.open(self.ls.t_s)
+        self.ls.mavlink_in(self.mavlink.take_sent())
         while self.ls.t_s < t_max_s and not self.core.done:
-            self.cycle()
+            if self.cycle().link_lost:
+                break
             if self.session.failures:
                 break
             if stop is not None and stop(self):
                 break
         truth = self.ls.truth
+        failures = list(self.session.failures) + ([self.link_lost] if self.link_lost else [])
         return RunResult(self.trace.arrays(), self.core, self.core.summary(), truth.first_contact_t_s,
-                         truth.max_body_accel_after_contact_m_s2, list(self.session.failures))
+                         truth.max_body_accel_after_contact_m_s2, failures)

@@ -1,14 +1,16 @@
-"""The real-time shell around CompanionCore: `arq-companion run`.
+"""The real-time shell around CompanionCycle: `arq-companion run`.
 
-Owns the clock (DESIGN.md s.5): every input is stamped with time.monotonic() on arrival; the core
-is stepped at the configured rate (250 Hz) on an absolute schedule (no drift), its setpoints and
-requests go out through the OffboardSession, and everything is logged:
+Owns the clock (docs/companion.md): mission time is the monotonic clock from the start of the run
+(companion/clock.py; injected, so tests can drive it by hand); every input is stamped with it on
+arrival; the cycle (companion/cycle.py) is stepped at the configured rate (250 Hz) on an absolute
+schedule (no drift), and everything is logged:
   LOG_DIR/<stamp>-<mission>/flight.tlog   both directions of the MAVLink link (mavlogdump.py reads it)
   LOG_DIR/<stamp>-<mission>/signals.csv   the companion's own signals, flushed at least every second
 Faults: a refused or unacknowledged command -> stop, one line naming it, exit 3; the autopilot
 silent for link_loss_s -> stop streaming (PX4's COM_OF_LOSS_T failsafe takes over), report, exit 4;
 SIGINT/SIGTERM -> ask PX4 for HOLD (leave OFFBOARD for its own position hold), close the logs, print
 the summary, exit 130/143. Hall data stopping is handled inside the core (IMU fallback + warning).
+The exit code is decided from what was observed by companion/outcome.py.
 """
 from __future__ import annotations
 
@@ -16,17 +18,39 @@ import math
 import signal
 import sys
 import time
+from contextlib import ExitStack, closing, contextmanager
 from pathlib import Path
+from typing import Callable, Iterator
 
 from arq_contracts.errors import UserError
+from arq_contracts.types import Request
+from companion.clock import Clock, MonotonicClock
+from companion.cycle import CompanionCycle, CycleResult
+from companion.outcome import RunFacts, run_ending
 
-# 1 is left to Python's own crash exit, so a supervisor (systemd) can tell a crash from an outcome
-EXIT_OK, EXIT_INCOMPLETE, EXIT_REFUSED, EXIT_LINK_LOST = 0, 5, 3, 4
+HOLD_ACK_WAIT_S = 1.0  # on SIGINT/SIGTERM: how long to wait for the autopilot to acknowledge HOLD
+POLL_S = 0.01  # input polling period while waiting outside the control loop
 
 
 class _Stop(Exception):
     def __init__(self, signum: int):
         self.signum = signum
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator[None]:
+    """SIGINT/SIGTERM raise _Stop inside the block (so the flight can leave OFFBOARD); handlers restored after."""
+    def on_signal(signum, frame):
+        raise _Stop(signum)
+
+    old = {}
+    try:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old[s] = signal.signal(s, on_signal)
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 def _warn(msg: str) -> None:
@@ -35,15 +59,43 @@ def _warn(msg: str) -> None:
 
 def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: str | Path,
                 max_duration_s: float = 600.0, verbose: bool = True) -> tuple[int, dict]:
-    """Fly `mission` in real time. Returns (exit code, summary dict per DESIGN.md s.6)."""
+    """Fly `mission` in real time. Returns (exit code, summary dict per docs/companion.md)."""
     from companion.core import CompanionCore
-    from companion.logs import SignalCsv, TlogWriter, make_log_dir
-    from companion.mavlink.link import MavlinkTransport, parse_url
-    from companion.mavlink.session import OffboardSession
-    from arq_contracts.types import StampedHallFrame
+    from companion.logs import SignalCsv, TlogWriter
+    from companion.mavlink.link import parse_url
 
     parse_url(mavlink_url)  # URL errors before anything is opened
-    cfg = config
+    run_dir = _new_run_dir(log_dir, mission)
+    core = CompanionCore(config, mission)
+    clock = MonotonicClock()  # mission time (impact times are reported in it)
+    with ExitStack() as stack:
+        tlog = stack.enter_context(closing(TlogWriter(run_dir / "flight.tlog", config.log.flush_s)))
+        csv = stack.enter_context(closing(SignalCsv(run_dir / "signals.csv", config.log.flush_s)))
+        links = stack.enter_context(ExitStack())  # closed after the signal handlers are restored
+        cycle: CompanionCycle | None = None
+        with _stop_on_signals():
+            try:
+                cycle, hb = _connect(links, core, config, mavlink_url, hall_url, clock, tlog)
+                if verbose:
+                    print(f"arq-companion: autopilot {hb.get_srcSystem()}/{hb.get_srcComponent()} on {mavlink_url}; "
+                          f"mission {mission}; logs in {run_dir}", file=sys.stderr, flush=True)
+                facts = fly(cycle, clock, max_duration_s, _cycle_logger(core, csv, verbose))
+            except _Stop as stop:
+                if cycle is not None:
+                    _leave_offboard(cycle, clock)
+                facts = RunFacts(mission, core.completed, core.failure, stopped_by=signal.Signals(stop.signum))
+    ending = run_ending(facts)
+    summary = core.summary()
+    summary["log_dir"] = str(run_dir)
+    if ending.reason:
+        summary["reason"] = ending.reason
+    return int(ending.code), summary
+
+
+def _new_run_dir(log_dir: str | Path, mission: str) -> Path:
+    """LOG_DIR/<date>-<time>-<mission>[-k]/, created (UserError if LOG_DIR cannot be)."""
+    from companion.logs import make_log_dir
+
     base = make_log_dir(log_dir)
     run_dir = base / time.strftime(f"%Y%m%d-%H%M%S-{mission}")
     k = 1
@@ -51,151 +103,113 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
         run_dir = base / time.strftime(f"%Y%m%d-%H%M%S-{mission}-{k}")
         k += 1
     run_dir.mkdir(parents=True)
-    tlog = TlogWriter(run_dir / "flight.tlog", cfg.log.flush_s)
-    csv = SignalCsv(run_dir / "signals.csv", cfg.log.flush_s)
+    return run_dir
+
+
+def _connect(links: ExitStack, core, cfg, mavlink_url: str, hall_url: str, clock: Clock, tlog):
+    """Open the Hall link (Hall detector only) and the MAVLink link into `links`, wait for the autopilot.
+
+    Returns the opened CompanionCycle and the autopilot's first heartbeat.
+    """
+    from companion.hall.link import HallLink
+    from companion.mavlink.link import MavlinkTransport
+    from companion.mavlink.session import OffboardSession
+
     hall = None
-    transport = None
-    code = EXIT_OK
-    reason = ""
-    core = CompanionCore(cfg, mission)
-    old_handlers = {}
-    t0 = time.monotonic()
+    if core.detector_kind == "hall":
+        hall = HallLink(hall_url, clock=clock.now_s).start(require_connection=True)
+        links.callback(hall.stop)
+    key = bytes.fromhex(cfg.link.signing_key_hex) if cfg.link.signing_key_hex else None
+    port = links.enter_context(MavlinkTransport(mavlink_url, cfg.link.system_id, cfg.link.component_id, tlog, key))
+    hb = port.wait_autopilot(cfg.link.connect_timeout_s, cfg.link.target_system)
+    session = OffboardSession(port.mav, cfg)
+    if cfg.link.target_component == 0:
+        session.tc = hb.get_srcComponent()
+    cycle = CompanionCycle(core, session, port, hall)
+    cycle.open(clock.now_s(), hb)
+    return cycle, hb
 
-    def clock() -> float:
-        """Mission time [s]: the monotonic clock from the start of this run (impact times are reported in it)."""
-        return time.monotonic() - t0
 
-    def on_signal(signum, frame):
-        raise _Stop(signum)
+def fly(cycle: CompanionCycle, clock: Clock, max_duration_s: float,
+        on_cycle: Callable[[CycleResult], None] = lambda res: None) -> RunFacts:
+    """Step `cycle` at the control rate on `clock` until the run ends; what ended it, as RunFacts.
 
-    try:
-        for s in (signal.SIGINT, signal.SIGTERM):
-            old_handlers[s] = signal.signal(s, on_signal)
-        if core.detector_kind == "hall":
-            from companion.hall.link import HallLink
+    The schedule is absolute (t_start + k * period, no drift); an overrun restarts it from now
+    instead of catching up with a burst. `on_cycle` sees every cycle that stepped the core.
+    """
+    core, session = cycle.core, cycle.session
+    cfg = session.cfg
+    period_s = 1.0 / cfg.control.rate_hz
+    t_start = t_next = clock.now_s()
+    link_silent_s = timed_out_after_s = None
+    while True:
+        res = cycle.step(clock.now_s())
+        if res.link_lost:
+            link_silent_s = res.link_silent_s
+            break
+        on_cycle(res)
+        if session.failures:
+            break
+        if res.outputs.done:
+            if core.failure and core.pose_stale and not _link_alive(cycle, clock, cfg.link.link_loss_s):
+                # the pose went stale because nothing at all arrives: that is the link, not the estimator
+                link_silent_s = clock.now_s() - (session.tel.t_last_s or 0.0)
+            break
+        if res.t_s - t_start > max_duration_s:
+            timed_out_after_s = max_duration_s
+            cycle.request(res.t_s, Request.HOLD)
+            break
+        t_next += period_s
+        delay = t_next - clock.now_s()
+        if delay > 0:
+            clock.sleep_s(delay)
+        else:
+            t_next = clock.now_s()  # overran: do not try to catch up with a burst
+    return RunFacts(core.mission_name, core.completed, core.failure, tuple(session.failures), link_silent_s,
+                    timed_out_after_s)
 
-            hall = HallLink(hall_url).start(require_connection=True)
-        key = bytes.fromhex(cfg.link.signing_key_hex) if cfg.link.signing_key_hex else None
-        transport = MavlinkTransport(mavlink_url, cfg.link.system_id, cfg.link.component_id, tlog, key)
-        hb = transport.wait_autopilot(cfg.link.connect_timeout_s, cfg.link.target_system)
-        sess = OffboardSession(transport.mav, cfg)
-        sess.tc = hb.get_srcComponent() if cfg.link.target_component == 0 else sess.tc
-        sess.receive(clock(), hb)
-        for m in sess.stream_requests():
-            transport.send(m)
+
+def _cycle_logger(core, csv, verbose: bool) -> Callable[[CycleResult], None]:
+    """Per cycle: warnings (always) and impacts (verbose) on stderr, one row of signals.csv."""
+    def log(res: CycleResult) -> None:
+        out = res.outputs
+        for w in out.warnings:
+            _warn(w)
         if verbose:
-            print(f"arq-companion: autopilot {hb.get_srcSystem()}/{hb.get_srcComponent()} on {mavlink_url}; "
-                  f"mission {mission}; logs in {run_dir}", file=sys.stderr, flush=True)
-        period = 1.0 / cfg.control.rate_hz
-        t_start = clock()
-        t_next = t_start
-        while True:
-            now = clock()
-            for msg in transport.recv():
-                sess.receive(now, msg)
-            frames = tuple(StampedHallFrame(f.t_s - t0, f.frame) for f in hall.poll()) if hall is not None else ()
-            if sess.link_lost(now):
-                # Stop streaming: PX4 notices the missing setpoints (COM_OF_LOSS_T) and runs its failsafe.
-                code, reason = EXIT_LINK_LOST, _link_lost_reason(now - sess.tel.t_last_s)
-                break
-            t_cycle0 = time.perf_counter()
-            out = core.step(now, sess.inputs(frames))
-            cycle_us = (time.perf_counter() - t_cycle0) * 1e6
-            for w in out.warnings:
-                _warn(w)
             for ev in out.impacts:
-                if verbose:
-                    print(f"arq-companion: impact at t={ev.t_s:.3f} s, direction_nwu="
-                          f"({ev.direction_nwu[0]:+.2f}, {ev.direction_nwu[1]:+.2f}, {ev.direction_nwu[2]:+.2f}), "
-                          f"{ev.speed_m_s:.2f} m/s ({ev.source.value})", file=sys.stderr, flush=True)
-            for m in sess.apply(now, out) + sess.due(now):
-                transport.send(m)
-            sig = dict(core.signals)
-            sig["cycle_us"] = cycle_us
-            csv.write(now, sig)
-            if sess.failures:
-                code, reason = EXIT_REFUSED, sess.failures[0]
-                break
-            if out.done:
-                if core.failure and core.pose_stale and not _link_alive(transport, sess, clock, cfg.link.link_loss_s):
-                    # the pose went stale because nothing at all arrives: that is the link, not the estimator
-                    code, reason = EXIT_LINK_LOST, _link_lost_reason(clock() - (sess.tel.t_last_s or 0.0))
-                elif core.failure:
-                    code, reason = EXIT_INCOMPLETE, core.failure
-                elif not core.completed:
-                    code, reason = EXIT_INCOMPLETE, f"mission {mission} ended without completing"
-                break
-            if now - t_start > max_duration_s:
-                code, reason = EXIT_INCOMPLETE, f"mission exceeded {max_duration_s:g} s"
-                for m in sess.apply(now, _hold_outputs(), stream=False):
-                    transport.send(m)
-                break
-            t_next += period
-            delay = t_next - clock()
-            if delay > 0:
-                time.sleep(delay)
-            else:
-                t_next = clock()  # overran: do not try to catch up with a burst
-    except _Stop as stop:
-        code = 130 if stop.signum == signal.SIGINT else 143
-        reason = f"stopped by {signal.Signals(stop.signum).name}"
-        if transport is not None and 'sess' in locals():
-            _leave_offboard(transport, sess, clock)
-    finally:
-        for s, h in old_handlers.items():
-            signal.signal(s, h)
-        if hall is not None:
-            hall.stop()
-        if transport is not None:
-            transport.close()
-        tlog.close()
-        csv.close()
-    summary = core.summary()
-    summary["log_dir"] = str(run_dir)
-    if reason:
-        summary["reason"] = reason
-    return code, summary
+                print(f"arq-companion: impact at t={ev.t_s:.3f} s, direction_nwu="
+                      f"({ev.direction_nwu[0]:+.2f}, {ev.direction_nwu[1]:+.2f}, {ev.direction_nwu[2]:+.2f}), "
+                      f"{ev.speed_m_s:.2f} m/s ({ev.source.value})", file=sys.stderr, flush=True)
+        sig = dict(core.signals)
+        sig["cycle_us"] = res.core_compute_s * 1e6
+        csv.write(res.t_s, sig)
+
+    return log
 
 
-def _link_alive(transport, sess, clock, wait_s: float) -> bool:
+def _link_alive(cycle: CompanionCycle, clock: Clock, wait_s: float) -> bool:
     """After the pose went stale: does anything still arrive within wait_s (streams run at 10-100 Hz)?
 
     Nothing is streamed meanwhile (the core has stopped and asked for HOLD).
     """
-    deadline = clock() + wait_s
-    while clock() < deadline:
-        msgs = transport.recv()
-        for msg in msgs:
-            sess.receive(clock(), msg)
-        if msgs:
+    deadline = clock.now_s() + wait_s
+    while clock.now_s() < deadline:
+        if cycle.receive(clock.now_s()):
             return True
-        time.sleep(0.01)
+        clock.sleep_s(POLL_S)
     return False
 
 
-def _link_lost_reason(silent_s: float) -> str:
-    return (f"MAVLink link lost: nothing from the autopilot for {silent_s:.1f} s; setpoint stream stopped, "
-            "PX4's offboard-loss failsafe takes over")
-
-
-def _hold_outputs():
-    from arq_contracts.types import CoreOutputs, Request
-
-    return CoreOutputs(requests=(Request.HOLD,))
-
-
-def _leave_offboard(transport, sess, clock) -> None:
+def _leave_offboard(cycle: CompanionCycle, clock: Clock) -> None:
     """On SIGINT/SIGTERM in flight: ask for HOLD (PX4 position hold) and wait briefly for the ACK."""
-    st = sess.tel.status()
+    st = cycle.session.tel.status()
     if st is None or not st.armed:
         return
-    for m in sess.apply(clock(), _hold_outputs(), stream=False):
-        transport.send(m)
-    deadline = clock() + 1.0
-    while clock() < deadline and sess.pending:
-        for msg in transport.recv():
-            sess.receive(clock(), msg)
-        time.sleep(0.01)
+    cycle.request(clock.now_s(), Request.HOLD)
+    deadline = clock.now_s() + HOLD_ACK_WAIT_S
+    while clock.now_s() < deadline and cycle.commands_pending:
+        cycle.receive(clock.now_s())
+        clock.sleep_s(POLL_S)
 
 
 def cli_run(args) -> int:
@@ -209,7 +223,7 @@ def cli_run(args) -> int:
     cfg = load_config(args.config)
     code, summary = run_mission(args.mavlink, args.hall, cfg, args.mission, args.log, verbose=not args.json)
     reason = summary.pop("reason", "")
-    if code in (EXIT_REFUSED, EXIT_LINK_LOST) or (code != 0 and reason):
+    if reason:  # only a run that did not complete has one
         print(f"arq-companion: {reason}", file=sys.stderr, flush=True)
     if args.json:
         print_json(_finite(summary))

@@ -11,6 +11,10 @@ link = HallLink(url, baud=BAUD); link.start(); link.poll() -> list[StampedHallFr
   (stats.gaps, stats.last_gap_s); partial bytes from before the outage are discarded.
 - The queue is bounded (max_queue frames); if the caller stops polling, the oldest frames are
   dropped and counted (stats.frames_dropped) rather than growing without limit.
+
+`HallBytesPort(read, clock)` is the same decoding over an in-memory byte source (the emulated Nano in
+lockstep): `read()` returns the bytes that arrived since the last call, and `poll()` decodes them on
+the caller's thread, stamped with `clock()`. Both implement companion.transport.HallPort.
 """
 from __future__ import annotations
 
@@ -229,3 +233,25 @@ class HallLink:
         self._dec_totals[1] += decoder.bad_frames
         self._dec_totals[2] += decoder.bytes_skipped
         self.stats.frames_ok, self.stats.bad_frames, self.stats.bytes_skipped = self._dec_totals
+
+
+class HallBytesPort:
+    """Hall frames from an in-memory byte source, decoded when polled (see module docstring)."""
+
+    def __init__(self, read: Callable[[], bytes], clock: Callable[[], float]) -> None:
+        self._read = read
+        self._clock = clock
+        self._decoder = FrameDecoder()
+        self.stats = LinkStats(connected=True)
+
+    def poll(self) -> list[StampedHallFrame]:
+        data = self._read()
+        if not data:
+            return []
+        t = self._clock()
+        dec = self._decoder
+        frames = [StampedHallFrame(t, f) for f in dec.feed(data)]
+        st = self.stats
+        st.bytes_read += len(data)
+        st.frames_ok, st.bad_frames, st.bytes_skipped = dec.frames_ok, dec.bad_frames, dec.bytes_skipped
+        return frames

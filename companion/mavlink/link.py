@@ -58,7 +58,7 @@ def parse_url(url: str, option: str = "--mavlink") -> LinkUrl:
 
 
 class MavlinkTransport:
-    """A pymavlink connection plus the .tlog of both directions."""
+    """A pymavlink connection plus the .tlog of both directions (a companion.transport.MavlinkPort)."""
 
     def __init__(self, url: str, source_system: int, source_component: int, tlog=None,
                  signing_key: bytes | None = None):
@@ -126,6 +126,12 @@ class MavlinkTransport:
             self.conn.close()
         except Exception:
             pass
+
+    def __enter__(self) -> "MavlinkTransport":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 # ---- arq-companion link-check --------------------------------------------------------------------

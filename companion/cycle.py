@@ -1,0 +1,89 @@
+"""One companion control cycle over injected ports: the only place the cycle is written.
+
+    cycle = CompanionCycle(core, session, mavlink_port, hall_port)
+    cycle.open(t_s)                # ask the autopilot for its telemetry streams
+    res = cycle.step(t_s)          # inputs -> OffboardSession -> CompanionCore.step -> setpoint + commands out
+
+Each step, at the time t_s the caller's clock gives it (companion/clock.py):
+ 1. every MAVLink message waiting on the port is folded into the OffboardSession, stamped t_s;
+ 2. the Hall frames that arrived are taken from the Hall port (stamped on arrival by the port);
+ 3. if the autopilot has been silent for link_loss_s the step stops here (`link_lost`): no setpoint
+    goes out, so PX4's offboard-loss failsafe takes over;
+ 4. CompanionCore.step(t_s, inputs) decides; its setpoint, its requests and the session's due
+    heartbeat and command retries are sent.
+The real-time shell (companion/runtime.py) calls `step` on the monotonic clock at the control rate;
+the lockstep runners (arq_experiments/runner.py) call it on simulated time between world steps.
+What ends a run and with which exit code is decided from the result by companion/outcome.py.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from arq_contracts.types import CoreOutputs, Request
+from companion.core import CompanionCore
+from companion.mavlink.session import OffboardSession
+from companion.transport import HallPort, MavlinkPort
+
+
+@dataclass(frozen=True)
+class CycleResult:
+    """What one cycle did. `outputs` is None when the link was lost (the core was not stepped)."""
+
+    t_s: float
+    outputs: CoreOutputs | None
+    core_compute_s: float = 0.0  # wall time spent in CompanionCore.step (logged as cycle_us)
+    link_silent_s: float | None = None  # set when the link is lost: how long the autopilot has been silent
+
+    @property
+    def link_lost(self) -> bool:
+        return self.outputs is None
+
+
+class CompanionCycle:
+    """CompanionCore + OffboardSession over a MavlinkPort and an optional HallPort (see module docstring)."""
+
+    def __init__(self, core: CompanionCore, session: OffboardSession, mavlink: MavlinkPort,
+                 hall: HallPort | None = None) -> None:
+        self.core = core
+        self.session = session
+        self.mavlink = mavlink
+        self.hall = hall
+
+    def open(self, t_s: float, heartbeat=None) -> None:
+        """Start the session: fold in the autopilot's first `heartbeat` (if the shell waited for one)
+        and request the telemetry streams."""
+        if heartbeat is not None:
+            self.session.receive(t_s, heartbeat)
+        for m in self.session.stream_requests():
+            self.mavlink.send(m)
+
+    def receive(self, t_s: float) -> int:
+        """Fold every waiting MAVLink message into the session; returns how many arrived."""
+        msgs = self.mavlink.recv()
+        receive = self.session.receive
+        for msg in msgs:
+            receive(t_s, msg)
+        return len(msgs)
+
+    def step(self, t_s: float) -> CycleResult:
+        session = self.session
+        self.receive(t_s)
+        frames = tuple(self.hall.poll()) if self.hall is not None else ()
+        if session.link_lost(t_s):
+            return CycleResult(t_s, None, link_silent_s=t_s - session.tel.t_last_s)
+        t0 = time.perf_counter()
+        out = self.core.step(t_s, session.inputs(frames))
+        compute_s = time.perf_counter() - t0
+        for m in session.apply(t_s, out) + session.due(t_s):
+            self.mavlink.send(m)
+        return CycleResult(t_s, out, compute_s)
+
+    def request(self, t_s: float, *requests: Request) -> None:
+        """Send `requests` (e.g. HOLD when the shell ends a run) without a setpoint; tracked until ACKed."""
+        for m in self.session.apply(t_s, CoreOutputs(requests=requests), stream=False):
+            self.mavlink.send(m)
+
+    @property
+    def commands_pending(self) -> bool:
+        return bool(self.session.pending)
