@@ -14,6 +14,7 @@ The exit code is decided from what was observed by companion/outcome.py.
 """
 from __future__ import annotations
 
+import argparse
 import math
 import signal
 import sys
@@ -25,7 +26,10 @@ from typing import Callable, Iterator
 from arq_contracts.errors import UserError
 from arq_contracts.types import Request
 from companion.clock import Clock, MonotonicClock
+from companion.config import CompanionConfig
+from companion.core import CompanionCore
 from companion.cycle import CompanionCycle, CycleResult
+from companion.logs import SignalCsv, TlogWriter, make_log_dir
 from companion.outcome import RunFacts, run_ending
 
 HOLD_ACK_WAIT_S = 1.0  # on SIGINT/SIGTERM: how long to wait for the autopilot to acknowledge HOLD
@@ -57,20 +61,18 @@ def _warn(msg: str) -> None:
     print(f"arq-companion: warning: {msg}", file=sys.stderr, flush=True)
 
 
-def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: str | Path,
+def run_mission(mavlink_url: str, hall_url: str, config: CompanionConfig, mission: str, log_dir: str | Path,
                 max_duration_s: float = 600.0, verbose: bool = True) -> tuple[int, dict]:
     """Fly `mission` in real time. Returns (exit code, summary dict per docs/companion.md)."""
-    from companion.core import CompanionCore
-    from companion.logs import SignalCsv, TlogWriter
     from companion.mavlink.link import parse_url
 
     parse_url(mavlink_url)  # URL errors before anything is opened
     run_dir = _new_run_dir(log_dir, mission)
     core = CompanionCore(config, mission)
-    clock = MonotonicClock()  # mission time (impact times are reported in it)
     with ExitStack() as stack:
         tlog = stack.enter_context(closing(TlogWriter(run_dir / "flight.tlog", config.log.flush_s)))
         csv = stack.enter_context(closing(SignalCsv(run_dir / "signals.csv", config.log.flush_s)))
+        clock = MonotonicClock()  # mission time from here (impact times are reported in it)
         links = stack.enter_context(ExitStack())  # closed after the signal handlers are restored
         cycle: CompanionCycle | None = None
         with _stop_on_signals():
@@ -94,8 +96,6 @@ def run_mission(mavlink_url: str, hall_url: str, config, mission: str, log_dir: 
 
 def _new_run_dir(log_dir: str | Path, mission: str) -> Path:
     """LOG_DIR/<date>-<time>-<mission>[-k]/, created (UserError if LOG_DIR cannot be)."""
-    from companion.logs import make_log_dir
-
     base = make_log_dir(log_dir)
     run_dir = base / time.strftime(f"%Y%m%d-%H%M%S-{mission}")
     k = 1
@@ -106,7 +106,8 @@ def _new_run_dir(log_dir: str | Path, mission: str) -> Path:
     return run_dir
 
 
-def _connect(links: ExitStack, core, cfg, mavlink_url: str, hall_url: str, clock: Clock, tlog):
+def _connect(links: ExitStack, core: CompanionCore, cfg: CompanionConfig, mavlink_url: str, hall_url: str,
+             clock: Clock, tlog: TlogWriter) -> tuple[CompanionCycle, object]:
     """Open the Hall link (Hall detector only) and the MAVLink link into `links`, wait for the autopilot.
 
     Returns the opened CompanionCycle and the autopilot's first heartbeat.
@@ -169,7 +170,7 @@ def fly(cycle: CompanionCycle, clock: Clock, max_duration_s: float,
                     timed_out_after_s)
 
 
-def _cycle_logger(core, csv, verbose: bool) -> Callable[[CycleResult], None]:
+def _cycle_logger(core: CompanionCore, csv: SignalCsv, verbose: bool) -> Callable[[CycleResult], None]:
     """Per cycle: warnings (always) and impacts (verbose) on stderr, one row of signals.csv."""
     def log(res: CycleResult) -> None:
         out = res.outputs
@@ -212,7 +213,7 @@ def _leave_offboard(cycle: CompanionCycle, clock: Clock) -> None:
         clock.sleep_s(POLL_S)
 
 
-def cli_run(args) -> int:
+def cli_run(args: argparse.Namespace) -> int:
     from arq_contracts.cli import print_json
     from companion.config import load_config
     from companion.mavlink.link import parse_url
