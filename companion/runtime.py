@@ -81,7 +81,7 @@ def run_mission(mavlink_url: str, hall_url: str, config: CompanionConfig, missio
                 if verbose:
                     print(f"arq-companion: autopilot {hb.get_srcSystem()}/{hb.get_srcComponent()} on {mavlink_url}; "
                           f"mission {mission}; logs in {run_dir}", file=sys.stderr, flush=True)
-                facts = fly(cycle, clock, max_duration_s, _cycle_logger(core, csv, verbose))
+                facts = fly(cycle, clock, max_duration_s, _cycle_logger(csv, verbose))
             except _Stop as stop:
                 if cycle is not None:
                     _leave_offboard(cycle, clock)
@@ -170,7 +170,7 @@ def fly(cycle: CompanionCycle, clock: Clock, max_duration_s: float,
                     timed_out_after_s)
 
 
-def _cycle_logger(core: CompanionCore, csv: SignalCsv, verbose: bool) -> Callable[[CycleResult], None]:
+def _cycle_logger(csv: SignalCsv, verbose: bool) -> Callable[[CycleResult], None]:
     """Per cycle: warnings (always) and impacts (verbose) on stderr, one row of signals.csv."""
     def log(res: CycleResult) -> None:
         out = res.outputs
@@ -181,9 +181,7 @@ def _cycle_logger(core: CompanionCore, csv: SignalCsv, verbose: bool) -> Callabl
                 print(f"arq-companion: impact at t={ev.t_s:.3f} s, direction_nwu="
                       f"({ev.direction_nwu[0]:+.2f}, {ev.direction_nwu[1]:+.2f}, {ev.direction_nwu[2]:+.2f}), "
                       f"{ev.speed_m_s:.2f} m/s ({ev.source.value})", file=sys.stderr, flush=True)
-        sig = dict(core.signals)
-        sig["cycle_us"] = res.core_compute_s * 1e6
-        csv.write(res.t_s, sig)
+        csv.write(res.t_s, out.signals, cycle_us=res.core_compute_s * 1e6)
 
     return log
 
