@@ -4,69 +4,77 @@ from __future__ import annotations
 import argparse
 from typing import Sequence
 
-from arq_contracts.cli import add_handler, run_cli
+from arq_contracts.cli import CliParser, add_handler, add_verbosity, run_cli
+from arq_contracts.cli_checks import integer, nonempty, number, number_list, out_dir, out_file, positive, seed
+from arq_experiments import limits
 
-
-def _speeds(text: str) -> list[float]:
-    try:
-        return [float(s) for s in text.split(",") if s.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--speeds must be comma-separated numbers, got {text!r}")
+ROBOT_HELP = "which robot: arq (compliant arms, Hall sensors) or quad (its rigid twin)"
+SEED_HELP = "random seed (noise of the IMU, motion capture and Hall sensors), 0 .. 2**32-1"
+JSON_HELP = "print one JSON object on stdout and nothing else"
+PLOTS_HELP = "write the figures (PNG) into folder DIR (created if needed; checked before the run)"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="arq-sim", description="ARQ/Quad simulator: validation, experiments, emulated PX4.")
+    p = CliParser(prog="arq-sim", description="ARQ/Quad simulator: validation, experiments, emulated PX4.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     v = sub.add_parser("validate", help="slider experiments of Section V-A (Table III, Fig. 6-7)")
-    v.add_argument("--json", action="store_true", help="print one JSON object")
-    v.add_argument("--plots", metavar="DIR", help="write Fig. 6/7-like PNGs into DIR")
+    v.add_argument("--json", action="store_true", help=JSON_HELP)
+    v.add_argument("--plots", metavar="DIR", type=out_dir, help="write Fig. 6/7-like PNGs into DIR")
     v.add_argument("--arms", type=int, choices=[1, 2], default=1, help="cages touching the wall head-on (docs/model.md)")
     add_handler(v, "arq_experiments.validation:cli_validate")
 
     s = sub.add_parser("impact-sweep", help="peak body acceleration vs wall speed (Fig. 8)")
-    s.add_argument("--speeds", type=_speeds, default=[1, 2, 3, 4, 5, 6], help="comma-separated m/s")
-    s.add_argument("--json", action="store_true")
-    s.add_argument("--plots", metavar="DIR")
+    lo, hi = limits.SWEEP_SPEED_M_S
+    s.add_argument("--speeds", type=number_list(lo, hi, "m/s", limits.SWEEP_MAX_SPEEDS), default="1,2,3,4,5,6",
+                   help=f"comma-separated impact speeds, m/s, each in [{lo:g}, {hi:g}]")
+    s.add_argument("--json", action="store_true", help=JSON_HELP)
+    s.add_argument("--plots", metavar="DIR", type=out_dir, help="write the Fig. 8-like PNG into DIR")
     s.add_argument("--arms", type=int, choices=[1, 2], default=1, help="cages touching the wall head-on")
     add_handler(s, "arq_experiments.validation:cli_impact_sweep")
 
     sv = sub.add_parser("serve", help="emulated PX4 + Nano + physics in real time")
-    sv.add_argument("--robot", choices=["arq", "quad"], default="arq")
+    sv.add_argument("--robot", choices=["arq", "quad"], default="arq", help=ROBOT_HELP)
     sv.add_argument("--mavlink", default="udp://127.0.0.1:14540", help="address the companion listens on")
     sv.add_argument("--gcs", default="udp://127.0.0.1:14550", help="second link for a ground station ('none' to disable)")
-    sv.add_argument("--wall-x", type=float, default=2.75, help="wall plane x = WALL_X (NWU, m)")
-    sv.add_argument("--hall-link", metavar="PATH", help="symlink to the emulated Nano's pty")
-    sv.add_argument("--walls", metavar="FILE", help="TOML file of wall planes (replaces --wall-x; docs/mavlink.md)")
+    lo, hi = limits.WALL_X_M
+    sv.add_argument("--wall-x", type=number(lo, hi, unit="m"), default=2.75, help="wall plane x = WALL_X (NWU, m)")
+    sv.add_argument("--hall-link", metavar="PATH", type=nonempty, help="symlink to the emulated Nano's pty")
+    sv.add_argument("--walls", metavar="FILE", type=nonempty, help="TOML file of wall planes (replaces --wall-x; docs/mavlink.md)")
     sv.add_argument("--mavlink-bind", default="udp://127.0.0.1:14580", help="local address of the companion link (port 0: any)")
     sv.add_argument("--gcs-bind", default="udp://127.0.0.1:18570", help="local address of the GCS link (port 0: any)")
-    sv.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing: 32-byte key file (raw or 64 hex chars)")
-    sv.add_argument("--truth-log", metavar="FILE", help="write ground truth (CSV, 100 Hz) to FILE")
-    sv.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
-    sv.add_argument("--seed", type=int, default=0)
+    sv.add_argument("--signing-key", metavar="FILE", type=nonempty, help="MAVLink 2 signing: 32-byte key file (raw or 64 hex chars)")
+    sv.add_argument("--truth-log", metavar="FILE", type=out_file, help="write ground truth (CSV, 100 Hz) to FILE")
+    sv.add_argument("--duration", type=positive, help="stop after this many seconds (default: until Ctrl-C)")
+    sv.add_argument("--seed", type=seed, default=0, help=SEED_HELP)
     add_handler(sv, "sim_bridge.serve:cli_serve")
 
     e = sub.add_parser("experiment", help="flight experiments of Section V-B/V-C in lockstep")
     esub = e.add_subparsers(dest="experiment", metavar="EXPERIMENT")
     c = esub.add_parser("collision", help="wall collision trials (Section V-B)")
-    c.add_argument("--robot", choices=["arq", "quad"], required=True)
-    c.add_argument("--speed", type=float, required=True, help="approach speed, m/s")
-    c.add_argument("--angle", type=float, default=0.0, help="contact (pitch) angle, deg")
-    c.add_argument("--trials", type=int, default=10)
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--json", action="store_true")
-    c.add_argument("--plots", metavar="DIR")
-    c.add_argument("--friction", default="coulomb", metavar="coulomb|paper",
-                   help="wall friction law: isotropic Coulomb (default) or eq. (14)'s, along world z only")
-    c.add_argument("--wall-mu", type=float, metavar="MU", help="wall friction coefficient (default: Table II's 0.8)")
+    c.add_argument("--robot", choices=["arq", "quad"], required=True, help=ROBOT_HELP)
+    lo, hi = limits.COLLISION_SPEED_M_S
+    c.add_argument("--speed", type=number(lo, hi, unit="m/s"), required=True, help="approach speed, m/s")
+    lo, hi = limits.COLLISION_ANGLE_DEG
+    c.add_argument("--angle", type=number(lo, hi, unit="deg"), default=0.0, help="contact (pitch) angle, deg")
+    c.add_argument("--trials", type=integer(*limits.TRIALS), default=10,
+                   help="number of trials, seeds SEED, SEED+1, ...")
+    c.add_argument("--seed", type=seed, default=0, help=SEED_HELP + "; of the first trial")
+    c.add_argument("--json", action="store_true", help=JSON_HELP)
+    c.add_argument("--plots", metavar="DIR", type=out_dir, help=PLOTS_HELP)
+    c.add_argument("--friction", choices=limits.FRICTION_LAWS, default="coulomb",
+                   help="wall friction law: isotropic Coulomb or eq. (14)'s, along world z only")
+    c.add_argument("--wall-mu", type=number(0.0, limits.WALL_MU_MAX), metavar="MU",
+                   help="wall friction coefficient (default: Table II's 0.8)")
     add_handler(c, "arq_experiments.collision:cli_collision")
     for name, helptext in (("step", "step-setpoint test (Table IV)"), ("circle", "circle tracking (Table IV)")):
         f = esub.add_parser(name, help=helptext)
-        f.add_argument("--robot", choices=["arq", "quad"], required=True)
-        f.add_argument("--seed", type=int, default=0)
-        f.add_argument("--json", action="store_true")
-        f.add_argument("--plots", metavar="DIR")
+        f.add_argument("--robot", choices=["arq", "quad"], required=True, help=ROBOT_HELP)
+        f.add_argument("--seed", type=seed, default=0, help=SEED_HELP)
+        f.add_argument("--json", action="store_true", help=JSON_HELP)
+        f.add_argument("--plots", metavar="DIR", type=out_dir, help=PLOTS_HELP)
         add_handler(f, f"arq_experiments.freeflight:cli_{name}")
+    add_verbosity(p)
     return p
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from companion.config import default_config
 from companion.control.trajectory import WallApproach
 from arq_contracts.errors import UserError
+from arq_experiments.limits import COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S, FRICTION_LAWS, TRIALS, WALL_MU_MAX
 from arq_experiments.runner import LockstepRun
 
 WALL_X_M = 2.75
@@ -34,11 +35,6 @@ SETTLE_POS_M = 0.15
 SETTLE_VEL_M_S = 0.2
 DETECT_MAX_S = 0.05
 SEPARATION_S = 0.05
-#: --friction: the wall's friction law. "coulomb": isotropic Coulomb friction against the cage's full
-#: tangential velocity (the model's default); "paper": friction only along world e_Z, as eq. (14)
-#: writes it (sim_bridge.dynamics.paper_friction), so the cage slides sideways along the wall freely.
-FRICTION_LAWS = ("coulomb", "paper")
-WALL_MU_MAX = 2.0  # bound on --wall-mu (catches typos; rubber on painted walls is ~1)
 PAPER_SUCCESS = {  # Section V-B, out of 10 ("fairly good" / "drops" are the paper's words for Quad)
     "arq": "10/10 in every case",
     "quad": "good within -30..+30 deg at 2 m/s, lower at -45 deg, 0/10 at 3.5 m/s",
@@ -115,10 +111,11 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
 
     world_kw goes to the simulated world (sensitivity studies only, e.g. autopilot=...).
     """
-    if not 0.1 <= speed <= 6.0:
-        raise UserError(f"--speed must be in [0.1, 6] m/s, got {speed}")
-    if not -60.0 <= angle <= 60.0:
-        raise UserError(f"--angle must be in [-60, 60] deg, got {angle}")
+    (v_lo, v_hi), (a_lo, a_hi) = COLLISION_SPEED_M_S, COLLISION_ANGLE_DEG
+    if not v_lo <= speed <= v_hi:
+        raise UserError(f"--speed must be in [{v_lo:g}, {v_hi:g}] m/s, got {speed}")
+    if not a_lo <= angle <= a_hi:
+        raise UserError(f"--angle must be in [{a_lo:g}, {a_hi:g}] deg, got {angle}")
     walls = trial_walls(friction, wall_mu)
     plan_x, start_x = plan_for(robot, speed, angle)
     cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
@@ -211,8 +208,8 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
     """`trials` seeded trials (seed, seed+1, ...) -> (DESIGN.md s.6 JSON summary + "friction", "wall_mu"; trials)."""
     from sim_bridge.dynamics.params import MU  # Table II
 
-    if trials < 1 or trials > 1000:
-        raise UserError(f"--trials must be in [1, 1000], got {trials}")
+    if not TRIALS[0] <= trials <= TRIALS[1]:
+        raise UserError(f"--trials must be in [{TRIALS[0]}, {TRIALS[1]}], got {trials}")
     trial_walls(friction, wall_mu)  # bad --friction/--wall-mu: fail before the first trial is flown
     results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
                          friction=friction, wall_mu=wall_mu) for k in range(trials)]
@@ -279,7 +276,10 @@ def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: st
 
 def cli_collision(args) -> int:
     from arq_contracts.cli import print_json
+    from arq_contracts.cli_checks import ensure_out_dir
 
+    if args.plots:
+        ensure_out_dir(args.plots, "--plots")  # before the trials, not after them
     summary, results = collision_experiment(args.robot, args.speed, args.angle, args.trials, args.seed,
                                             keep_first_trace=bool(args.plots), friction=args.friction,
                                             wall_mu=args.wall_mu)

@@ -165,7 +165,10 @@ def _plot_circle(robot: str, res: dict, plots: str) -> str:
 
 def cli_step(args) -> int:
     from arq_contracts.cli import print_json
+    from arq_contracts.cli_checks import ensure_out_dir
 
+    if args.plots:
+        ensure_out_dir(args.plots, "--plots")  # before the flight, not after it
     res = step_experiment(args.robot, args.seed)
     if args.plots:
         _plot_step(args.robot, res, args.plots)
@@ -183,7 +186,10 @@ def cli_step(args) -> int:
 
 def cli_circle(args) -> int:
     from arq_contracts.cli import print_json
+    from arq_contracts.cli_checks import ensure_out_dir
 
+    if args.plots:
+        ensure_out_dir(args.plots, "--plots")  # before the flight, not after it
     res = circle_experiment(args.robot, args.seed)
     if args.plots:
         _plot_circle(args.robot, res, args.plots)

@@ -24,6 +24,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 from arq_contracts.cli import print_json
+from arq_contracts.cli_checks import ensure_out_dir
+from arq_experiments.limits import SWEEP_SPEED_M_S
 from arq_contracts.errors import UserError, require_positive
 from sim_bridge.dynamics import (
     ARQ_SLIDER, ARQ_SWEEP, MAT_K_C_N_M, QUAD_SLIDER, QUAD_SWEEP, WALL_K_C_N_M, RobotParams, Wall, make_robot,
@@ -214,8 +216,11 @@ def impact_sweep(speeds_m_s, c_a_wall: float | None = None, plots_dir: str | Non
     speeds = [float(v) for v in speeds_m_s]
     if not speeds:
         raise UserError("--speeds must list at least one speed")
+    lo, hi = SWEEP_SPEED_M_S
     for v in speeds:
         require_positive("--speeds", v)
+        if not lo <= v <= hi:  # far beyond, the contact integration crawls (and the model means nothing)
+            raise UserError(f"--speeds must be in [{lo:g}, {hi:g}] m/s, got {v:g}")
     if c_a_wall is None:
         c_a_wall = calibrate_c_a(QUAD_SLIDER, surface("wall", 0.1), PAPER["quad"]["phys"]["wall"]["cor"],
                                  arms_in_contact=arms_in_contact)
@@ -302,15 +307,8 @@ def plot_sweep(res: dict, plots_dir: str) -> str:
 
 
 def _plots_dir(arg: str | None) -> str | None:
-    if arg is None:
-        return None
-    if os.path.exists(arg) and not os.path.isdir(arg):
-        raise UserError(f"--plots {arg!r} exists and is not a directory")
-    try:
-        os.makedirs(arg, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"--plots {arg!r}: cannot create directory ({exc.strerror})")
-    return arg
+    """Create the --plots folder before the work (UserError naming --plots if it cannot be)."""
+    return None if arg is None else ensure_out_dir(arg, "--plots")
 
 
 def _fmt_table(res: dict) -> str:

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from arq_contracts.cli_checks import parse_toml_bytes, read_regular_file
 from arq_contracts.errors import UserError
 
 
@@ -252,15 +252,14 @@ def load_config(path: str | Path | None, robot: str | None = None) -> CompanionC
     if path is None:
         return default_config(robot or "arq")
     p = Path(path)
+    if p.is_dir():
+        raise UserError(f"--config: {p} is a directory, expected a TOML file")
     try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
+        data = parse_toml_bytes(read_regular_file(p, f"--config: {p}"), f"--config: {p}")
     except FileNotFoundError:
         raise UserError(f"--config: file not found: {p}") from None
-    except IsADirectoryError:
-        raise UserError(f"--config: {p} is a directory, expected a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"--config: {p} is not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise UserError(f"--config: {p} cannot be read: {exc.strerror or exc}") from None
     if robot is not None:
         data.setdefault("vehicle", {})["robot"] = robot
     return config_from_dict(data)

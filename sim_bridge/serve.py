@@ -2,8 +2,9 @@
 
 The imperative shell around sim_bridge.world.World (all protocol logic lives in the socket-free
 Px4Endpoint). Like PX4 SITL, each link binds a local UDP port (default 14580 for the companion,
-18570 for the ground station), sends to the configured remote address (default 14540 / 14550) and,
-as soon as a client replies, answers that client's address instead.
+18570 for the ground station) and sends to the configured remote address (default 14540 / 14550)
+until a client speaks: then it answers the sender of the first valid MAVLink message (its partner;
+PartnerLatch says who may change it), never the sender of garbage.
 
 Pacing: the sim clock follows time.monotonic(); physics steps are run as their wall time comes
 (catching up if the process was late), UDP input is read between steps and handled at the current
@@ -16,44 +17,55 @@ import csv
 import math
 import os
 import select
+import logging
 import socket
-import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from urllib.parse import urlparse
 
+from arq_contracts.cli_checks import parse_toml_bytes, read_regular_file
 from arq_contracts.errors import UserError
 
 from .world import TRUTH_COLUMNS, World, WorldConfig, default_walls
+
+log = logging.getLogger(__name__)
 
 TRUTH_LOG_HZ = 100.0
 _WALL_KEYS = {"normal_nwu", "offset_m", "k_c_N_m", "c_a", "mu", "exponent", "name"}
 
 
-def parse_udp_url(url: str, what: str) -> tuple[str, int]:
-    """'udp://host:port' (also udpout:// / udpin://) -> (host, port). UserError naming `what` otherwise."""
+def parse_udp_url(url: str, what: str, allow_port_0: bool = False) -> tuple[str, int]:
+    """'udp://host:port' (also udpout:// / udpin://) -> (host, port). UserError naming `what` otherwise.
+
+    Port 0 ("any free port") only where we bind (allow_port_0); nothing can be sent to port 0.
+    """
     u = urlparse(url)
-    if u.scheme not in ("udp", "udpout", "udpin") or not u.hostname or u.port is None:
+    try:
+        port = u.port
+    except ValueError:  # urllib: "Port out of range 0-65535" or not a number
+        raise UserError(f"{what}: the port must be a number in [{0 if allow_port_0 else 1}, 65535], got {url!r}")
+    if u.scheme not in ("udp", "udpout", "udpin") or not u.hostname or port is None:
         raise UserError(f"{what} must look like udp://HOST:PORT, got {url!r}")
+    if port == 0 and not allow_port_0:
+        raise UserError(f"{what}: the port must be a number in [1, 65535], got {url!r}")
     try:
         host = socket.gethostbyname(u.hostname)
-    except OSError as exc:
+    except (OSError, UnicodeError) as exc:
         raise UserError(f"{what}: cannot resolve host {u.hostname!r} ({exc})")
-    return host, int(u.port)
+    return host, int(port)
 
 
 def load_walls(path: str):
     """Walls from a TOML file: optional `floor = true|false` and [[wall]] tables (docs/mavlink.md)."""
     from .dynamics import Wall, floor
 
+    what = f"--walls file {path!r}"
     try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
+        doc = parse_toml_bytes(read_regular_file(path, what), what)
     except FileNotFoundError:
-        raise UserError(f"--walls file {path!r} not found")
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise UserError(f"--walls file {path!r}: {exc}")
+        raise UserError(f"{what} not found")
+    except OSError as exc:
+        raise UserError(f"{what}: {exc.strerror or exc}")
     unknown = set(doc) - {"floor", "wall"}
     if unknown:
         raise UserError(f"--walls file {path!r}: unknown key(s) {sorted(unknown)} (expected 'floor', [[wall]])")
@@ -66,6 +78,8 @@ def load_walls(path: str):
     if not isinstance(entries, list):
         raise UserError(f"--walls file {path!r}: 'wall' must be an array of tables ([[wall]])")
     for i, w in enumerate(entries):
+        if not isinstance(w, dict):
+            raise UserError(f"--walls file {path!r}: wall[{i}] must be a table ([[wall]]), got {w!r}")
         bad = set(w) - _WALL_KEYS
         if bad:
             raise UserError(f"--walls file {path!r}: wall[{i}] has unknown key(s) {sorted(bad)}")
@@ -86,7 +100,7 @@ def load_walls(path: str):
 
 def load_signing_key(path: str) -> bytes:
     try:
-        raw = open(path, "rb").read()
+        raw = read_regular_file(path, f"--signing-key {path!r}", max_bytes=4096)
     except OSError as exc:
         raise UserError(f"--signing-key {path!r}: {exc.strerror or exc}")
     if len(raw) == 32:
@@ -135,10 +149,90 @@ class PacingStats:
             self.lags_s.append(lag_s)
 
 
-class UdpLink:
-    """One PX4-style UDP link: bound locally, talks to the last peer that wrote to it."""
+#: A latched partner silent this long [s] may be replaced by the next valid (with signing:
+#: authenticated) sender, e.g. a client restarted on a new port. PX4 keeps its first partner forever,
+#: which locks such a client out; 5 s is the endpoint's own "link lost" time.
+PARTNER_TIMEOUT_S = 5.0
+#: Strangers remembered per link (for their counts and the one log line each); a flood of spoofed
+#: source ports cannot grow memory past this.
+MAX_STRANGERS = 256
 
-    def __init__(self, link_id: str, bind: tuple[str, int], remote: tuple[str, int], what: str):
+Addr = tuple[str, int]
+
+
+def _udp(addr: Addr) -> str:
+    return f"udp://{addr[0]}:{addr[1]}"
+
+
+@dataclass
+class PartnerLatch:
+    """Who a link answers (socket-free, clock passed in: the policy of UdpLink, unit-testable).
+
+    Before any client spoke, replies go to the configured remote (PX4 SITL's -o port). The sender of
+    the first datagram holding a valid MAVLink message (with signing: an authenticated one, since the
+    endpoint drops the others) becomes the partner; a datagram without one (garbage, truncated,
+    unsigned) never re-targets the link. A valid message from another address (a stranger) is handled
+    without signing, as PX4 handles it, and logged; with signing, strangers' datagrams are dropped
+    unread. A stranger becomes the partner only once the partner was silent for `timeout_s`.
+    """
+
+    remote: Addr
+    signing: bool = False
+    timeout_s: float = PARTNER_TIMEOUT_S
+    partner: Addr | None = None
+    partner_seen_s: float = -math.inf
+    strangers: dict[Addr, int] = field(default_factory=dict)  # address -> datagrams handled or dropped
+    strangers_dropped: int = 0
+
+    def _open(self, now_s: float) -> bool:
+        """No partner yet, or the partner went silent: the next valid sender may latch."""
+        return self.partner is None or now_s - self.partner_seen_s > self.timeout_s
+
+    def admit(self, addr: Addr, now_s: float) -> bool:
+        """Hand this datagram to the MAVLink endpoint? (False: a stranger on a signed link, dropped.)"""
+        if addr == self.partner or self._open(now_s) or not self.signing:
+            return True
+        self.strangers_dropped += 1
+        return False
+
+    def _new_stranger(self, addr: Addr) -> bool:
+        if addr in self.strangers:
+            self.strangers[addr] += 1
+            return False
+        if len(self.strangers) < MAX_STRANGERS:
+            self.strangers[addr] = 1
+        return True
+
+    def dropped_note(self, addr: Addr) -> str | None:
+        """A log line the first time a stranger's datagram is dropped (signed link)."""
+        if self._new_stranger(addr):
+            return f"dropped datagrams from {_udp(addr)}, not the partner {_udp(self.partner)} (signing on)"
+        return None
+
+    def handled(self, addr: Addr, n_valid: int, now_s: float) -> str | None:
+        """Record that a datagram from `addr` held `n_valid` valid messages; a log line on a change."""
+        if n_valid <= 0:
+            return None
+        if addr == self.partner:
+            self.partner_seen_s = now_s
+            return None
+        if self._open(now_s):
+            old, silent_s = self.partner, now_s - self.partner_seen_s
+            self.partner, self.remote, self.partner_seen_s = addr, addr, now_s
+            self.strangers.pop(addr, None)
+            if old is None:
+                return f"partner {_udp(addr)}"
+            return f"partner {_udp(addr)} (replaces {_udp(old)}, silent for {silent_s:.1f} s)"
+        if self._new_stranger(addr):
+            return (f"valid MAVLink from {_udp(addr)}, not the partner {_udp(self.partner)}: handled, "
+                    "replies still go to the partner")
+        return None
+
+
+class UdpLink:
+    """One PX4-style UDP link: a bound socket whose replies go where its PartnerLatch says."""
+
+    def __init__(self, link_id: str, bind: Addr, remote: Addr, what: str, signing: bool = False):
         self.id = link_id
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -147,16 +241,21 @@ class UdpLink:
             self.sock.close()
             raise UserError(f"{what} {bind[0]}:{bind[1]}: cannot bind ({exc.strerror or exc}); port in use?")
         self.sock.setblocking(False)
-        self.remote = remote
+        self.latch = PartnerLatch(remote, signing=signing)
         self.local = self.sock.getsockname()
+
+    @property
+    def remote(self) -> Addr:
+        return self.latch.remote
 
     def send(self, data: bytes) -> None:
         try:
-            self.sock.sendto(data, self.remote)
+            self.sock.sendto(data, self.latch.remote)
         except OSError:
             pass  # nobody listening (ICMP port unreachable) or buffer full: PX4 drops too
 
-    def recv_all(self) -> list[bytes]:
+    def recv_all(self) -> list[tuple[bytes, Addr]]:
+        """Every datagram waiting, with its sender. Reading never re-targets the link (see PartnerLatch)."""
         out = []
         while True:
             try:
@@ -165,8 +264,7 @@ class UdpLink:
                 return out
             except OSError:  # e.g. ECONNREFUSED surfaced from an earlier send
                 continue
-            self.remote = addr  # answer whoever talks to us (PX4 SITL behaviour)
-            out.append(data)
+            out.append((data, addr[:2]))
 
     def close(self) -> None:
         self.sock.close()
@@ -176,13 +274,12 @@ class Server:
     """The running emulator. `run(duration_s)` paces World steps to the wall clock."""
 
     def __init__(self, world: World, links: dict[str, UdpLink], hall_port=None, truth_log_path: str | None = None,
-                 log_stream=sys.stderr, clock=time.monotonic):
+                 clock=time.monotonic):
         self.world = world
         self.links = links
         self.hall_port = hall_port
         self.clock = clock
         self.stats = PacingStats()
-        self.log_stream = log_stream
         self._log_seen = 0
         self._ev_seen = 0
         self._truth_file = None
@@ -201,10 +298,19 @@ class Server:
         self._stop = True
 
     def _pump_in(self) -> None:
+        now_s = self.clock()
         for lid, link in self.links.items():
-            for data in link.recv_all():
+            for data, addr in link.recv_all():
                 self.stats.rx_datagrams += 1
-                self.world.mavlink_in(data, lid)
+                if not link.latch.admit(addr, now_s):
+                    self._note(lid, link.latch.dropped_note(addr))
+                    continue
+                n_valid = self.world.mavlink_in(data, lid)
+                self._note(lid, link.latch.handled(addr, n_valid, now_s))
+
+    def _note(self, link_id: str, text: str | None) -> None:
+        if text:
+            log.info("[%9.3f] mavlink/%s: %s", self.world.t_s, link_id, text)
 
     def _pump_out(self) -> None:
         for lid, link in self.links.items():
@@ -217,24 +323,19 @@ class Server:
                 self.hall_port.write(hb)
 
     def _print_logs(self) -> None:
-        if self.log_stream is None:
-            return
+        """The endpoint's and the emulated PX4's new log lines as log records (PX4 warnings as warnings)."""
         elog = self.world.endpoint.log
         if self._log_seen > len(elog):
             self._log_seen = 0
         for e in elog[self._log_seen:]:
-            print(f"[{e.t_s:9.3f}] mavlink/{e.link_id}: {e.text}", file=self.log_stream)
+            log.info("[%9.3f] mavlink/%s: %s", e.t_s, e.link_id, e.text)
         self._log_seen = len(elog)
         evs = self.world.autopilot.commander.events
         if self._ev_seen > len(evs):
             self._ev_seen = 0
         for e in evs[self._ev_seen:]:
-            print(f"[{e.t_s:9.3f}] px4: {e.text}", file=self.log_stream)
+            log.log(logging.WARNING if e.severity <= 4 else logging.INFO, "[%9.3f] px4: %s", e.t_s, e.text)
         self._ev_seen = len(evs)
-        try:
-            self.log_stream.flush()
-        except (OSError, ValueError):
-            pass
 
     def run(self, duration_s: float | None = None) -> None:
         w = self.world
@@ -284,7 +385,7 @@ class Server:
             self._truth_file.close()
 
 
-def build_server(args: argparse.Namespace, log_stream=sys.stderr) -> Server:
+def build_server(args: argparse.Namespace) -> Server:
     """Validate the arguments, open sockets and the pty. UserError (one line) on bad input."""
     if args.walls:
         walls = load_walls(args.walls)
@@ -296,8 +397,9 @@ def build_server(args: argparse.Namespace, log_stream=sys.stderr) -> Server:
         raise UserError(f"--duration must be a number > 0, got {args.duration!r}")
     key = load_signing_key(args.signing_key) if args.signing_key else None
     comp_remote = parse_udp_url(args.mavlink, "--mavlink")
-    comp_bind = parse_udp_url(args.mavlink_bind, "--mavlink-bind")
-    gcs = None if str(args.gcs).lower() == "none" else (parse_udp_url(args.gcs_bind, "--gcs-bind"), parse_udp_url(args.gcs, "--gcs"))
+    comp_bind = parse_udp_url(args.mavlink_bind, "--mavlink-bind", allow_port_0=True)
+    gcs = None if str(args.gcs).lower() == "none" else (parse_udp_url(args.gcs_bind, "--gcs-bind", allow_port_0=True),
+                                                        parse_udp_url(args.gcs, "--gcs"))
     if args.hall_link and args.robot == "arq":
         parent = os.path.dirname(os.path.abspath(args.hall_link))
         if not os.path.isdir(parent):
@@ -319,9 +421,10 @@ def build_server(args: argparse.Namespace, log_stream=sys.stderr) -> Server:
     links: dict[str, UdpLink] = {}
     hall_port = None
     try:
-        links["companion"] = UdpLink("companion", comp_bind, comp_remote, "--mavlink-bind")
+        signing = key is not None
+        links["companion"] = UdpLink("companion", comp_bind, comp_remote, "--mavlink-bind", signing=signing)
         if gcs is not None:
-            links["gcs"] = UdpLink("gcs", gcs[0], gcs[1], "--gcs-bind")
+            links["gcs"] = UdpLink("gcs", gcs[0], gcs[1], "--gcs-bind", signing=signing)
         if world.hall is not None:
             from .hall_emulator import PtyHallPort
 
@@ -330,7 +433,7 @@ def build_server(args: argparse.Namespace, log_stream=sys.stderr) -> Server:
             except (OSError, FileExistsError) as exc:
                 raise UserError(f"--hall-link {args.hall_link!r}: {exc}")
         world.warm_up()
-        return Server(world, links, hall_port, args.truth_log, log_stream=log_stream)
+        return Server(world, links, hall_port, args.truth_log)
     except BaseException:
         for l in links.values():
             l.close()

@@ -15,6 +15,7 @@ Frames: world NWU, body FLU. Ground truth (`truth()`) is exact, the telemetry is
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,6 +29,23 @@ from .mavlink_server import Px4Endpoint
 DEFAULT_WALL_X_M = 2.75
 #: Emulated Nano feeding (World._sample_hall): the arms count as still below this rate.
 HALL_STILL_M_S = 1e-3
+
+
+def _drop_partial_packet(mav) -> bool:
+    """Forget a partial packet pymavlink's parser holds after a datagram; True if there was one.
+
+    pymavlink keeps the bytes of an incomplete packet to join them with the next input (right for a
+    serial stream, wrong for UDP, where a datagram never continues in the next one). The fields reset
+    are the ones MAVLink.__init__ sets.
+    """
+    if mav.buf_len() == 0:
+        return False
+    dialect = sys.modules[type(mav).__module__]
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = dialect.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False
+    return True
 
 
 def default_walls(wall_x_m: float | None = DEFAULT_WALL_X_M):
@@ -253,8 +271,19 @@ class World:
         return min(ts) if ts else None
 
     # --- I/O buffers (the shells move these bytes) -------------------------------------------
-    def mavlink_in(self, data: bytes, link_id: str = "companion") -> None:
+    def mavlink_in(self, data: bytes, link_id: str = "companion") -> int:
+        """Handle one datagram of a client's bytes; returns how many valid messages it held (with
+        signing: authenticated ones), which is what may latch a UDP link's partner (serve.PartnerLatch).
+
+        A datagram holds whole packets: a partial packet at its end is dropped, never completed by the
+        next datagram (else a truncated datagram whose length byte says 255 swallows the next ~6 commands).
+        """
+        link = self.endpoint.links[link_id]
+        n0 = link.stats.rx_messages
         self.endpoint.receive(self.t_s, data, link_id)
+        if _drop_partial_packet(link.mav):
+            link.stats.rx_bad += 1
+        return link.stats.rx_messages - n0
 
     def take_mavlink(self, link_id: str = "companion") -> bytes:
         buf = self._mav_out[link_id]

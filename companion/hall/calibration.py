@@ -23,12 +23,12 @@ the magnet geometry fixed; `save`/`load` use TOML.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
 
+from arq_contracts.cli_checks import parse_toml_bytes, read_regular_file
 from arq_contracts.errors import UserError
 from companion.hall.codec import ADC_MAX, ADC_REF_VOLTS
 from arq_contracts.types import N_ARMS
@@ -248,14 +248,13 @@ class Calibration:
     def load(cls, path) -> "Calibration":
         """Read a calibration written by `save`; UserError naming the file or key on bad content."""
         p = Path(path)
+        what = f"calibration file {str(p)!r}"
         try:
-            data = tomllib.loads(p.read_text())
+            data = parse_toml_bytes(read_regular_file(p, what), what)
         except FileNotFoundError:
-            raise UserError(f"calibration file {str(p)!r} does not exist") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise UserError(f"calibration file {str(p)!r} cannot be read: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise UserError(f"calibration file {str(p)!r} is not valid TOML: {exc}") from None
+            raise UserError(f"{what} does not exist") from None
+        except OSError as exc:
+            raise UserError(f"{what} cannot be read: {exc.strerror or exc}") from None
         known = {f.name for f in fields(cls) if f.init}
         unknown = set(data) - known
         if unknown:

@@ -6,6 +6,8 @@ JSON contract (DESIGN.md s.6): {"frames": [{"seq", "t_us", "adc": [4 counts, arm
 from __future__ import annotations
 
 import argparse
+import os
+import stat
 from pathlib import Path
 
 from arq_contracts.cli import print_json
@@ -13,21 +15,37 @@ from arq_contracts.errors import UserError
 from companion.hall.codec import FrameDecoder, seq_delta, t_us_delta
 
 _CHUNK = 1 << 20
+#: A capture larger than this is refused: 256 MiB is hours of the Nano's 1 kHz frames.
+MAX_CAPTURE_BYTES = 256 << 20
 
 
-def _read_decode(path: Path) -> tuple[list, FrameDecoder]:
+def _read_decode(path: Path, max_bytes: int = MAX_CAPTURE_BYTES) -> tuple[list, FrameDecoder]:
+    """Decode the regular file at `path`, at most `max_bytes` of it (what its size was when opened).
+
+    Devices and FIFOs are refused: /dev/zero or a serial port never ends (hall-monitor reads a live port).
+    """
+    name = f"FILE {str(path)!r}"
     if not path.exists():
-        raise UserError(f"FILE {str(path)!r} does not exist")
+        raise UserError(f"{name} does not exist")
     if path.is_dir():
-        raise UserError(f"FILE {str(path)!r} is a directory, expected a raw capture file")
+        raise UserError(f"{name} is a directory, expected a raw capture file")
     dec = FrameDecoder()
     frames = []
     try:
-        with path.open("rb") as fh:
-            while chunk := fh.read(_CHUNK):
+        # O_NONBLOCK: opening a FIFO must not wait for a writer (no effect on a regular file's reads)
+        with os.fdopen(os.open(path, os.O_RDONLY | os.O_NONBLOCK), "rb", buffering=0) as fh:
+            st = os.fstat(fh.fileno())
+            if not stat.S_ISREG(st.st_mode):
+                raise UserError(f"{name} is not a regular file (a device, FIFO or socket); hall-decode reads a "
+                                "capture file, hall-monitor a live port")
+            if st.st_size > max_bytes:
+                raise UserError(f"{name} is too large ({st.st_size} bytes; at most {max_bytes})")
+            left = st.st_size  # a file still being written is decoded as it was when opened
+            while left > 0 and (chunk := fh.read(min(_CHUNK, left))):
+                left -= len(chunk)
                 frames += dec.feed(chunk)
     except OSError as exc:
-        raise UserError(f"FILE {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+        raise UserError(f"{name} cannot be read: {exc.strerror or exc}") from None
     dec.flush()
     return frames, dec
 

@@ -34,7 +34,12 @@ def parse_lengths(text: str) -> list[float]:
 
 
 def _load_calibration(path: str | None) -> Calibration:
-    return Calibration.load(path) if path else Calibration.physical_default()
+    if not path:
+        return Calibration.physical_default()
+    try:
+        return Calibration.load(path)
+    except UserError as exc:
+        raise UserError(f"--calibration: {exc}") from None
 
 
 def _open(url: str) -> HallLink:
