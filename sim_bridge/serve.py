@@ -183,6 +183,7 @@ class PartnerLatch:
     partner_seen_s: float = -math.inf
     strangers: dict[Addr, int] = field(default_factory=dict)  # address -> datagrams handled or dropped
     strangers_dropped: int = 0
+    strangers_untracked: int = 0  # datagrams from strangers beyond MAX_STRANGERS
 
     def _open(self, now_s: float) -> bool:
         """No partner yet, or the partner went silent: the next valid sender may latch."""
@@ -201,7 +202,9 @@ class PartnerLatch:
             return False
         if len(self.strangers) < MAX_STRANGERS:
             self.strangers[addr] = 1
-        return True
+            return True
+        self.strangers_untracked += 1
+        return self.strangers_untracked == 1  # beyond the bound, one more line and then silence
 
     def dropped_note(self, addr: Addr) -> str | None:
         """A log line the first time a stranger's datagram is dropped (signed link)."""
