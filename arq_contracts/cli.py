@@ -19,6 +19,8 @@ from typing import Callable, Sequence
 
 from arq_contracts.errors import UserError
 
+log = logging.getLogger(__name__)
+
 #: Loggers of the project's packages (configured by run_cli; third-party loggers are left alone).
 PROJECT_LOGGERS = ("arq_contracts", "arq_experiments", "companion", "sim_bridge")
 
@@ -145,6 +147,7 @@ def run_cli(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         print(f"{exc.prog}: error: {exc.message}", file=sys.stderr)
         return 2
     setup_logging(getattr(args, "verbose", 0) - getattr(args, "quiet", 0))
+    log.debug("%s: arguments %s", parser.prog, {k: v for k, v in vars(args).items() if not k.startswith("_")})
     target = getattr(args, "_handler", None)
     if target is None:
         getattr(args, "_help_parser", parser).print_help()

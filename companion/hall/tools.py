@@ -1,9 +1,9 @@
 """`arq-companion hall-monitor` and `hall-calibrate`: the imperative shells around HallLink + HallPipeline."""
 from __future__ import annotations
 
+import logging
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -14,6 +14,8 @@ from companion.estimation.impact import arm_forces_N
 from companion.estimation.pipeline import HallPipeline
 from companion.hall.calibration import Calibration, adc_to_volts
 from companion.hall.link import HallLink
+
+log = logging.getLogger(__name__)
 
 #: Give up when no frame arrives for this long [s] (a wrong port, a Nano not running the firmware).
 NO_DATA_TIMEOUT_S = 3.0
@@ -73,8 +75,8 @@ def cli_monitor(args) -> int:
                 n_frames += len(frames)
                 last_frame_t = now
             elif now - last_frame_t > NO_DATA_TIMEOUT_S and link.stats.connected:
-                print(f"hall-monitor: no frames for {now - last_frame_t:.1f} s (bytes read {link.stats.bytes_read}, "
-                      f"bad frames {link.stats.bad_frames})", file=sys.stderr, flush=True)
+                log.warning("hall-monitor: no frames for %.1f s (bytes read %d, bad frames %d)",
+                            now - last_frame_t, link.stats.bytes_read, link.stats.bad_frames)
                 last_frame_t = now
             if now - last_print >= 0.2 and frames:
                 st = pipe.arm_state(now)
