@@ -152,7 +152,10 @@ def fly(cycle: CompanionCycle, clock: Clock, max_duration_s: float,
         if session.failures:
             break
         if res.outputs.done:
-            if core.failure and core.pose_stale and not _link_alive(cycle, clock, cfg.link.link_loss_s):
+            # wait only for the rest of link_loss_s: the pose timeout already ran (a full link_loss_s more
+            # reported "1.5 s" where the docs say 1)
+            silent_s = clock.now_s() - (session.tel.t_last_s or 0.0)
+            if core.failure and core.pose_stale and not _link_alive(cycle, clock, cfg.link.link_loss_s - silent_s):
                 # the pose went stale because nothing at all arrives: that is the link, not the estimator
                 link_silent_s = clock.now_s() - (session.tel.t_last_s or 0.0)
             break
@@ -189,7 +192,8 @@ def _cycle_logger(csv: SignalCsv, verbose: bool) -> Callable[[CycleResult], None
 def _link_alive(cycle: CompanionCycle, clock: Clock, wait_s: float) -> bool:
     """After the pose went stale: does anything still arrive within wait_s (streams run at 10-100 Hz)?
 
-    Nothing is streamed meanwhile (the core has stopped and asked for HOLD).
+    Nothing is streamed meanwhile (the core has stopped and asked for HOLD). wait_s <= 0: the link
+    has been silent for link_loss_s already, so no.
     """
     deadline = clock.now_s() + wait_s
     while clock.now_s() < deadline:

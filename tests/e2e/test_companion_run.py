@@ -5,6 +5,7 @@ Real time and real processes, so these take tens of seconds: marked e2e + slow.
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -112,6 +113,9 @@ def test_link_loss_stops_streaming_and_reports(tmp_path):
     assert comp.returncode == 4, err
     assert "MAVLink link lost" in err and err.strip().splitlines()[-1].startswith("arq-companion: MAVLink link lost")
     assert json.loads(out)["completed"] is False
+    # declared after link_loss_s (1 s, as documented), not after the pose timeout plus another second
+    silent_s = float(re.search(r"nothing from the autopilot for ([0-9.]+) s", err).group(1))
+    assert 0.9 <= silent_s <= 1.2, err
 
 
 def test_link_check_against_serve(tmp_path):

@@ -172,6 +172,7 @@ def test_bad_cli_corpus(stubbed):
     tries = refused = accepted = 0
     failures = []
     accepted_lines = []
+    per_cmd: dict[str, float] = {}
     slowest = (0.0, None)
     t_start = time.monotonic()
     for cli, words, parser in leaf_commands():
@@ -182,6 +183,7 @@ def test_bad_cli_corpus(stubbed):
                 argv = [*words, *argv_with(baseline, action, value)]
                 outcome, code, out, err, dt = run_try(CLIS[cli].main, argv)
                 tries += 1
+                per_cmd[" ".join((cli, *words))] = per_cmd.get(" ".join((cli, *words)), 0.0) + dt
                 slowest = max(slowest, (dt, argv))
                 line = f"{cli} {' '.join(argv)}"
                 if outcome == "work" or (outcome == "exit" and code == 0):
@@ -201,6 +203,7 @@ def test_bad_cli_corpus(stubbed):
           f"{sum('hang' in f for f in failures)} hangs, {sum('raised' in f for f in failures)} tracebacks, "
           f"{wall_s:.1f} s (slowest {slowest[0]:.2f} s: {slowest[1]})", file=sys.__stderr__)
     if os.environ.get("ARQ_CORPUS_ACCEPTED"):
+        print({k: round(v, 2) for k, v in per_cmd.items()}, file=sys.__stderr__)
         print("\n".join(accepted_lines), file=sys.__stderr__)
     assert tries > 500
     assert not failures, f"{len(failures)} of {tries} tries failed:\n" + "\n".join(failures[:40])

@@ -121,9 +121,10 @@ def test_silent_autopilot_in_flight_holds_on_the_stale_pose_then_is_link_lost():
     # the core saw the pose go stale after telemetry_timeout_s and asked for HOLD ...
     holds = [t for t, m in px4.sent_of("COMMAND_LONG") if m.command == M.MAV_CMD_DO_SET_MODE and int(m.param3) == 3]
     assert len(holds) == 1 and holds[0] == pytest.approx(2.0 + cfg.control.telemetry_timeout_s, abs=0.01)
-    # ... and the shell then listened link_loss_s for anything at all before calling it the link
-    assert clock.now_s() == pytest.approx(holds[0] + cfg.link.link_loss_s, abs=0.02)
-    assert end.reason.startswith("MAVLink link lost: nothing from the autopilot for 1.5 s")
+    # ... and the shell then listened for anything at all until the autopilot had been silent for
+    # link_loss_s (1 s, as documented) before calling it the link
+    assert clock.now_s() == pytest.approx(2.0 + cfg.link.link_loss_s, abs=0.02)
+    assert end.reason.startswith("MAVLink link lost: nothing from the autopilot for 1.0 s")
 
 
 def test_time_limit_asks_for_hold_and_is_exit_5():
