@@ -15,9 +15,9 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import logging
 import os
 import select
-import logging
 import socket
 import time
 from dataclasses import dataclass, field
