@@ -150,9 +150,10 @@ class PacingStats:
 
 
 #: A latched partner silent this long [s] may be replaced by the next valid (with signing:
-#: authenticated) sender, e.g. a client restarted on a new port. PX4 keeps its first partner forever,
-#: which locks such a client out; 5 s is the endpoint's own "link lost" time.
-PARTNER_TIMEOUT_S = 5.0
+#: authenticated) sender. PX4's mavlink_receiver keeps its first UDP partner for good (a client
+#: restarted on a new port is locked out until PX4 restarts), and the emulator does what PX4 does:
+#: infinite by default; a finite value is for tests of the mechanism only.
+PARTNER_TIMEOUT_S = math.inf
 #: Strangers remembered per link (for their counts and the one log line each); a flood of spoofed
 #: source ports cannot grow memory past this.
 MAX_STRANGERS = 256
@@ -173,7 +174,8 @@ class PartnerLatch:
     endpoint drops the others) becomes the partner; a datagram without one (garbage, truncated,
     unsigned) never re-targets the link. A valid message from another address (a stranger) is handled
     without signing, as PX4 handles it, and logged; with signing, strangers' datagrams are dropped
-    unread. A stranger becomes the partner only once the partner was silent for `timeout_s`.
+    unread. A stranger becomes the partner only once the partner was silent for `timeout_s` (never, by
+    default, as in PX4).
     """
 
     remote: Addr

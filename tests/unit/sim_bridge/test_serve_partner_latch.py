@@ -40,11 +40,19 @@ def test_with_signing_a_stranger_is_dropped_while_the_partner_is_alive():
     assert latch.strangers_dropped == 2 and latch.remote == CLIENT
 
 
-def test_a_silent_partner_can_be_replaced_by_a_valid_sender_only():
+def test_like_px4_the_first_partner_is_kept_for_good():
+    assert PARTNER_TIMEOUT_S == float("inf")
+    latch = PartnerLatch(CONFIGURED)
+    latch.handled(CLIENT, 1, 0.0)
+    latch.handled(STRANGER, 1, 3600.0)  # an hour of silence later: handled, but not the partner
+    assert latch.remote == CLIENT
+
+
+def test_with_a_finite_timeout_a_silent_partner_is_replaced_by_a_valid_sender_only():
     for signing in (False, True):
-        latch = PartnerLatch(CONFIGURED, signing=signing)
+        latch = PartnerLatch(CONFIGURED, signing=signing, timeout_s=5.0)
         latch.handled(CLIENT, 1, 0.0)
-        later = PARTNER_TIMEOUT_S + 0.1
+        later = 5.0 + 0.1
         assert latch.admit(STRANGER, later)  # the link is open again
         assert latch.handled(STRANGER, 0, later) is None and latch.remote == CLIENT  # garbage: still not
         note = latch.handled(STRANGER, 1, later)
@@ -53,10 +61,10 @@ def test_a_silent_partner_can_be_replaced_by_a_valid_sender_only():
 
 
 def test_the_partner_talking_keeps_the_link_closed():
-    latch = PartnerLatch(CONFIGURED)
+    latch = PartnerLatch(CONFIGURED, timeout_s=5.0)
     for k in range(20):
         latch.handled(CLIENT, 1, k * 1.0)  # keeps talking
-    t = 19.0 + PARTNER_TIMEOUT_S - 0.5
+    t = 19.0 + 5.0 - 0.5
     latch.handled(STRANGER, 1, t)
     assert latch.remote == CLIENT
 
