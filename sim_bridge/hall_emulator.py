@@ -2,10 +2,11 @@
 
 `HallEmulator` is pure (time is passed in): `sample(t_s, arm_length_m)` returns every frame the
 firmware would have produced since the previous call, at its own clock (NOMINAL_RATE_HZ, optional
-crystal error in ppm), with the arm lengths linearly interpolated between calls, the physical
-calibration inverted (Calibration.volts), Gaussian sensor noise (seeded), output clipped to the
-A1302's swing, and the ATmega328P's quantization floor(V * 1024 / 5 V). Faults (a channel stuck at
-0 V or at the rail) and lost frames can be injected.
+crystal error in ppm), with the arm lengths linearly interpolated between calls, the simulator's
+own sensor model (sim_bridge/hall_sensor.py: magnet field, A1302, one HallSensor per arm),
+Gaussian sensor noise (seeded), output clipped to the A1302's swing, and the ATmega328P's
+quantization floor(V * 1024 / 5 V). Faults (a channel stuck at 0 V or at the rail) and lost frames
+can be injected.
 
 `PtyHallPort` is the imperative shell: a real pseudo-terminal (os.openpty) in raw mode whose slave
 path the companion opens like /dev/ttyUSB0; writes never block (bytes that do not fit in the pty
@@ -18,14 +19,15 @@ import math
 import os
 import termios
 import tty
+from typing import Sequence
 
 import numpy as np
 from numba import njit
 
-from companion.hall.calibration import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, Calibration,
-                                        volts_to_adc)
-from arq_contracts.hall_wire import ADC_MAX, NOMINAL_RATE_HZ, SEQ_MODULUS, T_US_MODULUS, encode_frame
+from arq_contracts.hall_wire import ADC_MAX, ADC_REF_VOLTS, NOMINAL_RATE_HZ, SEQ_MODULUS, T_US_MODULUS, encode_frame
 from arq_contracts.types import N_ARMS, HallFrame
+from sim_bridge.hall_sensor import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, HallSensor, adc_counts, as_sensors,
+                                    output_volts, sensor_volts)
 
 FAULT_LOW = "low"    # channel stuck at 0 V (broken wire, shorted output)
 FAULT_HIGH = "high"  # channel stuck at the 5 V rail (lost ground, short to Vcc)
@@ -36,13 +38,12 @@ _NOISE_BLOCK = 1024
 @njit(cache=True)
 def _counts_kernel(k0, k1, t0_s, period_s, t_prev_s, t_s, l_prev_m, l_m, arm_consts, consts, noise, i0):
     """ADC counts (frames k0..k1, 4 arms) of the scalar path: lengths interpolated between
-    (t_prev_s, l_prev_m) and (t_s, l_m), Calibration.volts, noise sigma * noise[i0 + 4 f + j], the
+    (t_prev_s, l_prev_m) and (t_s, l_m), HallSensor.volts, noise sigma * noise[i0 + 4 f + j], the
     A1302 swing, floor(V * 1024 / Vref). The operations and their order are those of the numpy path
-    (Calibration.volts, volts_to_adc): the counts are identical. arm_consts rows: (gap_free_m,
-    quiescent_volts, gain_volts) per arm; consts: (free_length_m, magnet radius^2 [m^2], magnet
-    thickness_m, sigma_volts, A1302 low and high volts, ADC counts per volt, ADC_MAX)."""
-    free_length_m, radius2_m2, thickness_m, sigma_volts = consts[0], consts[1], consts[2], consts[3]
-    v_lo, v_hi, adc_per_volt, adc_max = consts[4], consts[5], consts[6], int(consts[7])
+    (hall_sensor: HallSensor.volts, output_volts, adc_counts): the counts are identical. arm_consts
+    rows, per arm: (gap_free_m, quiescent_volts, gain_volts, free_length_m, magnet radius^2 [m^2],
+    magnet length [m]); consts: (sigma_volts, A1302 low and high volts, ADC counts per volt, ADC_MAX)."""
+    sigma_volts, v_lo, v_hi, adc_per_volt, adc_max = consts[0], consts[1], consts[2], consts[3], int(consts[4])
     n = k1 - k0 + 1
     out = np.empty((n, 4), np.int64)
     moving = t_s > t_prev_s
@@ -55,9 +56,10 @@ def _counts_kernel(k0, k1, t0_s, period_s, t_prev_s, t_s, l_prev_m, l_m, arm_con
             w1 = 1.0 - w
         for j in range(4):
             length = l_prev_m[j] * w1 + l_m[j] * w if moving else l_m[j]
-            g = arm_consts[j, 0] + (free_length_m - length)
-            gt = g + thickness_m
-            v = arm_consts[j, 1] + arm_consts[j, 2] * (gt / math.sqrt(gt * gt + radius2_m2) - g / math.sqrt(g * g + radius2_m2))
+            g = arm_consts[j, 0] + (arm_consts[j, 3] - length)
+            gt = g + arm_consts[j, 5]
+            r2 = arm_consts[j, 4]
+            v = arm_consts[j, 1] + arm_consts[j, 2] * (gt / math.sqrt(gt * gt + r2) - g / math.sqrt(g * g + r2))
             if sigma_volts > 0.0:
                 v = v + (0.0 + sigma_volts * noise[i0 + 4 * f + j])
             v = v_hi if v > v_hi else (v_lo if v < v_lo else v)
@@ -67,14 +69,18 @@ def _counts_kernel(k0, k1, t0_s, period_s, t_prev_s, t_s, l_prev_m, l_m, arm_con
 
 
 class HallEmulator:
-    """emu.sample(t_s, arm_length_m) -> list[HallFrame] at the firmware's rate (see module docstring)."""
+    """emu.sample(t_s, arm_length_m) -> list[HallFrame] at the firmware's rate (see module docstring).
 
-    def __init__(self, calibration: Calibration | None = None, noise_volts: float = 0.005, seed: int = 0,
-                 rate_hz: float = NOMINAL_RATE_HZ, clock_ppm: float = 0.0, t0_us: int = 0, seq0: int = 0,
-                 drop_prob: float = 0.0) -> None:
+    sensors: one HallSensor for all arms, four (arms 1..4: manufacturing spread), or None (datasheet
+    typical values, docs/hall.md's magnet).
+    """
+
+    def __init__(self, sensors: HallSensor | Sequence[HallSensor] | None = None, noise_volts: float = 0.005,
+                 seed: int = 0, rate_hz: float = NOMINAL_RATE_HZ, clock_ppm: float = 0.0, t0_us: int = 0,
+                 seq0: int = 0, drop_prob: float = 0.0) -> None:
         if not rate_hz > 0 or noise_volts < 0 or not 0.0 <= drop_prob < 1.0:
             raise ValueError("rate_hz > 0, noise_volts >= 0 and 0 <= drop_prob < 1 required")
-        self.cal = calibration or Calibration.physical_default()
+        self.sensors = as_sensors(sensors)
         self.noise_volts = float(noise_volts)
         self.rate_hz = float(rate_hz)
         #: Nano clock period per frame [us], and the true (sim) period [s] with the crystal error.
@@ -92,15 +98,13 @@ class HallEmulator:
         self.frames_dropped = 0
         self._noise = np.empty(0)  # prefetched standard normals (scalar path)
         self._noise_k = 0
-        cal = self.cal
-        # Scalar path (plain floats, the same operations in the same order as Calibration.volts and
-        # volts_to_adc: bit-identical counts) for the stock Calibration; a subclass may redefine volts.
-        self._scalar_cal = type(cal) is Calibration
-        if self._scalar_cal:
-            self._arm_consts = np.array([cal.gap_free_m, cal.quiescent_volts, cal.gain_volts], dtype=float).T.copy()
-            self._consts = np.array([cal.free_length_m, cal.magnet_radius_m * cal.magnet_radius_m, cal.magnet_thickness_m,
-                                     self.noise_volts, A1302_VOUT_LOW_VOLTS, A1302_VOUT_HIGH_VOLTS,
-                                     (ADC_MAX + 1) / cal.vref_volts, ADC_MAX], dtype=float)
+        # The compiled per-frame path's constants (the operations of HallSensor.volts, output_volts and
+        # adc_counts in the same order: bit-identical counts).
+        self._arm_consts = np.array([[s.gap_free_m, s.quiescent_volts, s.gain_volts, s.free_length_m,
+                                      s.magnet.radius_m * s.magnet.radius_m, s.magnet.length_m] for s in self.sensors],
+                                    dtype=float)
+        self._consts = np.array([self.noise_volts, A1302_VOUT_LOW_VOLTS, A1302_VOUT_HIGH_VOLTS,
+                                 (ADC_MAX + 1) / ADC_REF_VOLTS, ADC_MAX], dtype=float)
 
     def set_fault(self, arm: int, kind: str | None) -> None:
         """Inject (FAULT_LOW / FAULT_HIGH) or clear (None) a stuck channel on arm 1..4."""
@@ -110,19 +114,18 @@ class HallEmulator:
 
     def warm_up(self) -> None:
         """Load/compile the per-frame kernel (a throwaway emulator samples once); no state changes."""
-        HallEmulator(self.cal, noise_volts=self.noise_volts).sample(0.0, [self.cal.free_length_m] * N_ARMS)
+        HallEmulator(self.sensors, noise_volts=self.noise_volts).sample(0.0, [s.free_length_m for s in self.sensors])
 
     def sample_time_s(self, k: int) -> float:
         """Simulation time [s] at which frame k (0-based since the first call) is sampled."""
         return (self._t_origin or 0.0) + k * self.period_s
 
     def counts(self, arm_length_m) -> np.ndarray:
-        """ADC counts for arm lengths (shape (..., 4)): inverse calibration, noise, A1302 swing, quantization."""
-        v = self.cal.volts(np.asarray(arm_length_m, dtype=float))
+        """ADC counts for arm lengths (shape (..., 4)): sensor model, noise, A1302 swing, quantization."""
+        v = sensor_volts(self.sensors, arm_length_m)
         if self.noise_volts > 0:
             v = v + self._rng.normal(0.0, self.noise_volts, size=v.shape)
-        v = np.clip(v, A1302_VOUT_LOW_VOLTS, A1302_VOUT_HIGH_VOLTS)
-        c = volts_to_adc(v, self.cal.vref_volts)
+        c = adc_counts(output_volts(v))
         for j, kind in enumerate(self.faults):
             if kind == FAULT_LOW:
                 c[..., j] = 0
@@ -132,12 +135,12 @@ class HallEmulator:
 
     def sample(self, t_s: float, arm_length_m) -> list[HallFrame]:
         """All frames sampled in (previous call, t_s]; the first call emits the frame at t_s."""
-        if self.drop_prob > 0.0 or not self._scalar_cal:
+        if self.drop_prob > 0.0:
             return self._sample_numpy(t_s, arm_length_m)
         return self._sample_scalar(t_s, arm_length_m)
 
     def _sample_numpy(self, t_s: float, arm_length_m) -> list[HallFrame]:
-        """Vectorized path (any Calibration, frame drops): one rng draw of noise per call, then drops."""
+        """Vectorized path (frame drops): one rng draw of noise per call, then drops."""
         lengths = np.asarray(arm_length_m, dtype=float).reshape(N_ARMS)
         if self._t_origin is None:
             self._t_origin = float(t_s)
@@ -171,7 +174,7 @@ class HallEmulator:
         return frames
 
     def _sample_scalar(self, t_s: float, arm_length_m) -> list[HallFrame]:
-        """Compiled per-frame path for the usual 1-10 frames per call (no drops, stock calibration).
+        """Compiled per-frame path for the usual 1-10 frames per call (no drops).
 
         Same frames as `_sample_numpy`: the noise comes from the same generator in the same order
         (drawn in blocks of standard normals; numpy's normal(0, s) is 0 + s * standard normal).
@@ -201,8 +204,8 @@ class HallEmulator:
                     self._refill_noise(N_ARMS * n)
                     i0 = 0
                 self._noise_k = i0 + N_ARMS * n
-            if self._consts[3] != sigma:  # noise_volts is a public attribute
-                self._consts[3] = sigma
+            if self._consts[0] != sigma:  # noise_volts is a public attribute
+                self._consts[0] = sigma
             counts = _counts_kernel(k, k_end, self._t_origin, self.period_s, t_prev, t_s, tuple(l_prev), tuple(lengths),
                                     self._arm_consts, self._consts, self._noise, i0).tolist()
             faults = self.faults

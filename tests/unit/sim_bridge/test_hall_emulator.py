@@ -1,12 +1,16 @@
-"""HallEmulator: rate on the Nano clock, quantization, inverse calibration, faults, drops; PtyHallPort."""
+"""HallEmulator: rate on the Nano clock, the sensor model's counts, faults, drops; PtyHallPort."""
+import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from companion.hall.calibration import Calibration
 from companion.hall.codec import FrameDecoder, encode_frame
 from sim_bridge.hall_emulator import FAULT_HIGH, FAULT_LOW, HallEmulator, PtyHallPort
+from sim_bridge.hall_sensor import HallSensor
+
+RECORDED = Path(__file__).resolve().parents[2] / "data" / "hall_emulator_counts.json"
 
 
 def test_emits_one_frame_per_millisecond_whatever_the_call_rate():
@@ -19,13 +23,26 @@ def test_emits_one_frame_per_millisecond_whatever_the_call_rate():
     assert np.all(np.diff([f.t_us for f in frames]) == 1000)
 
 
-def test_noise_free_counts_invert_the_calibration():
-    cal = Calibration.physical_default()
-    emu = HallEmulator(cal, noise_volts=0.0)
-    lengths = [0.19, 0.185, 0.18, 0.17]
-    f = emu.sample(0.0, lengths)[0]
-    v_expected = cal.volts(lengths)
-    assert f.adc == tuple(int(c) for c in np.floor(v_expected * 1024 / 5.0))
+def test_noise_free_counts_are_the_sensor_model_quantized():
+    # free length, 5, 10 and 20 mm compressed: 3.2261, 2.8528, 2.6964, 2.5788 V (tests/unit/sim_bridge/test_hall_sensor.py)
+    emu = HallEmulator(noise_volts=0.0)
+    f = emu.sample(0.0, [0.19, 0.185, 0.18, 0.17])[0]
+    assert f.adc == (660, 584, 552, 528)
+    spread = [HallSensor(quiescent_volts=2.45), HallSensor(), HallSensor(), HallSensor(quiescent_volts=2.55)]
+    f = HallEmulator(spread, noise_volts=0.0).sample(0.0, [0.19] * 4)[0]
+    assert f.adc == (int((3.22611647212 - 0.05) * 204.8), 660, 660, int((3.22611647212 + 0.05) * 204.8))
+
+
+@pytest.mark.parametrize("path", ["scalar_noise", "scalar_quiet", "numpy_drops"])
+def test_counts_equal_the_recorded_trace(path):
+    """Frames recorded before the sensor model moved to sim_bridge/hall_sensor.py (then the inverse of the
+    companion's Calibration): the same physics and floating-point operations give the same counts."""
+    rec = json.loads(RECORDED.read_text())
+    ref = rec[path]
+    emu = HallEmulator(**ref["kwargs"])
+    frames = [f for t, lengths in rec["calls"] for f in emu.sample(t, lengths)]
+    assert [f.seq for f in frames] == ref["seq"]
+    assert [list(f.adc) for f in frames] == ref["adc"]
 
 
 def test_lengths_are_interpolated_between_calls():

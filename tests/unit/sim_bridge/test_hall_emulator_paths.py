@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from companion.hall.calibration import Calibration
 from sim_bridge.hall_emulator import FAULT_HIGH, FAULT_LOW, HallEmulator
+from sim_bridge.hall_sensor import HallSensor
 
 
 def _calls(seed: int, n: int = 400):
@@ -17,7 +17,9 @@ def _calls(seed: int, n: int = 400):
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(noise_volts=0.0), dict(noise_volts=0.05, clock_ppm=-300.0, t0_us=4_294_000_000),
-                                dict(seq0=65_000, rate_hz=800.0)])
+                                dict(seq0=65_000, rate_hz=800.0),
+                                dict(sensors=[HallSensor(quiescent_volts=2.4), HallSensor(gap_free_m=0.011),
+                                              HallSensor(sensitivity_V_per_T=12.0), HallSensor(free_length_m=0.2)])])
 def test_scalar_path_equals_numpy_path(kw):
     fast, ref = HallEmulator(seed=11, **kw), HallEmulator(seed=11, **kw)
     for e in (fast, ref):
@@ -32,12 +34,7 @@ def test_scalar_path_equals_numpy_path(kw):
     assert fast.frames_emitted == ref.frames_emitted > 400
 
 
-def test_scalar_path_is_used_by_default_and_numpy_for_drops_or_custom_calibration():
-    class MyCal(Calibration):
-        pass
-
-    assert HallEmulator()._scalar_cal
-    assert not HallEmulator(MyCal())._scalar_cal
+def test_numpy_path_serves_frame_drops():
     e = HallEmulator(drop_prob=0.2, seed=3)
     frames = e.sample(0.0, [0.19] * 4) + e.sample(0.1, [0.19] * 4)
     assert e.frames_dropped > 0 and e.frames_dropped + len(frames) == 101

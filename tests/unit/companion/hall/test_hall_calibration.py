@@ -17,6 +17,18 @@ def test_physical_default_is_monotone_and_within_the_sensor_swing():
     assert 2.5 < v[0, 0] < 2.52 and 3.0 < cal.volts([0.19] * 4)[0] < 3.5
 
 
+def test_physical_default_known_vectors():
+    # mpmath (30 digits) of V = 2.5 V + 13 V/T * Br/2 [(g+T)/sqrt((g+T)^2+R^2) - g/sqrt(g^2+R^2)], Br 1.32 T,
+    # R 6.35 mm, T 12.7 mm, g = 12 mm + compression (docs/hall.md s.1); the simulator's model is pinned
+    # to the same numbers on its own (tests/unit/sim_bridge/test_hall_sensor.py)
+    cal = Calibration.physical_default()
+    known = {0.0: 3.22611647212, 0.010: 2.69636460819, 0.030: 2.5391776737}
+    for compression, v in known.items():
+        assert cal.volts([0.19 - compression] * 4) == pytest.approx([v] * 4, abs=1e-10)
+        assert cal.deflection_m([v] * 4) == pytest.approx([compression] * 4, abs=1e-6)
+    assert volts_to_adc(known[0.0]) == 660 and volts_to_adc(known[0.030]) == 520
+
+
 def test_inverse_round_trips_over_the_range():
     cal = Calibration.physical_default()
     l = np.linspace(cal.free_length_m - 0.04, cal.free_length_m + 0.005, 200)[:, None] * np.ones(4)

@@ -9,6 +9,7 @@ from companion.cli import main
 from companion.hall.calibration import Calibration
 from companion.hall.tools import parse_lengths
 from sim_bridge.hall_emulator import HallEmulator
+from sim_bridge.hall_sensor import HallSensor, sensor_volts
 
 
 @pytest.mark.parametrize("argv, match", [
@@ -37,7 +38,8 @@ def test_monitor_runs_on_loop_url(capsys):
 
 
 def test_calibrate_over_socket_recovers_the_emulator_calibration(tmp_path, capsys):
-    truth = Calibration(quiescent_volts=(2.45, 2.5, 2.55, 2.52), gap_free_m=(0.011, 0.012, 0.013, 0.0125))
+    # the simulated Nano's four sensors with manufacturing spread (quiescent volts, magnet gap)
+    truth = [HallSensor(quiescent_volts=v, gap_free_m=g) for v, g in zip((2.45, 2.5, 2.55, 2.52), (0.011, 0.012, 0.013, 0.0125))]
     emu = HallEmulator(truth, noise_volts=0.003, seed=4)
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
@@ -114,4 +116,4 @@ def test_calibrate_over_socket_recovers_the_emulator_calibration(tmp_path, capsy
     assert rc == 0, capsys.readouterr().err
     fit = Calibration.load(out)
     test_l = np.linspace(0.165, 0.19, 20)[:, None] * np.ones(4)
-    assert np.max(np.abs(fit.length_m(truth.volts(test_l)) - test_l)) < 5e-4
+    assert np.max(np.abs(fit.length_m(sensor_volts(truth, test_l)) - test_l)) < 5e-4
