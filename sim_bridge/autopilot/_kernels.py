@@ -1,7 +1,8 @@
 """Compiled (numba) kernels of the emulated PX4's inner loop: attitude law, rate PID, mixer.
 
 They run at the control rate (500 Hz); in plain Python each cost 7-10 us of tuple and function-call
-overhead. The arithmetic is qmath's, written out in the same order (numba compiles IEEE double
+overhead. The quaternion maths is arq_contracts.quat's own functions, compiled (sim_bridge/_jit_quat.py),
+and the rest is written out in the order of the Python formulation (numba compiles IEEE double
 operations one by one, without fused multiply-add, and calls the same libm): the results are
 bit-identical to the Python formulation, which tests/unit/sim_bridge/autopilot/test_kernels.py
 keeps as the reference. Plain float tuples in and out; no state (the classes keep it).
@@ -10,9 +11,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from sim_bridge._jit import kernel
+from sim_bridge._jit_quat import dcm_z, q_from_two_vectors, qcanonical, qconj, qmul, qrotate
 
-_jit = njit(cache=True)
+_jit = kernel(error_model="python")  # a Python float division by zero raises here too
 _RAD_400 = math.radians(400.0)  # CPython's value, frozen into the kernel as a constant
 #: The exponent of the squares that the Python code wrote as `x ** 2`. CPython evaluates them with
 #: libm's pow(), which differs from x * x in the last bit for ~0.07 % of inputs; LLVM rewrites a
@@ -21,100 +23,31 @@ SQUARE = 2.0
 
 
 @_jit
-def _qmul(a, b):
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-@_jit
-def _qconj(q):
-    return (q[0], -q[1], -q[2], -q[3])
-
-
-@_jit
-def _qcanonical(q):
-    return q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
-
-
-@_jit
-def _qnormalize(q):
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    if not n > 0.0:
-        return (1.0, 0.0, 0.0, 0.0)
-    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
-
-
-@_jit
-def _qrotate(q, v):
-    w, x, y, z = q
-    vx, vy, vz = v
-    tx = 2.0 * (y * vz - z * vy)
-    ty = 2.0 * (z * vx - x * vz)
-    tz = 2.0 * (x * vy - y * vx)
-    return (
-        vx + w * tx + (y * tz - z * ty),
-        vy + w * ty + (z * tx - x * tz),
-        vz + w * tz + (x * ty - y * tx),
-    )
-
-
-@_jit
-def _dcm_z(q):
-    w, x, y, z = q
-    return (2.0 * (w * y + x * z), 2.0 * (y * z - w * x), w * w - x * x - y * y + z * z)
-
-
-@_jit
-def _q_from_two_vectors(src, dst, two):
-    cx = src[1] * dst[2] - src[2] * dst[1]
-    cy = src[2] * dst[0] - src[0] * dst[2]
-    cz = src[0] * dst[1] - src[1] * dst[0]
-    d = src[0] * dst[0] + src[1] * dst[1] + src[2] * dst[2]
-    if d < -1.0 + 1e-9:
-        if abs(src[0]) < 0.9:
-            ax = (0.0, -src[2], src[1])
-        else:
-            ax = (-src[1], src[0], 0.0)
-        n = math.sqrt(ax[0] ** two + ax[1] ** two + ax[2] ** two)
-        return (0.0, ax[0] / n, ax[1] / n, ax[2] / n)
-    return _qnormalize((1.0 + d, cx, cy, cz))
-
-
-@_jit
 def _clamp(x, lo, hi):
     return lo if x < lo else hi if x > hi else x
 
 
 @_jit
-def attitude_rate_sp(q, q_sp, kp, yaw_weight, rate_max, yawrate_ff_rad_s, two):
-    """AttitudeControl.update: q, q_sp (w-first, body -> world), gains -> body-rate setpoint [rad/s].
-
-    two: pass SQUARE (see there).
-    """
-    e_z = _dcm_z(q)
-    e_z_d = _dcm_z(q_sp)
-    qd_red = _q_from_two_vectors(e_z, e_z_d, two)
+def attitude_rate_sp(q, q_sp, kp, yaw_weight, rate_max, yawrate_ff_rad_s):
+    """AttitudeControl.update: q, q_sp (w-first, body -> world), gains -> body-rate setpoint [rad/s]."""
+    e_z = dcm_z(q)
+    e_z_d = dcm_z(q_sp)
+    qd_red = q_from_two_vectors(e_z, e_z_d)
     if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
         qd_red = q_sp  # thrust axes opposite: full attitude control picks the way
     else:
-        qd_red = _qmul(qd_red, q)
-    q_mix = _qcanonical(_qmul(_qconj(qd_red), q_sp))
+        qd_red = qmul(qd_red, q)
+    q_mix = qcanonical(qmul(qconj(qd_red), q_sp))
     w0 = _clamp(q_mix[0], -1.0, 1.0)
     w3 = _clamp(q_mix[3], -1.0, 1.0)
-    qd = _qmul(qd_red, (math.cos(yaw_weight * math.acos(w0)), 0.0, 0.0, math.sin(yaw_weight * math.asin(w3))))
-    qe = _qcanonical(_qmul(_qconj(q), qd))
+    qd = qmul(qd_red, (math.cos(yaw_weight * math.acos(w0)), 0.0, 0.0, math.sin(yaw_weight * math.asin(w3))))
+    qe = qcanonical(qmul(qconj(q), qd))
     r0 = 2.0 * qe[1] * kp[0]
     r1 = 2.0 * qe[2] * kp[1]
     r2 = 2.0 * qe[3] * kp[2]
     if math.isfinite(yawrate_ff_rad_s):
         # yaw-rate feed-forward is about the world z axis: express it in the body frame
-        zb = _qrotate(_qconj(q), (0.0, 0.0, 1.0))
+        zb = qrotate(qconj(q), (0.0, 0.0, 1.0))
         r0 = r0 + zb[0] * yawrate_ff_rad_s
         r1 = r1 + zb[1] * yawrate_ff_rad_s
         r2 = r2 + zb[2] * yawrate_ff_rad_s

@@ -65,7 +65,7 @@ class AttitudeControl:
         # _kernels.attitude_rate_sp: tilt via the shortest rotation of the thrust axis, yaw mixed in
         # with yaw_weight, rate = kp * 2 Im(q_err) (+ world-z yaw-rate feed-forward), limited.
         return _k.attitude_rate_sp(tuple(q), tuple(q_sp), self.kp, self.yaw_weight, self.gains.rate_max_rad_s,
-                                   float(yawrate_ff_rad_s), _k.SQUARE)
+                                   float(yawrate_ff_rad_s))
 
 
 class RateControl:

@@ -76,24 +76,8 @@ def body_z_to_attitude(body_z: qm.Vec, yaw_rad: float) -> qm.Q:
 
 
 def dcm_to_q(c0: qm.Vec, c1: qm.Vec, c2: qm.Vec) -> qm.Q:
-    """Rotation matrix given by its columns -> unit quaternion (Shepperd's method)."""
-    r00, r10, r20 = c0
-    r01, r11, r21 = c1
-    r02, r12, r22 = c2
-    tr = r00 + r11 + r22
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
-    elif r00 > r11 and r00 > r22:
-        s = math.sqrt(1.0 + r00 - r11 - r22) * 2.0
-        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
-    elif r11 > r22:
-        s = math.sqrt(1.0 + r11 - r00 - r22) * 2.0
-        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
-    else:
-        s = math.sqrt(1.0 + r22 - r00 - r11) * 2.0
-        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
-    return qm.qcanonical(qm.qnormalize(q))
+    """Rotation matrix given by its columns -> unit quaternion, w >= 0 (arq_contracts.quat.quat_from_matrix)."""
+    return qm.quat_from_matrix(((c0[0], c1[0], c2[0]), (c0[1], c1[1], c2[1]), (c0[2], c1[2], c2[2])))
 
 
 def limit_tilt(body_z: qm.Vec, tilt_max_rad: float) -> qm.Vec:

@@ -17,9 +17,10 @@ Rayleigh function of eq. (11); thrust and contact through their power (eq. 9, 12
 from __future__ import annotations
 
 import numpy as np
-from sim_bridge.dynamics._jit import kernel
+from sim_bridge._jit import kernel
+from sim_bridge._jit_quat import quat_to_matrix
 
-from sim_bridge.dynamics.contact import ARM_DIRS, P_BL, P_G, P_I0, P_KL, P_L, P_MA, P_MB, cross, quat_to_rot
+from sim_bridge.dynamics.contact import ARM_DIRS, P_BL, P_G, P_I0, P_KL, P_L, P_MA, P_MB, cross
 from sim_bridge.dynamics.loads import external_loads, quat_derivative_into, solve_spd_inplace
 
 
@@ -57,7 +58,7 @@ def deriv_compliant(x, u, P, W, locked):
     symmetric positive definite 6x6 system in (a_b, domega), solved by Cholesky.
     """
     q = x[6:10]
-    R = quat_to_rot(q)
+    R = quat_to_matrix(q)
     om = x[10:13]
     w0, w1, w2 = om[0], om[1], om[2]
     ma = P[P_MA]
@@ -162,7 +163,7 @@ def deriv_compliant(x, u, P, W, locked):
 def energy_compliant(x, P):
     """Kinetic + gravitational + spring energy [J] (T + U of eq. 5, 7), contact energy excluded."""
     q = x[6:10]
-    R = quat_to_rot(q)
+    R = quat_to_matrix(q)
     om = x[10:13]
     v = x[3:6]
     ma = P[P_MA]

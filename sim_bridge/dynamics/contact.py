@@ -31,7 +31,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sim_bridge.dynamics._jit import kernel
+
+from arq_contracts.types import ARM_DIRS_FLU
+from sim_bridge._jit import kernel
+from sim_bridge._jit_quat import quat_to_matrix
 
 # Indices into the packed parameter vector (params.pack_params).
 P_MB, P_MA, P_I0, P_L, P_R0, P_CTAU, P_KL, P_BL, P_G, P_EPS, P_VEPS = 0, 1, 2, 11, 12, 13, 14, 15, 16, 17, 18
@@ -41,10 +44,8 @@ P_ITOT, P_IINV = 20, 29
 P_MODEL, P_RTOL, P_ATOL, P_HMAX = 40, 41, 42, 43
 N_PARAMS = 44
 
-ARM_DIRS = np.array(
-    [[np.sqrt(0.5), np.sqrt(0.5), 0.0], [np.sqrt(0.5), -np.sqrt(0.5), 0.0],
-     [-np.sqrt(0.5), -np.sqrt(0.5), 0.0], [-np.sqrt(0.5), np.sqrt(0.5), 0.0]]
-)
+#: Arm directions e_j (body FLU), rows j = 1..4 (a constant of the compiled kernels).
+ARM_DIRS = ARM_DIRS_FLU
 #: Sign of each rotor's yaw reaction in eq. (2)/(10): -c, +c, -c, +c.
 YAW_SIGNS = np.array([-1.0, 1.0, -1.0, 1.0])
 
@@ -63,23 +64,6 @@ class Contact:
     point_nwu_m: np.ndarray
     normal_force_N: float
     force_nwu_N: np.ndarray
-
-
-@kernel(inline="always")
-def quat_to_rot(q):
-    """Rotation matrix (body -> world) of a unit quaternion q = (w, x, y, z)."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    R = np.empty((3, 3))
-    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    R[0, 1] = 2.0 * (x * y - w * z)
-    R[0, 2] = 2.0 * (x * z + w * y)
-    R[1, 0] = 2.0 * (x * y + w * z)
-    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    R[1, 2] = 2.0 * (y * z - w * x)
-    R[2, 0] = 2.0 * (x * z - w * y)
-    R[2, 1] = 2.0 * (y * z + w * x)
-    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return R
 
 
 @kernel
@@ -159,7 +143,7 @@ def contact_potential(d, wall):
 @kernel
 def max_penetration(x, P, W):
     """Deepest penetration [m] of any cage into any wall (negative: clearance of the closest one)."""
-    R = quat_to_rot(x[6:10])
+    R = quat_to_matrix(x[6:10])
     best = -1e300
     for j in range(4):
         for w in range(W.shape[0]):

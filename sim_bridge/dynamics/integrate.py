@@ -18,7 +18,7 @@ Model ids: RIGID (Newton-Euler), COMPLIANT (Euler-Lagrange), LOCKED (compliant, 
 from __future__ import annotations
 
 import numpy as np
-from sim_bridge.dynamics._jit import kernel
+from sim_bridge._jit import kernel
 
 from sim_bridge.dynamics.compliant import deriv_compliant
 from sim_bridge.dynamics.contact import P_ATOL, P_HMAX, P_MODEL, P_R0, P_RTOL, max_penetration

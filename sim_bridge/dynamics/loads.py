@@ -7,7 +7,8 @@ State layout (both models, flat float64 vector of 21):
 from __future__ import annotations
 
 import numpy as np
-from sim_bridge.dynamics._jit import kernel
+from sim_bridge._jit import kernel
+from sim_bridge._jit_quat import quat_derivative
 
 from sim_bridge.dynamics.contact import ARM_DIRS, P_CTAU, P_EPS, P_R0, P_VEPS, YAW_SIGNS, cage_contact_scalar
 
@@ -53,13 +54,12 @@ def external_loads(x, u, P, W, R, F, tau, Q):
 
 @kernel(inline="always")
 def quat_derivative_into(q, om, out):
-    """out[0:4] = dq/dt = 1/2 q (x) (0, omega_body), w-first."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    a, b, c = om[0], om[1], om[2]
-    out[0] = 0.5 * (-x * a - y * b - z * c)
-    out[1] = 0.5 * (w * a + y * c - z * b)
-    out[2] = 0.5 * (w * b + z * a - x * c)
-    out[3] = 0.5 * (w * c + x * b - y * a)
+    """out[0:4] = dq/dt = 1/2 q (x) (0, omega_body), w-first (arq_contracts.quat.quat_derivative)."""
+    d = quat_derivative(q, om)
+    out[0] = d[0]
+    out[1] = d[1]
+    out[2] = d[2]
+    out[3] = d[3]
 
 
 @kernel(inline="always")

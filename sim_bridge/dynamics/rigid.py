@@ -5,9 +5,10 @@ Arms stay at x[13:17] = L (rates 0); thrust torques follow eq. (2) through loads
 from __future__ import annotations
 
 import numpy as np
-from sim_bridge.dynamics._jit import kernel
+from sim_bridge._jit import kernel
+from sim_bridge._jit_quat import quat_to_matrix
 
-from sim_bridge.dynamics.contact import P_G, P_IINV, P_ITOT, P_MA, P_MB, quat_to_rot
+from sim_bridge.dynamics.contact import P_G, P_IINV, P_ITOT, P_MA, P_MB
 from sim_bridge.dynamics.loads import external_loads, quat_derivative_into
 
 
@@ -15,7 +16,7 @@ from sim_bridge.dynamics.loads import external_loads, quat_derivative_into
 def deriv_rigid(x, u, P, W):
     """dx/dt of the rigid robot: m dv/dt = f_T R e_z - m g e_z + F_c; I dw/dt + w x I w = tau."""
     q = x[6:10]
-    R = quat_to_rot(q)
+    R = quat_to_matrix(q)
     om = x[10:13]
     m = P[P_MB] + 4.0 * P[P_MA]
     F = np.zeros(3)

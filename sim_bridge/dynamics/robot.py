@@ -11,11 +11,12 @@ from typing import Sequence
 import numpy as np
 
 from arq_contracts.errors import UserError, require_finite, require_positive
+from arq_contracts.quat import quat_to_matrix
 from arq_contracts.types import ARM_DIRS_FLU
 from sim_bridge.dynamics import integrate as _int
 from sim_bridge.dynamics.compliant import energy_compliant
 from sim_bridge.dynamics.contact import (
-    P_ATOL, P_HMAX, P_MODEL, P_RTOL, Contact, cage_contact, contact_potential, max_penetration, quat_to_rot,
+    P_ATOL, P_HMAX, P_MODEL, P_RTOL, Contact, cage_contact, contact_potential, max_penetration,
 )
 from sim_bridge.dynamics.params import RobotParams, Wall, pack_params, pack_walls
 
@@ -64,7 +65,7 @@ class State:
     @property
     def R(self) -> np.ndarray:
         """Rotation matrix body FLU -> world NWU."""
-        return quat_to_rot(self.x[6:10])
+        return quat_to_matrix(self.x[6:10])
 
 
 class Robot:
@@ -225,7 +226,7 @@ class Robot:
         """Every (wall, cage) pair in contact, with the force the wall applies."""
         out: list[Contact] = []
         x = s.x
-        R = quat_to_rot(x[6:10])
+        R = quat_to_matrix(x[6:10])
         P = self._P
         for w in range(self._W.shape[0]):
             for j in range(4):
