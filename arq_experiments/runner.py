@@ -25,6 +25,7 @@ from companion.cycle import CompanionCycle, CycleResult
 from companion.hall.link import HallBytesPort
 from companion.mavlink.session import OffboardSession
 from companion.outcome import link_lost_reason
+from sim_bridge.dynamics.state import ARM_LEN, POS, QUAT, VEL
 
 
 class _Wire:
@@ -164,13 +165,13 @@ class LockstepRun:
         w = self.ls.world
         x = w.state.x
         tr = self.trace
-        q = tuple(x[6:10])
+        q = tuple(x[QUAT])
         tr.t_s.append(w.t_s)
-        tr.pos.append(x[0:3].copy())
-        tr.vel.append(x[3:6].copy())
+        tr.pos.append(x[POS].copy())
+        tr.vel.append(x[VEL].copy())
         tr.pitch_deg.append(math.degrees(pitch_of(q)))
         tr.tilt_deg.append(math.degrees(tilt_of(q)))
-        tr.arm_length_m.append(x[13:17].copy() if len(x) >= 17 else np.full(4, np.nan))
+        tr.arm_length_m.append(x[ARM_LEN].copy() if len(x) >= ARM_LEN.stop else np.full(4, np.nan))
         tr.phase.append(out.phase)
         s, nan3 = out.signals, (np.nan, np.nan, np.nan)  # the companion's reference and estimate
         tr.ref_pos.append(s.ref_pos_nwu_m if s is not None and s.ref_pos_nwu_m is not None else nan3)

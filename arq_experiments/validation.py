@@ -30,6 +30,7 @@ from arq_contracts.errors import UserError, require_positive
 from sim_bridge.dynamics import (
     ARQ_SLIDER, ARQ_SWEEP, MAT_K_C_N_M, QUAD_SLIDER, QUAD_SWEEP, WALL_K_C_N_M, RobotParams, Wall, make_robot,
 )
+from sim_bridge.dynamics.state import ARM_LEN, POS, VEL
 
 WALL_D_M = 1.0
 IMPACT_SPEED_M_S = 1.85
@@ -116,14 +117,14 @@ def run_impact(params: RobotParams, wall: Wall, speed_m_s: float = IMPACT_SPEED_
         if record or touching:
             fn = sum(c.normal_force_N for c in robot.contacts(s)) if touching else 0.0
             ts.append(s.t_s)
-            xs.append(s.x[0])
-            vs.append(s.x[3])
+            xs.append(s.x[POS][0])
+            vs.append(s.x[VEL][0])
             acs.append(robot.accel_nwu_m_s2(s, zero)[0])
-            ls.append(s.x[13:17].copy())
+            ls.append(s.x[ARM_LEN].copy())
             fs.append(fn)
         if touching:
             if t_first is None:
-                t_first, x_touch = s.t_s, s.x[0]
+                t_first, x_touch = s.t_s, s.x[POS][0]
             t_last = s.t_s
         elif t_last is not None and s.t_s - t_last > settle_s:
             break
@@ -144,7 +145,7 @@ def run_impact(params: RobotParams, wall: Wall, speed_m_s: float = IMPACT_SPEED_
         a_max_m_s2=float(np.max(np.abs(acc[inside]))) if inside.any() else 0.0,
         deformation_mm=float((np.max(x) - x_touch) * 1e3),
         contact_time_s=float(t_last - t_first + dt_s),
-        extra={"v_body_after_m_s": float(s.x[3]), "t_end_s": float(s.t_s)},
+        extra={"v_body_after_m_s": float(s.x[VEL][0]), "t_end_s": float(s.t_s)},
     )
 
 

@@ -24,6 +24,7 @@ from arq_contracts.errors import UserError
 
 from .autopilot import Airframe, Autopilot, AutopilotConfig, ImuConfig, ImuModel, MocapConfig, MocapEstimator
 from .autopilot.mixer import MotorModel
+from .dynamics.state import ARM_LEN, ARM_RATE, OMEGA, POS, QUAT, VEL
 from .mavlink_server import Px4Endpoint
 
 DEFAULT_WALL_X_M = 2.75
@@ -200,7 +201,8 @@ class World:
             self._sample_hall(t, x, xl)
         # mean acceleration over the step (what an IMU integrating over the step sees)
         inv = 1.0 / dt
-        a = ((xl[3] - float(x0[3])) * inv, (xl[4] - float(x0[4])) * inv, (xl[5] - float(x0[5])) * inv)
+        v0, v1 = x0[VEL].tolist(), xl[VEL]
+        a = ((v1[0] - v0[0]) * inv, (v1[1] - v0[1]) * inv, (v1[2] - v0[2]) * inv)
         self._accel = a
         amag = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
         if amag > self._max_acc:
@@ -228,12 +230,12 @@ class World:
 
     def _control(self, t: float, s) -> None:
         x = s.x
-        imu = self.imu.sample(t, x[6:10], self._accel, x[10:13])
+        imu = self.imu.sample(t, x[QUAT], self._accel, x[OMEGA])
         if self.imu.saturated:
             self._imu_sat += 1
-        est = self.estimator.update(t, x[0:3], x[3:6], x[6:10], imu)
+        est = self.estimator.update(t, x[POS], x[VEL], x[QUAT], imu)
         self.endpoint.update_sensors(imu)
-        lengths = x[13:17] if self.params.compliant else None
+        lengths = x[ARM_LEN] if self.params.compliant else None
         self._cmd_N = self.autopilot.update(t, est, lengths)
 
     def _sample_hall(self, t: float, x, xl=None) -> None:
@@ -243,16 +245,17 @@ class World:
         `hall_idle_s`. Same frames, a fraction of the cost in free flight. xl: x.tolist() if at hand."""
         if xl is None:
             xl = x.tolist()
-        moving = max(abs(xl[17]), abs(xl[18]), abs(xl[19]), abs(xl[20])) > HALL_STILL_M_S
+        r0, r1, r2, r3 = xl[ARM_RATE]
+        moving = max(abs(r0), abs(r1), abs(r2), abs(r3)) > HALL_STILL_M_S
         if moving or self._hall_moving or t - self._hall_last_t >= self.cfg.hall_idle_s - 1e-9:
-            self._hall_buf += self.hall.sample_bytes(t, x[13:17])
+            self._hall_buf += self.hall.sample_bytes(t, x[ARM_LEN])
             self._hall_last_t = t
         self._hall_moving = moving
 
     def _track_contacts(self, s, xl=None) -> None:
         if len(self._first_contact) == len(self._wall_geom):
             return
-        px, py, pz = xl[0:3] if xl is not None else s.x[0:3].tolist()
+        px, py, pz = xl[POS] if xl is not None else s.x[POS].tolist()
         for n, off, name in self._wall_geom:
             if name in self._first_contact:
                 continue
@@ -299,7 +302,7 @@ class World:
     # --- ground truth ------------------------------------------------------------------------
     def contacts(self) -> list:
         """Ground-truth contacts now (sim_bridge.dynamics.Contact); cheap while no wall is within reach."""
-        px, py, pz = self.state.x[0:3].tolist()
+        px, py, pz = self.state.x[POS].tolist()
         if all(n[0] * px + n[1] * py + n[2] * pz - off < -self._reach_m for n, off, _ in self._wall_geom):
             return []
         return self.robot.contacts(self.state)
@@ -311,11 +314,11 @@ class World:
         return Truth(
             t_s=self.t_s,
             state=s,
-            pos_nwu_m=tuple(x[0:3].tolist()),
-            vel_nwu_m_s=tuple(x[3:6].tolist()),
-            q_wxyz=tuple(x[6:10].tolist()),
-            omega_flu_rad_s=tuple(x[10:13].tolist()),
-            arm_length_m=tuple(x[13:17].tolist()),
+            pos_nwu_m=tuple(x[POS].tolist()),
+            vel_nwu_m_s=tuple(x[VEL].tolist()),
+            q_wxyz=tuple(x[QUAT].tolist()),
+            omega_flu_rad_s=tuple(x[OMEGA].tolist()),
+            arm_length_m=tuple(x[ARM_LEN].tolist()),
             rotor_thrusts_N=tuple(float(f) for f in self._thrust_N),
             contacts=self.contacts(),
             first_contact_t_s=self._first_contact_any(),
@@ -331,8 +334,8 @@ class World:
         """One flat ground-truth log row (see TRUTH_COLUMNS)."""
         x = self.state.x
         c = self.autopilot.commander
-        return [self.t_s, *x[0:3].tolist(), *x[3:6].tolist(), *x[6:10].tolist(), *x[10:13].tolist(),
-                *x[13:17].tolist(), *[float(f) for f in self._thrust_N], float(c.armed)]
+        return [self.t_s, *x[POS].tolist(), *x[VEL].tolist(), *x[QUAT].tolist(), *x[OMEGA].tolist(),
+                *x[ARM_LEN].tolist(), *[float(f) for f in self._thrust_N], float(c.armed)]
 
 
 TRUTH_COLUMNS = (

@@ -23,9 +23,9 @@ from sim_bridge._jit import kernel
 from sim_bridge.dynamics.compliant import deriv_compliant
 from sim_bridge.dynamics.contact import P_ATOL, P_HMAX, P_MODEL, P_R0, P_RTOL, max_penetration
 from sim_bridge.dynamics.rigid import deriv_rigid
+from sim_bridge.dynamics.state import N_STATE
 
 RIGID, COMPLIANT, LOCKED = 0, 1, 2
-N_STATE = 21
 H_EVENT = 2e-5
 
 # Dormand-Prince coefficients.

@@ -1,8 +1,7 @@
 """External loads on the robot (rotor thrust and yaw reaction, cage contact), shared by both models.
 
-State layout (both models, flat float64 vector of 21):
-  x[0:3] p (world NWU, m), x[3:6] v (world, m/s), x[6:10] q_wxyz (body FLU -> world),
-  x[10:13] omega (body FLU, rad/s), x[13:17] arm lengths l_j (m), x[17:21] arm rates (m/s).
+State layout (both models): sim_bridge/dynamics/state.py. The compiled kernels index it with
+literals: x[0:3] p, x[3:6] v, x[6:10] q_wxyz, x[10:13] omega, x[13:17] l_j, x[17:21] dl_j/dt.
 """
 from __future__ import annotations
 

@@ -16,9 +16,10 @@ from arq_contracts.types import ARM_DIRS_FLU
 from sim_bridge.dynamics import integrate as _int
 from sim_bridge.dynamics.compliant import energy_compliant
 from sim_bridge.dynamics.contact import (
-    P_ATOL, P_HMAX, P_MODEL, P_RTOL, Contact, cage_contact, contact_potential, max_penetration,
+    P_ATOL, P_EPS, P_HMAX, P_MODEL, P_R0, P_RTOL, P_VEPS, Contact, cage_contact, contact_potential, max_penetration,
 )
 from sim_bridge.dynamics.params import RobotParams, Wall, pack_params, pack_walls
+from sim_bridge.dynamics.state import ARM_LEN, ARM_RATE, N_STATE, OMEGA, POS, QUAT, VEL
 
 _integrate_into = _int.integrate_into
 _empty = np.empty
@@ -29,7 +30,7 @@ _set_attr = object.__setattr__
 
 @dataclass(frozen=True, eq=False)
 class State:
-    """Robot state at time `t_s` [s] around the flat vector `x` (layout in loads.py).
+    """Robot state at time `t_s` [s] around the flat vector `x` (layout: sim_bridge/dynamics/state.py).
 
     Accessors return copies in the project's frames: world NWU, body FLU, q_wxyz body -> world.
     Treat `x` as read-only (step returns a new State; build modified states with initial_state).
@@ -40,32 +41,32 @@ class State:
 
     @property
     def pos_nwu_m(self) -> np.ndarray:
-        return self.x[0:3].copy()
+        return self.x[POS].copy()
 
     @property
     def vel_nwu_m_s(self) -> np.ndarray:
-        return self.x[3:6].copy()
+        return self.x[VEL].copy()
 
     @property
     def q_wxyz(self) -> np.ndarray:
-        return self.x[6:10].copy()
+        return self.x[QUAT].copy()
 
     @property
     def omega_flu_rad_s(self) -> np.ndarray:
-        return self.x[10:13].copy()
+        return self.x[OMEGA].copy()
 
     @property
     def arm_length_m(self) -> np.ndarray:
-        return self.x[13:17].copy()
+        return self.x[ARM_LEN].copy()
 
     @property
     def arm_rate_m_s(self) -> np.ndarray:
-        return self.x[17:21].copy()
+        return self.x[ARM_RATE].copy()
 
     @property
     def R(self) -> np.ndarray:
         """Rotation matrix body FLU -> world NWU."""
-        return quat_to_matrix(self.x[6:10])
+        return quat_to_matrix(self.x[QUAT])
 
 
 class Robot:
@@ -109,26 +110,26 @@ class Robot:
                       omega_flu_rad_s=(0.0, 0.0, 0.0), arm_length_m=None, arm_rate_m_s=None,
                       t_s: float = 0.0) -> State:
         """A state; arms default to full length at rest (a rigid model ignores given arm values)."""
-        x = np.zeros(21)
-        for name, val, sl in (("pos_nwu_m", pos_nwu_m, slice(0, 3)), ("vel_nwu_m_s", vel_nwu_m_s, slice(3, 6)),
-                              ("q_wxyz", q_wxyz, slice(6, 10)), ("omega_flu_rad_s", omega_flu_rad_s, slice(10, 13))):
+        x = np.zeros(N_STATE)
+        for name, val, sl in (("pos_nwu_m", pos_nwu_m, POS), ("vel_nwu_m_s", vel_nwu_m_s, VEL),
+                              ("q_wxyz", q_wxyz, QUAT), ("omega_flu_rad_s", omega_flu_rad_s, OMEGA)):
             arr = np.asarray(val, dtype=float).ravel()
             if arr.shape != (sl.stop - sl.start,):
                 raise UserError(f"{name} must have {sl.stop - sl.start} components, got {val!r}")
             require_finite(name, arr)
             x[sl] = arr
-        nq = np.linalg.norm(x[6:10])
+        nq = np.linalg.norm(x[QUAT])
         if not nq > 1e-9:
             raise UserError(f"q_wxyz must be a non-zero quaternion, got {q_wxyz!r}")
-        x[6:10] /= nq
-        x[13:17] = self.params.arm_length_m
+        x[QUAT] /= nq
+        x[ARM_LEN] = self.params.arm_length_m
         if self.model == "compliant":
-            for name, val, sl in (("arm_length_m", arm_length_m, slice(13, 17)), ("arm_rate_m_s", arm_rate_m_s, slice(17, 21))):
+            for name, val, sl in (("arm_length_m", arm_length_m, ARM_LEN), ("arm_rate_m_s", arm_rate_m_s, ARM_RATE)):
                 if val is not None:
                     arr = np.broadcast_to(np.asarray(val, dtype=float), (4,))
                     require_finite(name, arr)
                     x[sl] = arr
-            if np.any(x[13:17] <= 0):
+            if np.any(x[ARM_LEN] <= 0):
                 raise UserError(f"arm_length_m must be > 0, got {arm_length_m!r}")
         require_finite("t_s", t_s)
         return State(float(t_s), x)
@@ -166,7 +167,7 @@ class Robot:
 
     # -- dynamics ------------------------------------------------------------------------------
     def derivative(self, s: State, rotor_thrusts_N) -> np.ndarray:
-        """dx/dt (flat, layout of State.x) for constant rotor thrusts [N]."""
+        """dx/dt (flat, layout of State.x: sim_bridge/dynamics/state.py) for constant rotor thrusts [N]."""
         return _int.deriv(self._id, s.x, self._u(rotor_thrusts_N), self._P, self._W)
 
     def step(self, s: State, rotor_thrusts_N, dt_s: float) -> State:
@@ -177,7 +178,7 @@ class Robot:
         u = rotor_thrusts_N
         if not (type(u) is np.ndarray and u.dtype == _F64 and u.shape == (4,)):
             u = self._u(u, check_finite=False)  # the kernel checks finiteness (cheaper than numpy here)
-        x1 = _empty(21)
+        x1 = _empty(N_STATE)
         code = _integrate_into(s.x, u, dt_s, self._P, self._W, x1)
         if code < 0:
             self._failed(code, s, u, x1, dt_s)
@@ -196,7 +197,7 @@ class Robot:
         u = rotor_thrusts_N
         if not (type(u) is np.ndarray and u.dtype == _F64 and u.shape == (4,)):
             u = self._u(u, check_finite=False)
-        x1 = _empty(21)
+        x1 = _empty(N_STATE)
         code = _integrate_into(x, u, dt_s, self._P, self._W, x1)
         if code < 0:
             self._failed(code, State(t_s, x), u, x1, dt_s)
@@ -213,7 +214,7 @@ class Robot:
 
     def accel_nwu_m_s2(self, s: State, rotor_thrusts_N) -> np.ndarray:
         """Main body linear acceleration [m/s^2], world NWU. The IMU's specific force is R^T (a + g e_z)."""
-        return self.derivative(s, rotor_thrusts_N)[3:6].copy()
+        return self.derivative(s, rotor_thrusts_N)[VEL].copy()
 
     def specific_force_flu_m_s2(self, s: State, rotor_thrusts_N) -> np.ndarray:
         """What an ideal accelerometer at the body origin reads [m/s^2], body FLU."""
@@ -226,12 +227,14 @@ class Robot:
         """Every (wall, cage) pair in contact, with the force the wall applies."""
         out: list[Contact] = []
         x = s.x
-        R = quat_to_matrix(x[6:10])
+        R = quat_to_matrix(x[QUAT])
         P = self._P
+        pos, vel, omega, lengths, rates = x[POS], x[VEL], x[OMEGA], x[ARM_LEN], x[ARM_RATE]
         for w in range(self._W.shape[0]):
             for j in range(4):
-                d, fn, fw, point, _ = cage_contact(x[0:3], x[3:6], R, x[10:13], x[13 + j], x[17 + j],
-                                                   np.ascontiguousarray(ARM_DIRS_FLU[j]), P[12], P[17], P[18], self._W[w])
+                d, fn, fw, point, _ = cage_contact(pos, vel, R, omega, lengths[j], rates[j],
+                                                   np.ascontiguousarray(ARM_DIRS_FLU[j]), P[P_R0], P[P_EPS], P[P_VEPS],
+                                                   self._W[w])
                 if d > 0.0:
                     out.append(Contact(w, j + 1, float(d), point.copy(), float(fn), fw.copy()))
         return out
@@ -257,10 +260,11 @@ class Robot:
         x = s.x
         R = s.R
         p = self.params
-        out = p.body_mass_kg * x[3:6]
+        vel, omega, lengths, rates = x[VEL], x[OMEGA], x[ARM_LEN], x[ARM_RATE]
+        out = p.body_mass_kg * vel
         for j in range(4):
             e = ARM_DIRS_FLU[j]
-            out = out + p.arm_mass_kg * (x[3:6] + R @ (x[17 + j] * e + x[13 + j] * np.cross(x[10:13], e)))
+            out = out + p.arm_mass_kg * (vel + R @ (rates[j] * e + lengths[j] * np.cross(omega, e)))
         return out
 
     def angular_momentum(self, s: State) -> np.ndarray:
@@ -269,11 +273,12 @@ class Robot:
         R = s.R
         p = self.params
         I0 = p.body_inertia_kg_m2
-        out = p.body_mass_kg * np.cross(x[0:3], x[3:6]) + R @ (I0 @ x[10:13])
+        pos, vel, omega, lengths, rates = x[POS], x[VEL], x[OMEGA], x[ARM_LEN], x[ARM_RATE]
+        out = p.body_mass_kg * np.cross(pos, vel) + R @ (I0 @ omega)
         for j in range(4):
             e = ARM_DIRS_FLU[j]
-            pj = x[0:3] + x[13 + j] * (R @ e)
-            vj = x[3:6] + R @ (x[17 + j] * e + x[13 + j] * np.cross(x[10:13], e))
+            pj = pos + lengths[j] * (R @ e)
+            vj = vel + R @ (rates[j] * e + lengths[j] * np.cross(omega, e))
             out = out + p.arm_mass_kg * np.cross(pj, vj)
         return out
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from arq_contracts.types import ARM_DIRS_FLU
 from sim_bridge.dynamics import RobotParams
+from sim_bridge.dynamics.state import ARM_LEN, ARM_RATE, N_STATE, OMEGA, POS, QUAT, VEL
 
 #: Each arm's own (small) inertia about its centre, body-aligned; our I_0 includes it.
 ARM_OWN_INERTIA = np.array([2e-6, 3e-6, 4e-6])
@@ -60,11 +61,11 @@ def set_state(model, data, s) -> None:
 
 def get_x(data) -> np.ndarray:
     """MuJoCo state in the layout of State.x."""
-    x = np.zeros(21)
-    x[0:3] = data.qpos[0:3]
-    x[3:6] = data.qvel[0:3]
-    x[6:10] = data.qpos[3:7]
-    x[10:13] = data.qvel[3:6]
-    x[13:17] = data.qpos[7:11]
-    x[17:21] = data.qvel[6:10]
+    x = np.zeros(N_STATE)
+    x[POS] = data.qpos[0:3]
+    x[VEL] = data.qvel[0:3]
+    x[QUAT] = data.qpos[3:7]
+    x[OMEGA] = data.qvel[3:6]
+    x[ARM_LEN] = data.qpos[7:11]
+    x[ARM_RATE] = data.qvel[6:10]
     return x

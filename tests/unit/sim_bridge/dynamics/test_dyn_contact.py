@@ -36,8 +36,8 @@ def test_robot_resting_on_a_floor_is_calm(params):
     zs, vmax = [], 0.0
     for _ in range(2000):  # 2 s at 1 kHz
         s = robot.step(s, zero, 1e-3)
-        zs.append(s.x[2])
-        vmax = max(vmax, np.linalg.norm(s.x[3:6]), np.linalg.norm(s.x[10:13]), np.abs(s.x[17:21]).max())
+        zs.append(s.pos_nwu_m[2])
+        vmax = max(vmax, np.linalg.norm(s.vel_nwu_m_s), np.linalg.norm(s.omega_flu_rad_s), np.abs(s.arm_rate_m_s).max())
     assert vmax < 1e-8
     assert np.ptp(zs) < 1e-10
     assert robot.energy_J(s) <= e0 + 1e-12
@@ -59,9 +59,9 @@ def test_drop_on_floor_settles_without_energy_gain(params):
         e = robot.energy_J(s)
         assert e <= e_prev + 1e-9
         e_prev = e
-    assert np.linalg.norm(s.x[3:6]) < 1e-3 and np.linalg.norm(s.x[10:13]) < 1e-2
+    assert np.linalg.norm(s.vel_nwu_m_s) < 1e-3 and np.linalg.norm(s.omega_flu_rad_s) < 1e-2
     rest = robot.resting_state()
-    assert s.x[2] == pytest.approx(rest.x[2], abs=1e-5)
+    assert s.pos_nwu_m[2] == pytest.approx(rest.pos_nwu_m[2], abs=1e-5)
     assert abs(s.R[2, 2] - 1.0) < 1e-6  # it ends level, on four cages
 
 
@@ -86,7 +86,7 @@ def test_corner_two_walls_and_several_cages():
     assert {w for w, _ in seen} == {0, 1}
     assert len(seen) >= 3
     # It bounced out of the corner.
-    assert s.x[3] < 0.0 and s.x[4] > 0.0
+    assert s.vel_nwu_m_s[0] < 0.0 and s.vel_nwu_m_s[1] > 0.0
 
 
 def test_elastic_frictionless_contact_conserves_energy():
@@ -99,7 +99,7 @@ def test_elastic_frictionless_contact_conserves_energy():
         s = robot.step(s, np.zeros(4), 1e-3)
         touched = touched or bool(robot.contacts(s))
     assert touched
-    assert s.x[3] < 0.0
+    assert s.vel_nwu_m_s[0] < 0.0
     assert abs(robot.energy_J(s) - e0) / e0 < 1e-6
 
 
@@ -140,10 +140,10 @@ def test_robot_on_an_inclined_plane(mu, slides):
     for _ in range(500):
         s = robot.step(s, zero, 1e-3)
     down = np.array([np.cos(a), 0.0, -np.sin(a)])
-    v0 = float(s.x[3:6] @ down)
+    v0 = float(s.vel_nwu_m_s @ down)
     for _ in range(500):
         s = robot.step(s, zero, 1e-3)
-    v1 = float(s.x[3:6] @ down)
+    v1 = float(s.vel_nwu_m_s @ down)
     assert len(robot.contacts(s)) == 4
     if slides:
         assert (v1 - v0) / 0.5 == pytest.approx(9.81 * (np.sin(a) - mu * np.cos(a)), rel=0.02)
@@ -181,7 +181,7 @@ def test_ring_geometry_against_brute_force():
         for j in range(4):
             centre = p.arm_length_m * (R @ ARM_DIRS_FLU[j])
             true_depth = np.max((centre + ring @ R.T) @ n)
-            d, _, _, point, _ = cage_contact(s.x[0:3], s.x[3:6], R, s.x[10:13], p.arm_length_m, 0.0,
+            d, _, _, point, _ = cage_contact(s.pos_nwu_m, s.vel_nwu_m_s, R, s.omega_flu_rad_s, p.arm_length_m, 0.0,
                                              np.ascontiguousarray(ARM_DIRS_FLU[j]), p.cage_radius_m, p.ring_eps,
                                              p.friction_v_eps_m_s, robot._W[0])
             if d > -0.05:  # exact region of the kernel (far cages only get a bound)

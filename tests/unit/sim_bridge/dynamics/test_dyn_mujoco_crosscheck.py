@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from sim_bridge.dynamics import ARQ, make_robot
+from sim_bridge.dynamics.state import ARM_LEN, OMEGA, POS, QUAT
 
 mujoco = pytest.importorskip("mujoco")
 from dyn_mujoco_twin import get_x, mjcf, set_state  # noqa: E402
@@ -29,10 +30,10 @@ def test_tumbling_compliant_robot_matches_mujoco(b_l):
         s = robot.step(s, np.zeros(4), 0.1)
         xm = get_x(data)
         # Both describe the same rotation; quaternion sign is conventional.
-        if np.dot(xm[6:10], s.x[6:10]) < 0:
-            xm[6:10] *= -1
-        worst = np.maximum(worst, [np.abs(xm[0:3] - s.x[0:3]).max(), np.abs(xm[6:10] - s.x[6:10]).max(),
-                                   np.abs(xm[10:13] - s.x[10:13]).max(), np.abs(xm[13:17] - s.x[13:17]).max()])
+        if np.dot(xm[QUAT], s.x[QUAT]) < 0:
+            xm[QUAT] *= -1
+        worst = np.maximum(worst, [np.abs(xm[POS] - s.x[POS]).max(), np.abs(xm[QUAT] - s.x[QUAT]).max(),
+                                   np.abs(xm[OMEGA] - s.x[OMEGA]).max(), np.abs(xm[ARM_LEN] - s.x[ARM_LEN]).max()])
     # It really tumbled and the arms really moved.
     assert np.linalg.norm(s.omega_flu_rad_s) > 1.0
     # Measured: 5e-9 m, 2e-9 (quaternion), 2e-6 rad/s, 1e-7 m at dt = 1e-4 without arm damping, and

@@ -3,6 +3,7 @@ import numpy as np
 
 from sim_bridge.dynamics import ARQ, Wall, make_robot
 from sim_bridge.dynamics.robot import Robot
+from sim_bridge.dynamics.state import OMEGA, VEL
 
 START = dict(pos_nwu_m=(0.0, 0.0, 1.0), vel_nwu_m_s=(1.5, 0.3, 0.2), q_wxyz=(0.95, 0.1, -0.2, 0.2),
              omega_flu_rad_s=(2.0, -1.0, 3.0))
@@ -51,5 +52,5 @@ def test_thrust_torques_follow_eq_2():
     Ls = ARQ.arm_length_m / np.sqrt(2.0)
     c = ARQ.c_tau_m
     tau = np.array([Ls * (f[0] - f[1] - f[2] + f[3]), Ls * (-f[0] - f[1] + f[2] + f[3]), c * (-f[0] + f[1] - f[2] + f[3])])
-    np.testing.assert_allclose(ARQ.inertia_kg_m2 @ dx[10:13], tau, rtol=1e-12)
-    np.testing.assert_allclose(dx[3:6], [0, 0, f.sum() / ARQ.mass_kg], rtol=1e-12)
+    np.testing.assert_allclose(ARQ.inertia_kg_m2 @ dx[OMEGA], tau, rtol=1e-12)
+    np.testing.assert_allclose(dx[VEL], [0, 0, f.sum() / ARQ.mass_kg], rtol=1e-12)

@@ -7,6 +7,7 @@ from sim_bridge.dynamics import ARQ, QUAD, Wall, floor, make_robot
 from sim_bridge.dynamics import integrate as I
 from sim_bridge.dynamics.contact import max_penetration
 from sim_bridge.dynamics.contact import P_R0
+from sim_bridge.dynamics.state import POS, QUAT
 
 WALLS = [floor(), Wall((1.0, 0.0, 0.0), 1.0, name="wall"), Wall((0.6, -0.8, 0.0), 1.5, name="oblique"),
          Wall((0.0, 0.0, 1.0), 2.0, name="ceiling")]
@@ -25,7 +26,7 @@ def test_culled_walls_change_nothing(params):
             pos_nwu_m=rng.uniform([-0.5, -1.0, -0.1], [1.0 + reach, 1.0, 2.0]),
             vel_nwu_m_s=rng.normal(0, 2, 3), q_wxyz=rng.normal(0, 1, 4), omega_flu_rad_s=rng.normal(0, 5, 3),
             arm_length_m=params.arm_length_m - rng.uniform(0, 0.03, 4), arm_rate_m_s=rng.normal(0, 1, 4)).x
-        x[6:10] *= 1.0 + rng.uniform(-0.15, 0.15)  # stage quaternions are not exactly unit (beyond 0.1: no cull)
+        x[QUAT] *= 1.0 + rng.uniform(-0.15, 0.15)  # stage quaternions are not exactly unit (beyond 0.1: no cull)
         Wk = I.walls_in_reach(x, P, W, np.empty_like(W))
         kept_counts.add(Wk.shape[0])
         model = 0 if not params.compliant else 1
@@ -37,10 +38,10 @@ def test_culled_walls_change_nothing(params):
 def test_nan_or_non_unit_quaternion_keeps_every_wall():
     robot = make_robot(ARQ, walls=WALLS)
     x = robot.initial_state(pos_nwu_m=(0.0, 0.0, 1.0)).x
-    x[6:10] *= 1.2
+    x[QUAT] *= 1.2
     assert I.walls_in_reach(x, robot._P, robot._W, np.empty_like(robot._W)).shape[0] == len(WALLS)
-    x[6:10] /= 1.2
-    x[0] = np.nan
+    x[QUAT] /= 1.2
+    x[POS.start] = np.nan
     assert I.walls_in_reach(x, robot._P, robot._W, np.empty_like(robot._W)).shape[0] == len(WALLS)
 
 
