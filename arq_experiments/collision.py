@@ -25,6 +25,7 @@ import numpy as np
 from companion.config import default_config
 from companion.control.trajectory import WallApproach
 from arq_contracts.errors import UserError
+from arq_contracts.types import GRAVITY_M_S2
 from arq_experiments.limits import COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S, FRICTION_LAWS, TRIALS, WALL_MU_MAX
 from arq_experiments.runner import LockstepRun
 
@@ -77,7 +78,7 @@ def plan_for(robot: str, speed: float, angle: float):
     cfg = default_config(robot)
     mc = cfg.mission
     need = WallApproach.required_runup_m(speed, angle, mc.wall_accel_m_s2, mc.wall_lead_s)
-    a_c = 9.81 * math.tan(math.radians(angle))
+    a_c = GRAVITY_M_S2 * math.tan(math.radians(angle))
     v_c = speed - 0.5 * a_c * WallApproach.effective_lead_s(speed, a_c, mc.wall_lead_s)
     start_x = min(0.0, plan_x - need - 0.5 * v_c)
     return plan_x, start_x

@@ -134,8 +134,11 @@ class World:
         self.hall = None
         if params.compliant:
             from .hall_emulator import HallEmulator
+            from .hall_sensor import HallSensor
 
-            self.hall = HallEmulator(noise_volts=cfg.hall_noise_volts, seed=int(r_hall.integers(2**31)))
+            # the sensors of the simulated robot: free length from its parameters (Table I: 0.19 m)
+            self.hall = HallEmulator(HallSensor(free_length_m=float(params.arm_length_m)), noise_volts=cfg.hall_noise_volts,
+                                     seed=int(r_hall.integers(2**31)))
         self._cmd_N = [0.0, 0.0, 0.0, 0.0]
         self._thrust_N = [0.0, 0.0, 0.0, 0.0]
         self._accel = (0.0, 0.0, 0.0)
