@@ -4,20 +4,42 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
+# MAVProxy without its declared dependencies (vtk, opencv, wxPython: ~850 MB for the map and console
+# the tests never open); what the console-less MAVProxy imports, pymavlink and pyserial, is in [test].
+MAVPROXY ?= mavproxy>=1.8.70,<2
+# `make examples` options: EXAMPLES="takeoff_and_land mission" (default: all flight examples),
+# AUTOPILOT=serve|px4 (px4: the real PX4 SITL SIH in ../shared/px4-sitl or $$ARQ_PX4_DIR).
+EXAMPLES ?=
+AUTOPILOT ?= serve
 
-.PHONY: demo test bench validate firmware clean
+.PHONY: demo test bench validate examples extra-venvs firmware clean
 
 $(STAMP): pyproject.toml
-	$(PY) -m venv $(VENV)
-	$(VPY) -m pip install -q --upgrade pip
-	$(VPY) -m pip install -q -e '.[test]'
+	@echo "== make: creating $(VENV): the simulator, the companion and the test tools ($(PY) -m pip install -e '.[test]')."
+	@echo "== make: a first run downloads ~450 MB and takes ~3-5 minutes; later runs reuse $(VENV)."
+	@t0=$$(date +%s); \
+	$(PY) -m venv $(VENV) && \
+	$(VPY) -m pip install --upgrade pip && \
+	$(VPY) -m pip install -e '.[test]' && \
+	$(VPY) -m pip install --no-deps '$(MAVPROXY)' && \
+	echo "== make: $(VENV) ready in $$(( $$(date +%s) - t0 )) s"
 	touch $(STAMP)
+
+# The companion-only install (what the Odroid gets) and mavsdk 3.x for MAVSDK-Python's own examples;
+# the tests build them on first use too (tests/extra_venvs.py), here they show their progress.
+extra-venvs: $(STAMP)
+	$(VPY) tests/extra_venvs.py companion
+	$(VPY) tests/extra_venvs.py mavsdk3
 
 demo: $(STAMP)
 	$(VPY) -m arq_experiments.demo --out $(OUT)/demo
 
-test: $(STAMP)
+test: $(STAMP) extra-venvs
 	$(VPY) -m pytest -q
+
+examples: $(STAMP)
+	$(VPY) tests/extra_venvs.py mavsdk3
+	$(VPY) tests/examples/mavsdk_examples.py --autopilot $(AUTOPILOT) $(EXAMPLES)
 
 bench: $(STAMP)
 	@for b in benchmarks/*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done
@@ -29,4 +51,4 @@ firmware:
 	$(MAKE) -C firmware/arduino_hall
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache
+	rm -rf $(VENV) .venv-companion .venv-mavsdk3 $(OUT) .pytest_cache

@@ -159,6 +159,14 @@ def run_cli(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     except UserError as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as exc:
+        # the companion-only install (the Odroid's) has the arq-sim script but not the simulator's packages
+        top = (exc.name or "").split(".")[0]
+        if not top or top in PROJECT_LOGGERS:  # our own packages: a broken install or a bug
+            raise
+        print(f"{parser.prog}: error: this command needs the Python package {top!r}, which this install lacks "
+              "(the simulator's dependencies: pip install 'arq-stack[sim]')", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"{parser.prog}: interrupted", file=sys.stderr)
         return 130

@@ -38,9 +38,12 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--mavlink", default="udp://127.0.0.1:14540", help="address the companion listens on")
     sv.add_argument("--gcs", default="udp://127.0.0.1:14550", help="second link for a ground station ('none' to disable)")
     lo, hi = limits.WALL_X_M
-    sv.add_argument("--wall-x", type=number(lo, hi, unit="m"), default=2.75, help="wall plane x = WALL_X (NWU, m)")
+    sv.add_argument("--world", metavar="empty|wall|FILE", type=nonempty,
+                    help="empty: the floor only; wall (default): the paper's wall at --wall-x; FILE: a walls TOML (docs/mavlink.md)")
+    sv.add_argument("--wall-x", type=number(lo, hi, unit="m"), metavar="X",
+                    help="the wall world's plane x = X (NWU, m; default 2.75)")
     sv.add_argument("--hall-link", metavar="PATH", type=nonempty, help="symlink to the emulated Nano's pty")
-    sv.add_argument("--walls", metavar="FILE", type=nonempty, help="TOML file of wall planes (replaces --wall-x; docs/mavlink.md)")
+    sv.add_argument("--walls", metavar="FILE", type=nonempty, help="alias of --world FILE")
     sv.add_argument("--mavlink-bind", default="udp://127.0.0.1:14580", help="local address of the companion link (port 0: any)")
     sv.add_argument("--gcs-bind", default="udp://127.0.0.1:18570", help="local address of the GCS link (port 0: any)")
     sv.add_argument("--signing-key", metavar="FILE", type=nonempty, help="MAVLink 2 signing: 32-byte key file (raw or 64 hex chars)")

@@ -26,7 +26,7 @@ from urllib.parse import urlparse
 from arq_contracts.cli_checks import parse_toml_bytes, read_regular_file
 from arq_contracts.errors import UserError
 
-from .world import TRUTH_COLUMNS, World, WorldConfig, default_walls
+from .world import TRUTH_COLUMNS, World, WorldConfig
 
 log = logging.getLogger(__name__)
 
@@ -392,12 +392,9 @@ class Server:
 
 def build_server(args: argparse.Namespace) -> Server:
     """Validate the arguments, open sockets and the pty. UserError (one line) on bad input."""
-    if args.walls:
-        walls = load_walls(args.walls)
-    else:
-        if not math.isfinite(args.wall_x):
-            raise UserError(f"--wall-x must be finite, got {args.wall_x!r}")
-        walls = default_walls(args.wall_x)
+    from .world_option import resolve_world
+
+    walls = resolve_world(args.world, args.walls, args.wall_x)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UserError(f"--duration must be a number > 0, got {args.duration!r}")
     key = load_signing_key(args.signing_key) if args.signing_key else None
