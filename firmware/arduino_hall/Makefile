@@ -1,7 +1,8 @@
 # Build and flash the ARQ Hall firmware with Debian's arduino-mk (apt install arduino-mk avrdude).
-#   make                              build build-nano/arduino_hall.hex
+#   make                              build build-nano-atmega328/arduino_hall.hex
 #   make upload PORT=/dev/ttyUSB0     flash over the Nano's bootloader (115200 baud)
-#   make upload PORT=/dev/ttyUSB0 OLD_BOOTLOADER=1    Nanos with the old bootloader (57600 baud)
+#   make upload PORT=/dev/ttyUSB0 OLD_BOOTLOADER=1    Nanos with the old bootloader (57600 baud; arduino-cli's
+#                                     -b arduino:avr:nano:cpu=atmega328old, the IDE's "ATmega328P (Old Bootloader)")
 #   make OBJDIR=/tmp/x                build elsewhere (the tests do this)
 # The folder is also a standard sketch: the Arduino IDE and arduino-cli build arduino_hall.ino unchanged.
 
