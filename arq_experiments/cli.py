@@ -69,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall friction law: isotropic Coulomb or eq. (14)'s, along world z only")
     c.add_argument("--wall-mu", type=number(0.0, limits.WALL_MU_MAX), metavar="MU",
                    help="wall friction coefficient (default: Table II's 0.8)")
+    c.add_argument("--world", metavar="wall|FILE", type=nonempty,
+                   help="wall (default): the paper's wall at x = 2.75 m; FILE: a walls TOML (the approach still flies +x to x = 2.75 m)")
     add_handler(c, "arq_experiments.collision:cli_collision")
     for name, helptext in (("step", "step-setpoint test (Table IV)"), ("circle", "circle tracking (Table IV)")):
         f = esub.add_parser(name, help=helptext)

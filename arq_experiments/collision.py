@@ -83,8 +83,9 @@ def plan_for(robot: str, speed: float, angle: float):
     return plan_x, start_x
 
 
-def trial_walls(friction: str = "coulomb", wall_mu: float | None = None) -> list:
-    """The trial's floor and wall at WALL_X_M; the wall gets the friction law and mu (None: Table II's).
+def trial_walls(friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None) -> list:
+    """The trial's floor and wall at WALL_X_M (or `world`'s walls, from --world FILE); every wall but the
+    floor gets the friction law and mu (None: Table II's / the file's).
 
     The floor keeps its own (Coulomb, Table II) friction whatever the wall's law.
     """
@@ -95,7 +96,7 @@ def trial_walls(friction: str = "coulomb", wall_mu: float | None = None) -> list
         raise UserError(f"--friction must be one of {', '.join(FRICTION_LAWS)}, got {friction!r}")
     if wall_mu is not None and not (math.isfinite(wall_mu) and 0.0 <= wall_mu <= WALL_MU_MAX):
         raise UserError(f"--wall-mu must be in [0, {WALL_MU_MAX:g}], got {wall_mu}")
-    walls = default_walls(WALL_X_M)
+    walls = list(world) if world is not None else default_walls(WALL_X_M)
     for i, w in enumerate(walls):
         if w.name == "floor":
             continue
@@ -106,7 +107,8 @@ def trial_walls(friction: str = "coulomb", wall_mu: float | None = None) -> list
 
 
 def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False,
-              friction: str = "coulomb", wall_mu: float | None = None, **world_kw) -> Trial:
+              friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
+              **world_kw) -> Trial:
     """One trial against the wall with `friction` law and `wall_mu` (None: Table II's 0.8).
 
     world_kw goes to the simulated world (sensitivity studies only, e.g. autopilot=...).
@@ -116,7 +118,7 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         raise UserError(f"--speed must be in [{v_lo:g}, {v_hi:g}] m/s, got {speed}")
     if not a_lo <= angle <= a_hi:
         raise UserError(f"--angle must be in [{a_lo:g}, {a_hi:g}] deg, got {angle}")
-    walls = trial_walls(friction, wall_mu)
+    walls = trial_walls(friction, wall_mu, world)
     plan_x, start_x = plan_for(robot, speed, angle)
     cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
                                          "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x})
@@ -204,15 +206,15 @@ def _settle_time(t_rel: np.ndarray, ok: np.ndarray) -> float | None:
 
 def collision_experiment(robot: str, speed: float, angle: float, trials: int, seed: int = 0,
                          keep_first_trace: bool = False, friction: str = "coulomb",
-                         wall_mu: float | None = None) -> tuple[dict, list[Trial]]:
+                         wall_mu: float | None = None, world: list | None = None) -> tuple[dict, list[Trial]]:
     """`trials` seeded trials (seed, seed+1, ...) -> (DESIGN.md s.6 JSON summary + "friction", "wall_mu"; trials)."""
     from sim_bridge.dynamics.params import MU  # Table II
 
     if not TRIALS[0] <= trials <= TRIALS[1]:
         raise UserError(f"--trials must be in [{TRIALS[0]}, {TRIALS[1]}], got {trials}")
-    trial_walls(friction, wall_mu)  # bad --friction/--wall-mu: fail before the first trial is flown
+    trial_walls(friction, wall_mu, world)  # bad --friction/--wall-mu: fail before the first trial is flown
     results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
-                         friction=friction, wall_mu=wall_mu) for k in range(trials)]
+                         friction=friction, wall_mu=wall_mu, world=world) for k in range(trials)]
     succ = sum(r.success for r in results)
     summary = {
         "robot": robot, "speed_m_s": speed, "angle_deg": angle, "trials": trials, "successes": succ,
@@ -274,6 +276,19 @@ def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: st
     return path
 
 
+def collision_world(world: str | None) -> list | None:
+    """--world for the collision experiment: None for `wall` (the paper's, the default), a walls FILE's
+    walls (the approach still flies +x to the plane x = WALL_X_M: the file says what is there).
+    `empty` is refused: there would be nothing to collide with."""
+    from sim_bridge.world_option import WORLD_EMPTY, WORLD_WALL, resolve_world
+
+    if world is None or world == WORLD_WALL:
+        return None
+    if world == WORLD_EMPTY:
+        raise UserError("--world empty: the collision experiment needs a wall (--world wall, the default, or a walls FILE)")
+    return resolve_world(world)
+
+
 def cli_collision(args) -> int:
     from arq_contracts.cli import print_json
     from arq_contracts.cli_checks import ensure_out_dir
@@ -282,7 +297,7 @@ def cli_collision(args) -> int:
         ensure_out_dir(args.plots, "--plots")  # before the trials, not after them
     summary, results = collision_experiment(args.robot, args.speed, args.angle, args.trials, args.seed,
                                             keep_first_trace=bool(args.plots), friction=args.friction,
-                                            wall_mu=args.wall_mu)
+                                            wall_mu=args.wall_mu, world=collision_world(args.world))
     if args.plots:
         plot_trial(results[0], args.robot, args.speed, args.angle, args.plots, friction=args.friction,
                    wall_mu=args.wall_mu)
