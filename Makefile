@@ -16,7 +16,7 @@ AUTOPILOT ?= serve
 
 $(STAMP): pyproject.toml
 	@echo "== make: creating $(VENV): the simulator, the companion and the test tools ($(PY) -m pip install -e '.[test]')."
-	@echo "== make: a first run downloads ~450 MB and takes ~3-5 minutes; later runs reuse $(VENV)."
+	@echo "== make: a first run downloads ~220 MB and installs ~920 MB (measured: 1.5 min on a fast link); later runs reuse $(VENV)."
 	@t0=$$(date +%s); \
 	$(PY) -m venv $(VENV) && \
 	$(VPY) -m pip install --upgrade pip && \
@@ -28,6 +28,7 @@ $(STAMP): pyproject.toml
 # The companion-only install (what the Odroid gets) and mavsdk 3.x for MAVSDK-Python's own examples;
 # the tests build them on first use too (tests/extra_venvs.py), here they show their progress.
 extra-venvs: $(STAMP)
+	@echo "== make: the extra venvs (first run only: the companion-only install ~70 MB download / 350 MB, ~30 s; mavsdk 3.x ~100 MB, ~40 s)"
 	$(VPY) tests/extra_venvs.py companion
 	$(VPY) tests/extra_venvs.py mavsdk3
 
