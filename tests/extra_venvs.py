@@ -24,6 +24,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 MAVSDK3_SPEC = "mavsdk>=3.15,<4"
+#: what the examples we run import besides mavsdk (offboard_from_csv: anyio; upload_params: tqdm)
+MAVSDK3_EXTRAS = ("anyio>=4,<5", "tqdm>=4,<5")
 #: what a `git clone` of the repository holds that `pip install .` reads
 _SOURCE_ITEMS = ("pyproject.toml", "README.md", "arq_contracts", "companion", "sim_bridge", "arq_experiments")
 
@@ -91,9 +93,10 @@ def ensure_companion_venv(venv: Path = REPO / ".venv-companion") -> Path:
 def ensure_mavsdk3_venv(venv: Path = REPO / ".venv-mavsdk3") -> Path:
     """mavsdk 3.x (gRPC API + bundled mavsdk_server) for MAVSDK-Python's own examples; returns the venv."""
     t0 = time.monotonic()
-    if _fresh_venv(venv, MAVSDK3_SPEC, f"{MAVSDK3_SPEC} for MAVSDK-Python's own examples"):
-        _run([str(venv_python(venv)), "-m", "pip", "install", MAVSDK3_SPEC])
-        (venv / ".recipe").write_text(MAVSDK3_SPEC)
+    recipe = " ".join((MAVSDK3_SPEC, *MAVSDK3_EXTRAS))
+    if _fresh_venv(venv, recipe, f"{MAVSDK3_SPEC} for MAVSDK-Python's own examples"):
+        _run([str(venv_python(venv)), "-m", "pip", "install", MAVSDK3_SPEC, *MAVSDK3_EXTRAS])
+        (venv / ".recipe").write_text(recipe)
         _say(f"{venv.name} ready in {time.monotonic() - t0:.0f} s")
     return venv
 

@@ -1,0 +1,59 @@
+"""MAVSDK-Python's own examples (mavsdk 3.x, unmodified, from ../shared/mavsdk-examples) against
+`arq-sim serve --world empty`, as against PX4 SITL. `make examples` runs all the flight ones and prints
+the table (tests/examples/mavsdk_examples.py); here a few run, in parallel, each in its own network
+namespace (serialized on the machine's ports without root).
+"""
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from mavsdk_examples import EXAMPLES, Autopilot, Status, examples_available, judge, run_example
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
+NO_GLOBAL_POSITION = ("serve sends no global position (GLOBAL_POSITION_INT, HOME_POSITION with lat/lon: "
+                      "issue 13 item 1), so the example waits for health.is_global_position_ok forever")
+#: name -> (timeout here [s], xfail reason or None). Timeouts: the example's own run time on PX4 SITL
+#: plus margin (takeoff_and_land ~25 s, offboard_position_ned ~60 s), as its hang costs the suite that long.
+IN_MAKE_TEST = {
+    "all_params": (60.0, None),
+    "takeoff_and_land": (75.0, NO_GLOBAL_POSITION),
+    "offboard_position_ned": (120.0, NO_GLOBAL_POSITION),
+}
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    why = examples_available()
+    if why:
+        pytest.skip(why)
+    out = tmp_path_factory.mktemp("mavsdk-examples")
+    from extra_venvs import ensure_mavsdk3_venv, venv_python
+
+    python = venv_python(ensure_mavsdk3_venv())
+    with ThreadPoolExecutor(max_workers=len(IN_MAKE_TEST)) as pool:
+        futs = {n: pool.submit(run_example, n, Autopilot.SERVE, python, out, "arq", t) for n, (t, _) in IN_MAKE_TEST.items()}
+        return {n: f.result() for n, f in futs.items()}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=why) if why else ())
+                                  for n, (_, why) in IN_MAKE_TEST.items()])
+def test_example_runs_unmodified_against_serve(results, name):
+    r = results[name]
+    assert r.status is Status.PASS, f"{name}: {r.status.value} after {r.seconds} s, last line {r.last_line!r}; log {r.log}"
+
+
+def test_the_verdict_needs_the_last_step_and_no_failure():
+    ex = EXAMPLES["offboard_position_ned"]
+    ok = "-- Arming\n-- Starting offboard\n-- Stopping offboard\n"
+    assert judge(ex, 0, ok) is Status.PASS
+    assert judge(ex, 0, "-- Arming\nStarting offboard mode failed with error code: NO_SETPOINT_SET\n") is Status.FAIL
+    assert judge(ex, 0, ok + "Stopping offboard mode failed with error code: COMMAND_DENIED\n") is Status.FAIL
+    assert judge(ex, 1, ok + "Traceback (most recent call last):\n") is Status.FAIL
+    assert judge(ex, None, "Waiting for drone to have a global position estimate...\n") is Status.HANG
+    assert judge(ex, None, "-- Arming\nTraceback (most recent call last):\n") is Status.FAIL  # then hung
+    goto = EXAMPLES["goto"]  # never exits by design: judged at the timeout
+    assert judge(goto, None, "-- Taking off\nStaying connected, press Ctrl-C to exit\n") is Status.RUNS
+    assert judge(goto, None, "-- Taking off\n") is Status.HANG
