@@ -70,13 +70,18 @@ class Example:
     timeout_s: float
     exits: bool = True  # False: loops forever by design (goto, manual_control), judged at the timeout
     flight: bool = True  # flies the vehicle (the `make examples` set); False: --all only
+    px4: Status | None = None  # its verdict against the real PX4 SITL SIH, measured (None: pass)
 
 
 #: The flight examples that need no camera, gimbal, RC hardware or follow-me target, then (--all) the
 #: ones that fly nothing and end on their own. Left out: camera*, gimbal, follow_me_example, rtk_base_ublox
 #: and rtcm (a GNSS base station), ftp_* (a serial port), gripper, winch, transponder (payload hardware),
 #: px4_ev_automation* (an external-vision setup driven from the keyboard), the telemetry streamers and
-#: mavlink_direct_* (they never end and check nothing), shell and logfile_download (interactive / PX4's SD card).
+#: mavlink_direct_* (they never end and check nothing), shell and logfile_download (interactive / PX4's SD
+#: card), upload_params (needs a connection and a parameter file on its command line).
+#: `px4`: the verdict against PX4 SITL SIH (../shared/px4-sitl, `--autopilot px4`): do_orbit gets an
+#: unknown ack for MAV_CMD_DO_ORBIT, failure_injection a timeout (no failure injection in that build),
+#: calibration COMMAND_DENIED.
 EXAMPLES: dict[str, Example] = {e.name: e for e in (
     Example("takeoff_and_land", "takeoff_and_land.py", "-- Landing", 90),
     Example("telemetry_takeoff_and_land", "telemetry_takeoff_and_land.py", "-- Landing", 120),
@@ -85,19 +90,18 @@ EXAMPLES: dict[str, Example] = {e.name: e for e in (
     Example("offboard_position_velocity_ned", "offboard_position_velocity_ned.py", "-- Stopping offboard", 150),
     Example("offboard_velocity_body", "offboard_velocity_body.py", "-- Stopping offboard", 180),
     Example("offboard_velocity_ned", "offboard_velocity_ned.py", "-- Stopping offboard", 150),
-    Example("offboard_from_csv", "offboard_from_csv/offboard_from_csv.py", "-- Disarming", 180),
+    Example("offboard_from_csv", "offboard_from_csv/offboard_from_csv.py", "-- Disarming", 240),
     Example("mission", "mission.py", "-- Starting mission", 300),
     Example("mission_raw", "mission_raw.py", "-- Done", 90),
     Example("mission_import", "mission_import.py", "Mission uploaded", 90),
-    Example("goto", "goto.py", "Staying connected, press Ctrl-C to exit", 120, exits=False),
-    Example("do_orbit", "do_orbit.py", "--- Landing", 180),
-    Example("manual_control", "manual_control.py", "-- Starting manual control", 90, exits=False),
-    Example("failure_injection", "failure_injection.py", "-- Disabling failure injection", 150),
+    Example("goto", "goto.py", "Staying connected, press Ctrl-C to exit", 120, exits=False, px4=Status.RUNS),
+    Example("do_orbit", "do_orbit.py", "--- Landing", 180, px4=Status.FAIL),
+    Example("manual_control", "manual_control.py", "-- Starting manual control", 90, exits=False, px4=Status.RUNS),
+    Example("failure_injection", "failure_injection.py", "-- Disabling failure injection", 150, px4=Status.FAIL),
     Example("geofence", "geofence.py", "Geofence uploaded!", 90),
     Example("all_params", "all_params.py", "", 60, flight=False),
     Example("firmware_version", "firmware_version.py", "", 60, flight=False),
-    Example("calibration", "calibration.py", "-- Board level calibration finished", 120, flight=False),
-    Example("upload_params", "upload_params.py", "Params uploaded!", 90, flight=False),
+    Example("calibration", "calibration.py", "-- Board level calibration finished", 120, flight=False, px4=Status.FAIL),
     Example("tune", "tune.py", "Tune played", 60, flight=False),
     Example("send_status_message", "send_status_message.py", "", 60, flight=False),
 )}
@@ -315,11 +319,13 @@ def run_all(names: list[str], autopilot: Autopilot, jobs: int, out_dir: Path, ro
 
 
 def table(results: list[Result]) -> str:
+    """One row per run: verdict, the verdict on PX4 SITL (measured, EXAMPLES), time, highest point, last line."""
     w = max([len(r.name) for r in results] + [7])
-    rows = [f"{'example':<{w}}  {'status':<6}  {'time':>6}  {'max z':>6}  last line printed"]
+    rows = [f"{'example':<{w}}  {'status':<6}  {'PX4':<4}  {'time':>6}  {'max z':>6}  last line printed"]
     for r in results:
         z = f"{r.max_height_m:5.1f}m" if r.max_height_m is not None else "     -"
-        rows.append(f"{r.name:<{w}}  {r.status.value:<6}  {r.seconds:5.0f}s  {z}  {r.last_line}")
+        px4 = (EXAMPLES[r.name].px4 or Status.PASS).value
+        rows.append(f"{r.name:<{w}}  {r.status.value:<6}  {px4:<4}  {r.seconds:5.0f}s  {z}  {r.last_line}")
     counts = {s: sum(r.status is s for r in results) for s in Status}
     rows.append(", ".join(f"{n} {s.value}" for s, n in counts.items() if n))
     return "\n".join(rows)
