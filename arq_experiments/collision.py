@@ -6,8 +6,16 @@ floor and the paper's wall at x = 2.75 m. The offline plan (the experimenter's, 
 brings the robot to the wall at the requested speed and contact pitch; the companion's detector and
 supervisor never see the wall. Trials differ by their seed (IMU, mocap and Hall noise).
 
-Success (stated in docs/results.md before the runs), judged on ground truth in the window from the
-first wall contact to 6 s later:
+Two scorings (both stated in docs/results.md before their first run), judged on ground truth in the
+window from the first wall contact to 6 s later. The headline `success` is the paper's (Section V-B:
+the robot survives and returns to a stable hover; later touches of the wall are allowed):
+  P1 no floor contact;
+  P2 the tilt never reached 90 deg;
+  P3 no loss of control: the autopilot stayed armed in OFFBOARD, the companion reported no failure
+     and the window ran to its end;
+  P4 a stable hover (slower than 0.2 m/s, within 0.15 m of the window's end position, no wall
+     contact) from some time <= 5 s after the first contact to the end of the window.
+`success_strict` keeps the original criteria:
   S1 the companion detected the impact (Hall for ARQ, IMU for Quad) within 50 ms of the first contact;
   S2 the tilt never exceeded 90 deg;
   S3 no floor contact;
@@ -19,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import Enum
 
 import numpy as np
 
@@ -35,6 +44,29 @@ SETTLE_POS_M = 0.15
 SETTLE_VEL_M_S = 0.2
 DETECT_MAX_S = 0.05
 SEPARATION_S = 0.05
+HOVER_LIMIT_S = 5.0  # P4: hover reached at most this long after the first contact (>= 1 s of the window)
+HOVER_POS_M = 0.15  # P4: within this of the position at the window's end ...
+HOVER_VEL_M_S = 0.2  # ... and slower than this
+
+
+class Criterion(str, Enum):
+    """One pass/fail criterion of a trial (docs/results.md); the value is its JSON key."""
+
+    P1_NO_FLOOR = "P1_no_floor_contact"
+    P2_TILT = "P2_tilt_below_90deg"
+    P3_CONTROL = "P3_no_loss_of_control"
+    P4_HOVER = "P4_stable_hover"
+    S1_DETECTED = "S1_detected_within_50ms"
+    S2_TILT = "S2_tilt_below_90deg"
+    S3_NO_FLOOR = "S3_no_floor_contact"
+    S4_ONE_CONTACT = "S4_no_second_wall_contact"
+    S5_RECOVERED = "S5_settled_at_setpoint_within_3s"
+
+
+PAPER_LIKE = (Criterion.P1_NO_FLOOR, Criterion.P2_TILT, Criterion.P3_CONTROL, Criterion.P4_HOVER)
+STRICT = (Criterion.S1_DETECTED, Criterion.S2_TILT, Criterion.S3_NO_FLOOR, Criterion.S4_ONE_CONTACT,
+          Criterion.S5_RECOVERED)
+
 PAPER_SUCCESS = {  # Section V-B, out of 10 ("fairly good" / "drops" are the paper's words for Quad)
     "arq": "10/10 in every case",
     "quad": "good within -30..+30 deg at 2 m/s, lower at -45 deg, 0/10 at 3.5 m/s",
@@ -43,9 +75,14 @@ PAPER_SUCCESS = {  # Section V-B, out of 10 ("fairly good" / "drops" are the pap
 
 @dataclass
 class Trial:
+    """One scored trial. `success`/`reasons`: paper-like (P1-P4); `success_strict`/`reasons_strict`: S1-S5."""
+
     seed: int
     success: bool
     reasons: list = field(default_factory=list)
+    success_strict: bool = False
+    reasons_strict: list = field(default_factory=list)
+    criteria: dict = field(default_factory=dict)  # Criterion -> bool
     contact_t_s: float | None = None
     contact_speed_m_s: float | None = None
     contact_pitch_deg: float | None = None
@@ -58,21 +95,32 @@ class Trial:
     min_pitch_deg: float | None = None
     max_pitch_deg: float | None = None
     imu_saturated_samples: int = 0  # emulated Pixhawk IMU samples at its 16 g / 2000 deg/s limits
+    wall_contacts: int = 0  # separate wall contacts in the window (a new one after > SEPARATION_S apart)
+    min_height_m: float | None = None  # body centre, window
+    max_tilt_deg: float | None = None
+    max_body_rate_deg_s: float | None = None  # |omega|, window, at the control cycle
+    hover_time_s: float | None = None  # P4: start of the final stable hover, after the first contact
+    detector: str | None = None  # source of the first detection ("hall" | "imu"), None if none
     trace: dict | None = None
     setpoint_nwu_m: list | None = None
 
 
-def plan_for(robot: str, speed: float, angle: float):
+def plan_for(robot: str, speed: float, angle: float, yaw_deg: float = 0.0, robot_params=None):
     """Plan point (body centre x at contact) and start x, from the robot's geometry (experimenter side).
 
     The cage ring of radius r0 around a motor at L e_j (45 deg from the body x axis) reaches
-    (L / sqrt 2 + r0) cos(pitch) ahead of the body centre (sim_bridge/dynamics/contact.py geometry).
-    The start leaves at least 0.5 s of cruise after the run-up.
+    (L / sqrt 2 + r0) cos(pitch) ahead of the body centre (sim_bridge/dynamics/contact.py geometry);
+    at a yaw psi the leading motor is max_j cos(45 deg + j 90 deg + psi) L ahead instead of L / sqrt 2.
+    The start leaves at least 0.5 s of cruise after the run-up. robot_params: None for Table I's robot.
     """
     from sim_bridge.dynamics import ARQ, QUAD
 
-    p = ARQ if robot == "arq" else QUAD
-    reach = (p.arm_length_m / math.sqrt(2) + p.cage_radius_m) * math.cos(math.radians(angle))
+    p = robot_params if robot_params is not None else (ARQ if robot == "arq" else QUAD)
+    if yaw_deg:
+        ahead = p.arm_length_m * max(math.cos(math.radians(45.0 + 90.0 * j + yaw_deg)) for j in range(4))
+    else:
+        ahead = p.arm_length_m / math.sqrt(2)  # written as before: the seeded plan stays bit-identical
+    reach = (ahead + p.cage_radius_m) * math.cos(math.radians(angle))
     plan_x = WALL_X_M - reach
     cfg = default_config(robot)
     mc = cfg.mission
@@ -81,6 +129,40 @@ def plan_for(robot: str, speed: float, angle: float):
     v_c = speed - 0.5 * a_c * WallApproach.effective_lead_s(speed, a_c, mc.wall_lead_s)
     start_x = min(0.0, plan_x - need - 0.5 * v_c)
     return plan_x, start_x
+
+
+def robot_overrides(robot: str, params: dict | None):
+    """(RobotParams, companion [vehicle] overrides) for `robot` with RobotParams fields changed.
+
+    What reaches the companion's model: the total mass (as the difference to Table I's, added to the
+    companion's weighed mass), the maximum thrust (scaled by the per-motor ratio) and the arm length.
+    k_l, b_l, the cage radius, inertia and the rest are the simulated robot's only.
+    """
+    import dataclasses
+
+    from sim_bridge.dynamics import ARQ, QUAD
+
+    base = ARQ if robot == "arq" else QUAD
+    if not params:
+        return base, {}
+    known = sorted(f.name for f in dataclasses.fields(base) if f.name not in ("name", "compliant"))
+    bad = sorted(set(params) - set(known))
+    if bad:
+        raise UserError(f"unknown robot parameter {', '.join(bad)} (known: {', '.join(known)})")
+    try:
+        changes = {k: tuple(float(x) for x in v) if isinstance(v, (list, tuple)) else float(v) for k, v in params.items()}
+    except (TypeError, ValueError):
+        raise UserError(f"robot parameters must be numbers, got {params!r}") from None
+    p = base.with_(**changes)
+    veh = default_config(robot).vehicle
+    vehicle = {}
+    if p.mass_kg != base.mass_kg:
+        vehicle["mass_kg"] = veh.mass_kg + (p.mass_kg - base.mass_kg)
+    if p.max_thrust_per_motor_N != base.max_thrust_per_motor_N:
+        vehicle["max_total_thrust_N"] = veh.max_total_thrust_N * p.max_thrust_per_motor_N / base.max_thrust_per_motor_N
+    if p.arm_length_m != base.arm_length_m:
+        vehicle["arm_length_m"] = p.arm_length_m
+    return p, vehicle
 
 
 def trial_walls(friction: str = "coulomb", wall_mu: float | None = None) -> list:
@@ -106,9 +188,13 @@ def trial_walls(friction: str = "coulomb", wall_mu: float | None = None) -> list
 
 
 def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False,
-              friction: str = "coulomb", wall_mu: float | None = None, **world_kw) -> Trial:
+              friction: str = "coulomb", wall_mu: float | None = None, yaw_deg: float = 0.0,
+              params: dict | None = None, **world_kw) -> Trial:
     """One trial against the wall with `friction` law and `wall_mu` (None: Table II's 0.8).
 
+    yaw_deg: the robot's heading relative to the wall's normal (0: two cages meet the wall, as in the
+    paper). params: robot-parameter overrides, RobotParams field -> value (e.g. {"k_l_N_m": 3e3});
+    the mass, maximum thrust and arm length also reach the companion's vehicle model.
     world_kw goes to the simulated world (sensitivity studies only, e.g. autopilot=...).
     """
     (v_lo, v_hi), (a_lo, a_hi) = COLLISION_SPEED_M_S, COLLISION_ANGLE_DEG
@@ -116,13 +202,23 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         raise UserError(f"--speed must be in [{v_lo:g}, {v_hi:g}] m/s, got {speed}")
     if not a_lo <= angle <= a_hi:
         raise UserError(f"--angle must be in [{a_lo:g}, {a_hi:g}] deg, got {angle}")
+    if not (math.isfinite(yaw_deg) and -180.0 <= yaw_deg <= 180.0):
+        raise UserError(f"yaw must be in [-180, 180] deg, got {yaw_deg}")
     walls = trial_walls(friction, wall_mu)
-    plan_x, start_x = plan_for(robot, speed, angle)
+    robot_params, vehicle = robot_overrides(robot, params)
+    plan_x, start_x = plan_for(robot, speed, angle, yaw_deg=yaw_deg, robot_params=robot_params)
     cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
-                                         "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x})
+                                         "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x},
+                         **({"vehicle": vehicle} if vehicle else {}))
+    if params:
+        world_kw["params"] = robot_params
+    if yaw_deg:
+        world_kw["start_yaw_rad"] = math.radians(yaw_deg)
     run = LockstepRun(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
+    obs = _Observer()
 
     def stop(r: LockstepRun) -> bool:
+        obs.sample(r)
         fc = r.ls.world.first_wall_contact_t_s
         if fc is not None:
             return r.ls.t_s > fc + WINDOW_S
@@ -131,11 +227,14 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     res = run.run(60.0, stop=stop)
     tr = res.trace
     trial = Trial(seed=seed, success=False)
-    if res.failures or run.core.failure:
-        trial.reasons.append("companion: " + "; ".join(res.failures + ([run.core.failure] if run.core.failure else [])))
+    companion_failed = bool(res.failures or run.core.failure)
+    if companion_failed:
+        trial.reasons_strict.append("companion: " + "; ".join(res.failures + ([run.core.failure] if run.core.failure else [])))
     fc = res.first_contact_t_s
     if fc is None:
+        trial.reasons_strict.append("no wall contact")
         trial.reasons.append("no wall contact")
+        trial.criteria = {c: False for c in PAPER_LIKE + STRICT}
         return trial
     t = tr["t_s"]
     # the last control-cycle sample before the first contact (<= 4 ms before it: still free flight)
@@ -148,34 +247,74 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     win = (t >= fc) & (t <= fc + WINDOW_S)
     trial.min_pitch_deg = float(tr["pitch_deg"][win].min())
     trial.max_pitch_deg = float(tr["pitch_deg"][win].max())
+    trial.min_height_m = float(tr["pos"][win, 2].min())
+    trial.max_tilt_deg = float(tr["tilt_deg"][win].max())
+    trial.max_body_rate_deg_s = obs.max_rate_deg_s(fc, fc + WINDOW_S)
     arms = tr["arm_length_m"]
     if run.ls.world.params.compliant:  # the rigid robot's arm coordinates are constants
         trial.arm_compression_mm = float(1e3 * (arms[i0] - arms[win].min(axis=0)).max())
     impacts = run.core.sup.impacts
     if impacts:
         trial.detection_latency_ms = 1e3 * (impacts[0].t_s - fc)
-    if not impacts or trial.detection_latency_ms > DETECT_MAX_S * 1e3:
-        trial.reasons.append("S1 impact not detected within 50 ms")
-    if tr["tilt_deg"][win].max() >= 90.0:
-        trial.reasons.append(f"S2 tilt reached {tr['tilt_deg'][win].max():.0f} deg")
-    if tr["floor_contact"][win].any():
-        trial.reasons.append("S3 floor contact")
-    wc = tr["wall_contact"][win]
+        trial.detector = impacts[0].source.value
     tw = t[win]
-    if _second_contact(tw, wc):
-        trial.reasons.append("S4 second wall contact")
-    if t[-1] < fc + WINDOW_S - 0.01:
-        trial.reasons.append(f"window cut short at {t[-1] - fc:.1f} s")
+    wc = tr["wall_contact"][win]
+    trial.wall_contacts = _contact_count(tw, wc)
+    cut_short = t[-1] < fc + WINDOW_S - 0.01
+    floor = bool(tr["floor_contact"][win].any())
+    tilted = trial.max_tilt_deg >= 90.0
+
+    # strict S1-S5: exactly the original criteria and their messages
+    c = trial.criteria
+    c[Criterion.S1_DETECTED] = bool(impacts) and trial.detection_latency_ms <= DETECT_MAX_S * 1e3
+    if not c[Criterion.S1_DETECTED]:
+        trial.reasons_strict.append("S1 impact not detected within 50 ms")
+    c[Criterion.S2_TILT] = not tilted
+    if tilted:
+        trial.reasons_strict.append(f"S2 tilt reached {trial.max_tilt_deg:.0f} deg")
+    c[Criterion.S3_NO_FLOOR] = not floor
+    if floor:
+        trial.reasons_strict.append("S3 floor contact")
+    c[Criterion.S4_ONE_CONTACT] = trial.wall_contacts <= 1
+    if not c[Criterion.S4_ONE_CONTACT]:
+        trial.reasons_strict.append("S4 second wall contact")
+    if cut_short:
+        trial.reasons_strict.append(f"window cut short at {t[-1] - fc:.1f} s")
     p_r = run.core.sup.setpoint_nwu_m
+    speed_w = np.linalg.norm(tr["vel"][win], axis=1)
     if p_r is not None:
         trial.setpoint_nwu_m = [float(v) for v in p_r]
         err = np.linalg.norm(tr["pos"][win] - p_r, axis=1)
-        speed_w = np.linalg.norm(tr["vel"][win], axis=1)
         ok = (err <= SETTLE_POS_M) & (speed_w <= SETTLE_VEL_M_S)
         trial.settle_time_s = _settle_time(tw - fc, ok)
-    if trial.settle_time_s is None or trial.settle_time_s > SETTLE_LIMIT_S:
-        trial.reasons.append("S5 not settled at the recovery setpoint within 3 s" if trial.settle_time_s is None
-                             else f"S5 settled after {trial.settle_time_s:.2f} s")
+    c[Criterion.S5_RECOVERED] = trial.settle_time_s is not None and trial.settle_time_s <= SETTLE_LIMIT_S
+    if not c[Criterion.S5_RECOVERED]:
+        trial.reasons_strict.append("S5 not settled at the recovery setpoint within 3 s" if trial.settle_time_s is None
+                                    else f"S5 settled after {trial.settle_time_s:.2f} s")
+    trial.success_strict = not trial.reasons_strict
+
+    # paper-like P1-P4 (the headline)
+    c[Criterion.P1_NO_FLOOR] = not floor
+    if floor:
+        t_floor = float(tw[np.argmax(tr["floor_contact"][win])] - fc)
+        trial.reasons.append(f"P1 touched the floor {t_floor:.2f} s after the contact")
+    c[Criterion.P2_TILT] = not tilted
+    if tilted:
+        trial.reasons.append(f"P2 tilted to {trial.max_tilt_deg:.0f} deg")
+    lost = obs.control_lost_t_s(fc, fc + WINDOW_S)
+    c[Criterion.P3_CONTROL] = not (companion_failed or cut_short or lost is not None)
+    if lost is not None:
+        trial.reasons.append(f"P3 autopilot left OFFBOARD/armed {lost - fc:.2f} s after the contact")
+    if companion_failed:
+        trial.reasons.append("P3 " + trial.reasons_strict[0])
+    if cut_short:
+        trial.reasons.append(f"P3 run ended {t[-1] - fc:.1f} s after the contact")
+    hover = (speed_w <= HOVER_VEL_M_S) & (np.linalg.norm(tr["pos"][win] - tr["pos"][win][-1], axis=1) <= HOVER_POS_M) & ~wc
+    trial.hover_time_s = _settle_time(tw - fc, hover)
+    c[Criterion.P4_HOVER] = trial.hover_time_s is not None and trial.hover_time_s <= HOVER_LIMIT_S
+    if not c[Criterion.P4_HOVER]:
+        trial.reasons.append("P4 no stable hover at the end of the window" if trial.hover_time_s is None
+                             else f"P4 stable hover only {trial.hover_time_s:.2f} s after the contact")
     trial.success = not trial.reasons
     if keep_trace:
         trial.trace = {k: tr[k] for k in ("t_s", "pos", "vel", "pitch_deg", "phase", "arm_length_m")}
@@ -183,15 +322,50 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     return trial
 
 
-def _second_contact(t: np.ndarray, contact: np.ndarray) -> bool:
-    """True if contact resumes after having been absent for more than SEPARATION_S."""
-    last_contact = None
+class _Observer:
+    """Ground truth the trace lacks, read after every control cycle (read only: the run is unchanged)."""
+
+    def __init__(self):
+        self.t_s: list[float] = []
+        self.rate_rad_s: list[float] = []
+        self.in_control: list[bool] = []
+
+    def sample(self, r: LockstepRun) -> None:
+        w = r.ls.world
+        cmd = w.autopilot.commander
+        self.t_s.append(w.t_s)
+        self.rate_rad_s.append(math.sqrt(float(w.state.x[10:13] @ w.state.x[10:13])))
+        self.in_control.append(bool(cmd.armed and cmd.mode == "OFFBOARD"))
+
+    def _window(self, t0_s: float, t1_s: float) -> np.ndarray:
+        t = np.asarray(self.t_s)
+        return (t >= t0_s) & (t <= t1_s)
+
+    def max_rate_deg_s(self, t0_s: float, t1_s: float) -> float | None:
+        sel = self._window(t0_s, t1_s)
+        return float(np.degrees(np.asarray(self.rate_rad_s)[sel].max())) if sel.any() else None
+
+    def control_lost_t_s(self, t0_s: float, t1_s: float) -> float | None:
+        """First time in [t0, t1] the autopilot was not armed in OFFBOARD (None: never)."""
+        sel = self._window(t0_s, t1_s)
+        bad = sel & ~np.asarray(self.in_control, dtype=bool)
+        return float(np.asarray(self.t_s)[np.argmax(bad)]) if bad.any() else None
+
+
+def _contact_count(t: np.ndarray, contact: np.ndarray) -> int:
+    """Separate contacts: runs of `contact`, merged when apart by at most SEPARATION_S (chatter)."""
+    n, last_contact = 0, None
     for ti, c in zip(t, contact):
         if c:
-            if last_contact is not None and ti - last_contact > SEPARATION_S:
-                return True
+            if last_contact is None or ti - last_contact > SEPARATION_S:
+                n += 1
             last_contact = ti
-    return False
+    return n
+
+
+def _second_contact(t: np.ndarray, contact: np.ndarray) -> bool:
+    """True if contact resumes after having been absent for more than SEPARATION_S."""
+    return _contact_count(t, contact) > 1
 
 
 def _settle_time(t_rel: np.ndarray, ok: np.ndarray) -> float | None:
@@ -214,6 +388,7 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
     results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
                          friction=friction, wall_mu=wall_mu) for k in range(trials)]
     succ = sum(r.success for r in results)
+    succ_strict = sum(r.success_strict for r in results)
     summary = {
         "robot": robot, "speed_m_s": speed, "angle_deg": angle, "trials": trials, "successes": succ,
         "success_rate": succ / trials,
@@ -222,8 +397,38 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         "settle_time_s": [r.settle_time_s for r in results],
         "friction": friction,
         "wall_mu": float(MU if wall_mu is None else wall_mu),
+        "successes_strict": succ_strict,
+        "success_rate_strict": succ_strict / trials,
+        "trials_detail": [trial_detail(r) for r in results],
     }
     return summary, results
+
+
+def trial_detail(trial: Trial) -> dict:
+    """The trial's entry of "trials_detail" (DESIGN.md s.6; every field documented in docs/results.md)."""
+    return {
+        "seed": trial.seed,
+        "success": trial.success,
+        "success_strict": trial.success_strict,
+        "failure_reason": "; ".join(trial.reasons) or None,
+        "failure_reason_strict": "; ".join(trial.reasons_strict) or None,
+        "criteria": {c.value: bool(trial.criteria.get(c, False)) for c in PAPER_LIKE + STRICT},
+        "a_max_m_s2": trial.a_max_m_s2,
+        "max_arm_compression_mm": trial.arm_compression_mm,
+        "contact_t_s": trial.contact_t_s,
+        "contact_speed_m_s": trial.contact_speed_m_s,
+        "contact_pitch_deg": trial.contact_pitch_deg,
+        "pitch_range_deg": [trial.min_pitch_deg, trial.max_pitch_deg],
+        "wall_contacts": trial.wall_contacts,
+        "min_height_m": trial.min_height_m,
+        "max_tilt_deg": trial.max_tilt_deg,
+        "max_body_rate_deg_s": trial.max_body_rate_deg_s,
+        "settle_time_s": trial.settle_time_s,
+        "hover_time_s": trial.hover_time_s,
+        "imu_saturated_samples": trial.imu_saturated_samples,
+        "detection_latency_ms": trial.detection_latency_ms,
+        "detector": trial.detector,
+    }
 
 
 def wall_tag(friction: str = "coulomb", wall_mu: float | None = None) -> str:
@@ -263,7 +468,7 @@ def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: st
     sk.set_title("orientation, 0-1.5 s after contact (colour: time)")
     fig.suptitle(f"{robot.upper()} at {speed:g} m/s, contact angle {angle:g} deg "
                  f"(contact {trial.contact_speed_m_s:.2f} m/s, {trial.contact_pitch_deg:.0f} deg) "
-                 f"{'success' if trial.success else 'FAIL'}"
+                 f"paper-like {'success' if trial.success else 'FAIL'}, strict {'success' if trial.success_strict else 'FAIL'}"
                  + ("" if not wall_tag(friction, wall_mu) else f"\nwall friction: {friction}"
                     + ("" if wall_mu is None else f", mu {wall_mu:g}")))
     fig.tight_layout()
@@ -290,16 +495,19 @@ def cli_collision(args) -> int:
         print_json(summary)
         return 0
     print(f"{args.robot} at {args.speed:g} m/s, {args.angle:g} deg, wall friction {summary['friction']} "
-          f"mu {summary['wall_mu']:g}: {summary['successes']}/{args.trials} successes (paper: {PAPER_SUCCESS[args.robot]})")
+          f"mu {summary['wall_mu']:g}: {summary['successes']}/{args.trials} successes paper-like (P1-P4), "
+          f"{summary['successes_strict']}/{args.trials} strict (S1-S5) (paper: {PAPER_SUCCESS[args.robot]})")
     for r in results:
         lat = f"{r.detection_latency_ms:5.1f} ms" if r.detection_latency_ms is not None else "   -    "
         st = f"{r.settle_time_s:4.2f} s" if r.settle_time_s is not None else "  -   "
         cs = f"{r.contact_speed_m_s:4.2f} m/s {r.contact_pitch_deg:+5.1f} deg" if r.contact_speed_m_s is not None else ""
         amax = f"{r.a_max_m_s2:6.0f}" if r.a_max_m_s2 is not None else "   -  "
         arm = f" arm -{r.arm_compression_mm:4.1f} mm" if r.arm_compression_mm is not None else ""
-        print(f"  seed {r.seed:3d} {'ok  ' if r.success else 'FAIL'} contact {cs} a_max {amax} m/s^2{arm} "
-              f"detect {lat} settle {st} pitch [{r.min_pitch_deg or 0:+.0f}, {r.max_pitch_deg or 0:+.0f}] "
-              f"{'; '.join(r.reasons)}")
+        hv = f"{r.hover_time_s:4.2f} s" if r.hover_time_s is not None else "  -   "
+        why = "; ".join(r.reasons + [x for x in r.reasons_strict if x not in r.reasons])
+        print(f"  seed {r.seed:3d} {'ok  ' if r.success else 'FAIL'} strict {'ok  ' if r.success_strict else 'FAIL'} "
+              f"contact {cs} a_max {amax} m/s^2{arm} detect {lat} settle {st} hover {hv} "
+              f"contacts {r.wall_contacts} pitch [{r.min_pitch_deg or 0:+.0f}, {r.max_pitch_deg or 0:+.0f}] {why}")
     return 0
 
 
@@ -390,8 +598,10 @@ def paper_matrix(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq", "
             summary["pitch_range_deg"] = [[r.min_pitch_deg, r.max_pitch_deg] for r in results]
             summary["imu_saturated_samples"] = [r.imu_saturated_samples for r in results]
             summary["failures"] = [r.reasons for r in results if not r.success]
+            summary["failures_strict"] = [r.reasons_strict for r in results if not r.success_strict]
             out[f"{robot}_{speed:g}_{angle:g}"] = summary
-            print(f"{robot} {speed:g} m/s {angle:+g} deg: {summary['successes']}/{trials}", flush=True)
+            print(f"{robot} {speed:g} m/s {angle:+g} deg: {summary['successes']}/{trials} paper-like, "
+                  f"{summary['successes_strict']}/{trials} strict", flush=True)
             Path(out_dir).mkdir(parents=True, exist_ok=True)
             (Path(out_dir) / "matrix.json").write_text(json.dumps(out, indent=1, allow_nan=True))
     return out
@@ -429,9 +639,11 @@ def friction_study(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq",
             summary["contact_pitch_deg"] = [r.contact_pitch_deg for r in results]
             summary["pitch_range_deg"] = [[r.min_pitch_deg, r.max_pitch_deg] for r in results]
             summary["failures"] = [r.reasons for r in results if not r.success]
+            summary["failures_strict"] = [r.reasons_strict for r in results if not r.success_strict]
             key = f"{robot}_{friction}_mu{summary['wall_mu']:g}_{speed:g}_{angle:g}"
             out[key] = summary
-            print(f"{key}: {summary['successes']}/{trials}", flush=True)
+            print(f"{key}: {summary['successes']}/{trials} paper-like, "
+                  f"{summary['successes_strict']}/{trials} strict", flush=True)
             Path(out_dir).mkdir(parents=True, exist_ok=True)
             (Path(out_dir) / "friction_matrix.json").write_text(json.dumps(out, indent=1, allow_nan=True))
     if firsts:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from arq_experiments.cli import main as sim_main
-from arq_experiments.collision import _second_contact, _settle_time, run_trial
+from arq_experiments.collision import PAPER_LIKE, Criterion, _contact_count, _second_contact, _settle_time, run_trial
 
 
 @pytest.mark.slow
@@ -18,12 +18,44 @@ def test_collision_cli_json_contract_and_arq_recovers(capsys):
     assert rc == 0 and out.count("\n") == 1
     d = json.loads(out)
     assert set(d) == {"robot", "speed_m_s", "angle_deg", "trials", "successes", "success_rate", "a_max_m_s2",
-                      "detection_latency_ms", "settle_time_s", "friction", "wall_mu"}
+                      "detection_latency_ms", "settle_time_s", "friction", "wall_mu",
+                      "successes_strict", "success_rate_strict", "trials_detail"}  # issue 10 (DESIGN.md s.6)
     assert d["friction"] == "coulomb" and d["wall_mu"] == 0.8  # the defaults: Table II's isotropic Coulomb wall
     assert d["robot"] == "arq" and d["trials"] == 1 and d["successes"] == 1 and d["success_rate"] == 1.0
     assert 0 <= d["detection_latency_ms"][0] <= 20  # Hall detection within a few frames of the contact
     assert 0 < d["settle_time_s"][0] <= 3.0
     assert d["a_max_m_s2"][0] > 50
+    assert d["successes_strict"] == 1 and d["success_rate_strict"] == 1.0
+    (td,) = d["trials_detail"]
+    assert {"seed", "success", "success_strict", "failure_reason", "a_max_m_s2", "max_arm_compression_mm",
+            "contact_pitch_deg", "wall_contacts", "min_height_m", "max_tilt_deg", "max_body_rate_deg_s",
+            "settle_time_s", "hover_time_s", "imu_saturated_samples", "detection_latency_ms", "detector",
+            "criteria"} <= set(td)
+    assert td["seed"] == 0 and td["success"] and td["success_strict"] and td["failure_reason"] is None
+    assert td["criteria"] and all(td["criteria"].values())
+    # the per-trial entry is the same trial as the aggregate lists
+    assert (td["a_max_m_s2"], td["settle_time_s"]) == (d["a_max_m_s2"][0], d["settle_time_s"][0])
+    assert td["detector"] == "hall" and td["wall_contacts"] == 1
+    assert 0 < td["max_arm_compression_mm"] < 30 and 0.5 < td["min_height_m"] < 1.1 and td["max_tilt_deg"] < 90
+    assert td["max_body_rate_deg_s"] > 10  # the wall's blow spins the robot up
+    assert 0 < td["hover_time_s"] <= 5.0
+
+
+@pytest.mark.slow
+def test_paper_like_scoring_allows_a_second_touch_strict_does_not():
+    """ARQ at 2 m/s, +30 deg leans on the wall a second time, then hovers (docs/results.md V-B item 2)."""
+    tr = run_trial("arq", 2.0, 30.0, seed=0)
+    assert tr.wall_contacts >= 2
+    assert not tr.criteria[Criterion.S4_ONE_CONTACT] and not tr.success_strict
+    assert any(r.startswith("S4") for r in tr.reasons_strict)
+    assert tr.success and tr.reasons == [] and all(tr.criteria[c] for c in PAPER_LIKE)
+
+
+def test_quad_at_minus_45_fails_both_scorings_on_the_floor():
+    tr = run_trial("quad", 2.0, -45.0, seed=0)
+    assert not tr.criteria[Criterion.P1_NO_FLOOR] and not tr.criteria[Criterion.S3_NO_FLOOR]
+    assert not tr.success and not tr.success_strict
+    assert tr.reasons[0].startswith("P1 touched the floor") and tr.min_height_m < 0.2
 
 
 def test_quad_detects_the_wall_with_the_imu():
@@ -69,8 +101,13 @@ def test_scoring_helpers():
     assert not _second_contact(t, c)
     c[7] = True  # back after 30 ms: the same contact (chatter)
     assert not _second_contact(t, c)
+    assert _contact_count(t, c) == 1
     c[20] = True  # back after 120 ms: a second contact
-    assert _second_contact(t, c)
+    assert _second_contact(t, c) and _contact_count(t, c) == 2
+    c[22] = True  # 20 ms later: still the second
+    c[40:45] = True  # a third
+    assert _contact_count(t, c) == 3
+    assert _contact_count(t, np.zeros_like(c)) == 0
     ok = np.array([False, True, False, True, True, True])
     assert _settle_time(np.arange(6) * 0.5, ok) == 1.5
     assert _settle_time(np.arange(3) * 1.0, np.array([True, True, False])) is None
