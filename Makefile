@@ -25,6 +25,11 @@ bench: $(STAMP)
 validate: $(STAMP)
 	$(VENV)/bin/arq-sim validate --plots $(OUT)/validation
 
+# collision envelope maps (docs/figures/envelope; ~10 min here, not part of `make test`)
+.PHONY: envelope
+envelope: $(STAMP)
+	$(VPY) -m arq_experiments.grid envelope --out docs/figures/envelope --workers 2
+
 firmware:
 	$(MAKE) -C firmware/arduino_hall
 
