@@ -177,10 +177,10 @@ def run_grid(specs: Sequence[TrialSpec], workers: int = 1,
 # ---- envelope maps ------------------------------------------------------------------------------
 
 #: Section V-B's cells (speed m/s, contact pitch deg) and the paper's outcome there, per robot.
-PAPER_CELLS = {(2.0, 0.0): ("10/10", "fairly good"), (3.5, 0.0): ("10/10", "0/10"),
-               (2.0, -45.0): ("10/10", "drops"), (2.0, -30.0): ("10/10", "fairly good"),
-               (2.0, -15.0): ("10/10", "fairly good"), (2.0, 15.0): ("10/10", "fairly good"),
-               (2.0, 30.0): ("10/10", "fairly good")}
+PAPER_CELLS = {(2.0, 0.0): ("10/10", "fair"), (3.5, 0.0): ("10/10", "0/10"),
+               (2.0, -45.0): ("10/10", "drops"), (2.0, -30.0): ("10/10", "fair"),
+               (2.0, -15.0): ("10/10", "fair"), (2.0, 15.0): ("10/10", "fair"),
+               (2.0, 30.0): ("10/10", "fair")}  # Quad: "fairly good" within -30..+30 deg, "drops" at -45
 #: The coarse default grid of `make envelope` (the paper's speeds and pitches plus the edges around them).
 ENVELOPE_SPEEDS_M_S = (1.0, 2.0, 3.5, 5.0)
 ENVELOPE_PITCHES_DEG = (-45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0)
@@ -228,20 +228,23 @@ def plot_envelope(rows: Sequence[dict], out_dir: str, key: str = "success") -> s
         for i, v in enumerate(speeds):
             for j, p in enumerate(pitches):
                 if not np.isnan(m[i, j]):
-                    ax.text(j, i, f"{m[i, j]:+.1f}" if title == "ARQ - Quad" else f"{m[i, j]:.1f}",
-                            ha="center", va="center", fontsize=8, color="w" if abs(m[i, j]) > 0.5 else "k")
+                    diff = title == "ARQ - Quad"
+                    dark = abs(m[i, j]) > 0.5 if diff else m[i, j] < 0.5  # viridis is dark at 0, RdBu at +-1
+                    ax.text(j, i + 0.12, f"{m[i, j]:+.1f}" if diff else f"{m[i, j]:.1f}",
+                            ha="center", va="center", fontsize=9, color="w" if dark else "k")
                 paper = PAPER_CELLS.get((v, p))
                 if paper is not None:
-                    ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ec="orange", lw=2.2))
+                    ax.add_patch(plt.Rectangle((j - 0.46, i - 0.46), 0.92, 0.92, fill=False, ec="red", lw=2.0))
                     label = {"ARQ": paper[0], "Quad": paper[1]}.get(title)
                     if label:
-                        ax.text(j, i - 0.33, f"paper {label}", ha="center", va="center", fontsize=6, color="orange")
+                        ax.text(j, i - 0.25, f"paper: {label}", ha="center", va="center", fontsize=5.5, color="k",
+                                bbox={"boxstyle": "round,pad=0.15", "fc": "w", "ec": "none", "alpha": 0.8})
         fig.colorbar(im, ax=ax, shrink=0.85)
     axes[0].set_ylabel("approach speed [m/s]")
     n_seeds = max((n for (_, n) in tab.values()), default=0)
     scoring = "paper-like (P1-P4)" if key == "success" else "strict (S1-S5)"
     fig.suptitle(f"Collision envelope, {scoring} success rate, {n_seeds} seed(s) per cell; "
-                 "orange: Section V-B's cells and the paper's result")
+                 "red: Section V-B's cells and the paper's result")
     fig.tight_layout()
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     path = str(Path(out_dir) / f"envelope_{'paper' if key == 'success' else 'strict'}.png")
