@@ -111,3 +111,15 @@ def test_scoring_helpers():
     ok = np.array([False, True, False, True, True, True])
     assert _settle_time(np.arange(6) * 0.5, ok) == 1.5
     assert _settle_time(np.arange(3) * 1.0, np.array([True, True, False])) is None
+
+
+@pytest.mark.slow
+def test_collision_human_output_and_plot_name_both_scorings(capsys, tmp_path):
+    rc = sim_main(["experiment", "collision", "--robot", "quad", "--speed", "2", "--angle", "30", "--trials", "1",
+                   "--plots", str(tmp_path)])
+    out = capsys.readouterr().out.splitlines()
+    assert rc == 0
+    # +30 deg: a second touch of the wall -- allowed by the paper-like score, not by the strict one
+    assert "1/1 successes paper-like (P1-P4), 0/1 strict (S1-S5)" in out[0]
+    assert "ok   strict FAIL" in out[1] and "contacts 2" in out[1] and "S4 second wall contact" in out[1]
+    assert (tmp_path / "collision_quad_2ms_30deg.png").stat().st_size > 10_000
