@@ -30,8 +30,10 @@ from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
 from arq_contracts.errors import UserError
+from arq_experiments.limits import COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S
 
 ROBOTS = ("arq", "quad")
+YAW_DEG = (-180.0, 180.0)
 WORKERS_MAX = 64
 SEEDS_MAX = 1000
 
@@ -100,9 +102,9 @@ class Grid:
         for r in self.robots:
             if r not in ROBOTS:
                 raise UserError(f"grid: robot must be one of {', '.join(ROBOTS)}, got {r!r}")
-        _check_range("speed_m_s", self.speeds_m_s, 0.1, 6.0)
-        _check_range("pitch_deg", self.pitches_deg, -60.0, 60.0)
-        _check_range("yaw_deg", self.yaws_deg, -180.0, 180.0)
+        _check_range("speed_m_s", self.speeds_m_s, *COLLISION_SPEED_M_S)
+        _check_range("pitch_deg", self.pitches_deg, *COLLISION_ANGLE_DEG)
+        _check_range("yaw_deg", self.yaws_deg, *YAW_DEG)
         for fr, mu in itertools.product(self.frictions, self.wall_mus):
             trial_walls(fr, mu)
         for r, prm in itertools.product(self.robots, self.params):
