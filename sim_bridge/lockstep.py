@@ -22,11 +22,14 @@ from .world import Truth, World, WorldConfig, default_walls
 class Lockstep:
     def __init__(self, robot: str = "arq", walls: Sequence | None = None, seed: int = 0, physics_hz: int = 1000,
                  start_pos_nwu_m=(0.0, 0.0, 0.0), control_hz: int = 500, start_yaw_rad: float = 0.0,
-                 gcs_link: bool = False, **world_kw):
+                 gcs_link: bool = False, strict: bool = True, **world_kw):
         """walls: sim_bridge.dynamics.Wall list (default: floor + wall at x = 2.75 m).
 
         Extra keyword arguments go to WorldConfig (autopilot=AutopilotConfig(...), params=..., ...).
         With gcs_link=True a second ("gcs") link with PX4's ground-station rates exists as well.
+        strict: an exception in the emulated PX4's MAVLink handlers propagates out of mavlink_in
+        (in process the bytes come from our own code, so that is a bug to see, not input to survive;
+        `serve` logs and drops instead).
         """
         links = {"companion": "onboard", "gcs": "normal"} if gcs_link else {"companion": "onboard"}
         cfg = WorldConfig(
@@ -38,6 +41,7 @@ class Lockstep:
             start_pos_nwu_m=tuple(float(v) for v in start_pos_nwu_m),
             start_yaw_rad=start_yaw_rad,
             links=links,
+            strict_endpoint=strict,
             **world_kw,
         )
         self.world = World(cfg)

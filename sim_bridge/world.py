@@ -77,6 +77,8 @@ class WorldConfig:
     links: dict | None = None  # {link_id: "onboard"|"normal"}; None = companion + gcs
     signing_key: bytes | None = None
     params: object | None = None  # RobotParams override (a user's own robot)
+    #: MAVLink handler exceptions re-raised (True) or logged and dropped (False); None: Px4Endpoint.STRICT_DEFAULT
+    strict_endpoint: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -130,7 +132,8 @@ class World:
         self.imu = ImuModel(cfg.imu, r_imu)
         self.estimator = MocapEstimator(cfg.mocap, r_mocap)
         self.motors = MotorModel(self.airframe.motor_time_constant_s, self.airframe.max_thrust_per_motor_N)
-        self.endpoint = Px4Endpoint(self.autopilot, links=cfg.links, signing_key=cfg.signing_key)
+        self.endpoint = Px4Endpoint(self.autopilot, links=cfg.links, signing_key=cfg.signing_key,
+                                    strict=cfg.strict_endpoint)
         self.hall = None
         if params.compliant:
             from .hall_emulator import HallEmulator

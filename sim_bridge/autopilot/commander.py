@@ -8,46 +8,30 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import IntEnum
 
+from arq_contracts.px4 import CUSTOM_MODES, MavResult, Px4Mode, Severity, mode_of
 
-class CmdResult(IntEnum):
-    """MAV_RESULT values."""
+#: MAV_RESULT values, as PX4 answers a command.
+CmdResult = MavResult
 
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-
-
-#: PX4 custom mode encoding: name -> (main_mode, sub_mode); custom_mode = main << 16 | sub << 24
-PX4_MODES: dict[str, tuple[int, int]] = {
-    "MANUAL": (1, 0),
-    "ALTCTL": (2, 0),
-    "POSCTL": (3, 0),
-    "TAKEOFF": (4, 2),
-    "HOLD": (4, 3),
-    "LAND": (4, 6),
-    "OFFBOARD": (6, 0),
-    "STABILIZED": (7, 0),
-}
+#: The PX4 modes this emulator knows; a DO_SET_MODE for any other is an unknown mode here.
+KNOWN_MODES: frozenset[Px4Mode] = frozenset({
+    Px4Mode.MANUAL, Px4Mode.ALTCTL, Px4Mode.POSCTL, Px4Mode.TAKEOFF, Px4Mode.HOLD, Px4Mode.LAND,
+    Px4Mode.OFFBOARD, Px4Mode.STABILIZED,
+})
 #: Modes this emulator flies. The others exist in PX4 but need an RC stick input we do not have.
-FLYABLE_MODES = ("POSCTL", "HOLD", "TAKEOFF", "LAND", "OFFBOARD")
+FLYABLE_MODES = (Px4Mode.POSCTL, Px4Mode.HOLD, Px4Mode.TAKEOFF, Px4Mode.LAND, Px4Mode.OFFBOARD)
 
 
 def custom_mode_of(mode: str) -> int:
-    main, sub = PX4_MODES[mode]
-    return (main << 16) | (sub << 24)
+    """HEARTBEAT.custom_mode of a mode name (main << 16 | sub << 24)."""
+    return CUSTOM_MODES[Px4Mode(mode)].word
 
 
-def mode_from_main_sub(main: int, sub: int) -> str | None:
-    for name, (m, s) in PX4_MODES.items():
-        if m == main and (s == sub or (m != 4 and sub == 0)):
-            return name
-    if main == 4 and sub == 0:
-        return None  # AUTO without a sub-mode is ambiguous: PX4 answers it as a no-op we refuse
-    return None
+def mode_from_main_sub(main: int, sub: int) -> Px4Mode | None:
+    """The known mode DO_SET_MODE's (main, sub) names, None if none (the sub mode counts only under AUTO)."""
+    mode = mode_of(main, sub)
+    return mode if mode in KNOWN_MODES else None
 
 
 @dataclass(frozen=True)
@@ -76,7 +60,7 @@ class Event:
     """One line of the autopilot's log (also sent as STATUSTEXT)."""
 
     t_s: float
-    severity: int  # MAV_SEVERITY: 3 error, 4 warning, 6 info
+    severity: Severity
     text: str
 
 
@@ -84,7 +68,7 @@ class Event:
 class Commander:
     cfg: CommanderConfig = field(default_factory=CommanderConfig)
     armed: bool = False
-    mode: str = "POSCTL"
+    mode: Px4Mode = Px4Mode.POSCTL
     landed: bool = True
     failsafe: bool = False
     home_nwu_m: tuple[float, float, float] | None = None
@@ -120,18 +104,18 @@ class Commander:
         return t_s - self._last_sp_s <= self.cfg.offboard_loss_timeout_s
 
     # --- commands ----------------------------------------------------------------------------
-    def _set_mode(self, t_s: float, mode: str, why: str) -> None:
+    def _set_mode(self, t_s: float, mode: Px4Mode, why: str) -> None:
         if mode != self.mode:
-            self.log(t_s, 6, f"mode {self.mode} -> {mode} ({why})")
-            self.mode = mode
+            self.log(t_s, Severity.INFO, f"mode {self.mode} -> {mode} ({why})")
+            self.mode = Px4Mode(mode)
             self.mode_changed_at_s = t_s
 
     def request_mode(self, t_s: float, mode: str) -> tuple[CmdResult, str]:
         if mode not in FLYABLE_MODES:
             return CmdResult.TEMPORARILY_REJECTED, f"mode {mode} needs manual control input, not emulated"
-        if mode == "OFFBOARD" and not self.offboard_signal_ok(t_s):
+        if mode == Px4Mode.OFFBOARD and not self.offboard_signal_ok(t_s):
             return CmdResult.TEMPORARILY_REJECTED, f"OFFBOARD refused: no offboard setpoint in the last {self.cfg.offboard_loss_timeout_s:g} s"
-        if mode in ("TAKEOFF",) and not self.armed:
+        if mode == Px4Mode.TAKEOFF and not self.armed:
             return CmdResult.TEMPORARILY_REJECTED, "TAKEOFF refused: disarmed"
         if not self.estimate_valid:
             return CmdResult.TEMPORARILY_REJECTED, f"{mode} refused: no valid local position"
@@ -145,9 +129,9 @@ class Commander:
                 return CmdResult.ACCEPTED, ""
             if not self.estimate_valid and not force:
                 return CmdResult.TEMPORARILY_REJECTED, "Arming denied: no valid local position estimate"
-            if self.mode == "LAND" and not force:
+            if self.mode == Px4Mode.LAND and not force:
                 return CmdResult.TEMPORARILY_REJECTED, "Arming denied: vehicle in LAND"
-            if self.mode == "OFFBOARD" and not self.offboard_signal_ok(t_s) and not force:
+            if self.mode == Px4Mode.OFFBOARD and not self.offboard_signal_ok(t_s) and not force:
                 return CmdResult.TEMPORARILY_REJECTED, "Arming denied: OFFBOARD without setpoint stream"
             if not self.landed and not force:
                 return CmdResult.TEMPORARILY_REJECTED, "Arming denied: not landed"
@@ -156,7 +140,7 @@ class Commander:
             self._has_flown = False
             self._landed_since_s = t_s
             self.home_nwu_m = tuple(float(x) for x in pos_nwu_m)
-            self.log(t_s, 6, "Armed by external command")
+            self.log(t_s, Severity.INFO, "Armed by external command")
             return CmdResult.ACCEPTED, ""
         if not self.armed:
             return CmdResult.ACCEPTED, ""
@@ -168,10 +152,10 @@ class Commander:
     def disarm(self, t_s: float, why: str) -> None:
         if self.armed:
             self.armed = False
-            self.log(t_s, 6, f"Disarmed by {why}")
+            self.log(t_s, Severity.INFO, f"Disarmed by {why}")
         self.failsafe = False
-        if self.mode in ("LAND", "TAKEOFF"):
-            self._set_mode(t_s, "HOLD", "disarmed")
+        if self.mode in (Px4Mode.LAND, Px4Mode.TAKEOFF):
+            self._set_mode(t_s, Px4Mode.HOLD, "disarmed")
 
     # --- periodic ----------------------------------------------------------------------------
     def update(self, t_s: float, pos_nwu_m, vel_nwu_m_s, estimate_valid: bool) -> None:
@@ -189,7 +173,7 @@ class Commander:
                 self.landed = False
                 self._has_flown = True
                 self._landed_since_s = None
-                self.log(t_s, 6, "Takeoff detected")
+                self.log(t_s, Severity.INFO, "Takeoff detected")
         else:
             if h < c.landed_height_m and speed < c.landed_speed_m_s:
                 if self._maybe_landed_since_s is None:
@@ -198,20 +182,20 @@ class Commander:
                     self.landed = True
                     self._landed_since_s = t_s
                     self._maybe_landed_since_s = None
-                    self.log(t_s, 6, "Landing detected")
+                    self.log(t_s, Severity.INFO, "Landing detected")
             else:
                 self._maybe_landed_since_s = None
 
-        if self.armed and self.mode == "OFFBOARD" and not self.offboard_signal_ok(t_s):
+        if self.armed and self.mode == Px4Mode.OFFBOARD and not self.offboard_signal_ok(t_s):
             self.failsafe = True
             self._failsafe_since_s = t_s
             act = c.offboard_loss_action
-            self.log(t_s, 4, f"Failsafe: offboard signal lost (no setpoint for {c.offboard_loss_timeout_s:.1f} s), action {act}")
-            self._set_mode(t_s, "LAND" if act == "land" else "HOLD", "offboard loss")
-        if self.failsafe and self.mode == "HOLD" and c.offboard_loss_action == "hold_then_land":
+            self.log(t_s, Severity.WARNING, f"Failsafe: offboard signal lost (no setpoint for {c.offboard_loss_timeout_s:.1f} s), action {act}")
+            self._set_mode(t_s, Px4Mode.LAND if act == "land" else Px4Mode.HOLD, "offboard loss")
+        if self.failsafe and self.mode == Px4Mode.HOLD and c.offboard_loss_action == "hold_then_land":
             if t_s - self._failsafe_since_s >= c.failsafe_hold_s:
-                self._set_mode(t_s, "LAND", "failsafe hold time elapsed")
-        if self.armed and self.mode == "TAKEOFF" and self.home_nwu_m is not None:
+                self._set_mode(t_s, Px4Mode.LAND, "failsafe hold time elapsed")
+        if self.armed and self.mode == Px4Mode.TAKEOFF and self.home_nwu_m is not None:
             pass  # completion is decided by the autopilot (it knows the target)
 
         if self.armed and self.landed and self._landed_since_s is not None:
@@ -220,7 +204,7 @@ class Commander:
                 self.disarm(t_s, "auto disarm on ground" + (" after landing" if self._has_flown else " (no takeoff)"))
 
     def takeoff_complete(self, t_s: float) -> None:
-        self._set_mode(t_s, "HOLD", "takeoff complete")
+        self._set_mode(t_s, Px4Mode.HOLD, "takeoff complete")
 
     @property
     def custom_mode(self) -> int:

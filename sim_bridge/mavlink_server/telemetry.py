@@ -1,0 +1,226 @@
+"""What the emulated PX4 reports: one builder per MAVLink message, from the autopilot's state.
+
+Each builder is `(mav, vehicle, t_s) -> message | None` (None: nothing to report yet, e.g. no
+estimate). The autopilot works in NWU/FLU; every value changes frame here, through sim_bridge.ned,
+and nowhere else. Times (`time_boot_ms`, `time_usec`) are simulation time.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from arq_contracts.px4 import MavFrame, ModeFlag, PositionTargetIgnore, Px4Mode
+from arq_contracts.types import ImuSample
+
+from .. import ned
+from ..autopilot import Autopilot
+from ..autopilot import qmath as qm
+
+M = mavlink2
+NAN = float("nan")
+
+#: SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR_*) present and enabled.
+SENSORS_PRESENT = (
+    M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_VISION_POSITION
+    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK
+)
+#: HIGHRES_IMU.fields_updated: all 13 fields (acc, gyro, mag, abs/diff pressure, altitude, temperature).
+HIGHRES_ALL_FIELDS = (1 << 13) - 1
+#: Earth's field in the world frame [G], NWU (~0.21 G north, 0.43 G down).
+EARTH_FIELD_NWU_G = (0.21, 0.0, -0.43)
+#: What AUTOPILOT_VERSION reports: PX4 v1.14.0, release build (major << 24 | minor << 16 | patch << 8 | type).
+PX4_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255
+PX4_VERSION_UID = 0x4152510000000001  # "ARQ" + 1
+_MANUAL_MODES = (Px4Mode.POSCTL, Px4Mode.ALTCTL, Px4Mode.MANUAL, Px4Mode.STABILIZED)
+
+
+@dataclass
+class VehicleView:
+    """What the builders read: the autopilot and the latest IMU sample (the World sets it)."""
+
+    ap: Autopilot
+    imu: ImuSample | None = None
+
+
+Builder = Callable[[M.MAVLink, VehicleView, float], "M.MAVLink_message | None"]
+
+
+def _ms(t_s: float) -> int:
+    return int(t_s * 1000.0) & 0xFFFFFFFF
+
+
+def heartbeat(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    """Quadrotor, PX4, custom mode as PX4 packs it, base_mode flags as PX4 sets them for the mode."""
+    c = v.ap.commander
+    base = ModeFlag.CUSTOM_MODE_ENABLED
+    if c.mode in _MANUAL_MODES:
+        base |= ModeFlag.MANUAL_INPUT_ENABLED | ModeFlag.STABILIZE_ENABLED
+        if c.mode == Px4Mode.POSCTL:
+            base |= ModeFlag.GUIDED_ENABLED
+    else:
+        base |= ModeFlag.AUTO_ENABLED | ModeFlag.STABILIZE_ENABLED | ModeFlag.GUIDED_ENABLED
+    if c.armed:
+        base |= ModeFlag.SAFETY_ARMED
+    status = M.MAV_STATE_CRITICAL if c.failsafe else (M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY)
+    return mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, int(base), c.custom_mode, status)
+
+
+def attitude(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
+    e = v.ap.estimate
+    if e is None:
+        return None
+    r, p, y = qm.euler_of(ned.q_ned_frd_from_nwu_flu(e.q_wxyz))
+    w = ned.frd_from_flu(e.omega_flu_rad_s)
+    return mav.attitude_encode(_ms(t_s), r, p, y, w[0], w[1], w[2])
+
+
+def attitude_quaternion(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
+    e = v.ap.estimate
+    if e is None:
+        return None
+    q = ned.q_ned_frd_from_nwu_flu(e.q_wxyz)
+    w = ned.frd_from_flu(e.omega_flu_rad_s)
+    return mav.attitude_quaternion_encode(_ms(t_s), q[0], q[1], q[2], q[3], w[0], w[1], w[2], [0.0] * 4)
+
+
+def highres_imu(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
+    """Specific force and rates FRD, the Earth's field seen in the body frame, baro from the altitude."""
+    imu, e = v.imu, v.ap.estimate
+    if imu is None or e is None:
+        return None
+    a = ned.frd_from_flu(imu.accel_flu_m_s2)
+    g = ned.frd_from_flu(imu.gyro_flu_rad_s)
+    mag = ned.frd_from_flu(qm.qrotate_inv(e.q_wxyz, EARTH_FIELD_NWU_G))
+    alt = e.pos_nwu_m[2]
+    pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588  # ISA barometric formula
+    return mav.highres_imu_encode(
+        int(t_s * 1e6), a[0], a[1], a[2], g[0], g[1], g[2], mag[0], mag[1], mag[2],
+        pressure_hpa, 0.0, alt, 25.0, HIGHRES_ALL_FIELDS,
+    )
+
+
+def local_position_ned(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
+    e = v.ap.estimate
+    if e is None:
+        return None
+    p = ned.ned_from_nwu(e.pos_nwu_m)
+    vel = ned.ned_from_nwu(e.vel_nwu_m_s)
+    return mav.local_position_ned_encode(_ms(t_s), p[0], p[1], p[2], vel[0], vel[1], vel[2])
+
+
+def odometry(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
+    """Frame LOCAL_NED, child BODY_FRD: position, q, velocity in body FRD (as PX4 sends it), rates."""
+    e = v.ap.estimate
+    if e is None:
+        return None
+    p = ned.ned_from_nwu(e.pos_nwu_m)
+    q = ned.q_ned_frd_from_nwu_flu(e.q_wxyz)
+    v_body = ned.frd_from_flu(qm.qrotate_inv(e.q_wxyz, e.vel_nwu_m_s))
+    w = ned.frd_from_flu(e.omega_flu_rad_s)
+    cov = [NAN] * 21
+    return mav.odometry_encode(
+        int(t_s * 1e6), MavFrame.LOCAL_NED, MavFrame.BODY_FRD, p[0], p[1], p[2], q,
+        v_body[0], v_body[1], v_body[2], w[0], w[1], w[2], cov, cov, 0, M.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100,
+    )
+
+
+def attitude_target(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    ap = v.ap
+    q = ned.q_ned_frd_from_nwu_flu(ap.q_sp)
+    r = ned.frd_from_flu(ap.rate_sp)
+    return mav.attitude_target_encode(_ms(t_s), 0, q, r[0], r[1], r[2], float(ap.thrust_sp_norm))
+
+
+def position_target_local_ned(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    """The trajectory setpoint being flown; type_mask marks the unset (NaN) fields, as PX4 does."""
+    sp = v.ap.traj_sp
+    p = ned.ned_from_nwu(sp.pos_nwu_m)
+    vel = ned.ned_from_nwu(sp.vel_nwu_m_s)
+    a = ned.ned_from_nwu(sp.acc_nwu_m_s2)
+    tm = 0
+    for k, x in enumerate(p + vel + a):  # bit k ignores field k of (x, y, z, vx, ..., afz)
+        if not math.isfinite(x):
+            tm |= 1 << k
+    yaw = ned.heading_ned_from_nwu(sp.yaw_rad) if math.isfinite(sp.yaw_rad) else NAN
+    if not math.isfinite(yaw):
+        tm |= PositionTargetIgnore.YAW
+    yaw_rate = ned.heading_ned_from_nwu(sp.yawrate_rad_s) if math.isfinite(sp.yawrate_rad_s) else NAN
+    if not math.isfinite(yaw_rate):
+        tm |= PositionTargetIgnore.YAW_RATE
+    return mav.position_target_local_ned_encode(
+        _ms(t_s), MavFrame.LOCAL_NED, int(tm), p[0], p[1], p[2], vel[0], vel[1], vel[2], a[0], a[1], a[2],
+        yaw, yaw_rate,
+    )
+
+
+def sys_status(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    c = v.ap.commander
+    est = v.ap.estimate
+    est_ok = est is not None and est.valid
+    # Subsystems we do not have are reported healthy-but-absent (no geofence: MAVProxy would
+    # otherwise announce a "fence breach" on every connect).
+    health = SENSORS_PRESENT | M.MAV_SYS_STATUS_GEOFENCE
+    if not est_ok:
+        health &= ~(M.MAV_SYS_STATUS_SENSOR_VISION_POSITION | M.MAV_SYS_STATUS_PREARM_CHECK)
+    if not c.landed and not c.armed:
+        health &= ~M.MAV_SYS_STATUS_PREARM_CHECK
+    # load 25 %, battery 16.0 V, 12.00 A, 90 %
+    return mav.sys_status_encode(SENSORS_PRESENT, SENSORS_PRESENT, health, 250, 16000, 1200, 90, 0, 0, 0, 0, 0, 0)
+
+
+def extended_sys_state(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    c = v.ap.commander
+    if c.landed:
+        ls = M.MAV_LANDED_STATE_ON_GROUND
+    elif c.mode == Px4Mode.TAKEOFF:
+        ls = M.MAV_LANDED_STATE_TAKEOFF
+    elif c.mode == Px4Mode.LAND:
+        ls = M.MAV_LANDED_STATE_LANDING
+    else:
+        ls = M.MAV_LANDED_STATE_IN_AIR
+    return mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, ls)
+
+
+def home_position(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
+    h = v.ap.commander.home_nwu_m
+    if h is None:
+        return None
+    p = ned.ned_from_nwu(h)
+    # No GNSS indoors: a local home (lat/lon 0, altitude 0 mm AMSL), as PX4 reports with mocap only.
+    return mav.home_position_encode(0, 0, 0, p[0], p[1], p[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(t_s * 1e6))
+
+
+def autopilot_version(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
+    return mav.autopilot_version_encode(caps, PX4_VERSION, PX4_VERSION, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+                                        PX4_VERSION_UID)
+
+
+#: Messages a link can stream (SET_MESSAGE_INTERVAL) at the rates of streams.PROFILES.
+STREAMABLE: dict[int, Builder] = {
+    M.MAVLINK_MSG_ID_ATTITUDE: attitude,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: attitude_quaternion,
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: highres_imu,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: local_position_ned,
+    M.MAVLINK_MSG_ID_ODOMETRY: odometry,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: attitude_target,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: position_target_local_ned,
+    M.MAVLINK_MSG_ID_SYS_STATUS: sys_status,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state,
+    M.MAVLINK_MSG_ID_HOME_POSITION: home_position,
+}
+#: Messages a client can ask for once (MAV_CMD_REQUEST_MESSAGE): the streams, the heartbeat, the version.
+REQUESTABLE: dict[int, Builder] = {
+    **STREAMABLE,
+    M.MAVLINK_MSG_ID_HEARTBEAT: heartbeat,
+    M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version,
+}
