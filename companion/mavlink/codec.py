@@ -15,58 +15,49 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
 
+from arq_contracts.px4 import (AttitudeTargetIgnore, CustomMode, MainMode, MavCmd, MavFrame, ModeFlag,
+                               PositionTargetIgnore, Px4Mode, mode_of)
 from companion.mavlink import frames
 from arq_contracts.types import AttitudeTarget, AutopilotStatus, ImuSample, PositionTarget, VehicleState
 
-# PX4 custom modes: custom_mode = main << 16 | sub << 24 (px4_custom_mode.h)
-PX4_MAIN = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6, "STABILIZED": 7}
-PX4_AUTO_SUB = {"READY": 1, "TAKEOFF": 2, "HOLD": 3, "MISSION": 4, "RTL": 5, "LAND": 6}
-MODE_TO_MAIN_SUB = {
-    "MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "ACRO": (5, 0), "OFFBOARD": (6, 0), "STABILIZED": (7, 0),
-    "TAKEOFF": (4, 2), "HOLD": (4, 3), "MISSION": (4, 4), "RTL": (4, 5), "LAND": (4, 6),
-}
-_MAIN_SUB_TO_MODE = {v: k for k, v in MODE_TO_MAIN_SUB.items()}
-
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_AUTOPILOT_INVALID = 8
-MAV_TYPE_GCS = 6
-MAV_LANDED_STATE_ON_GROUND = 1
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_FRAME_LOCAL_NED = 1
-
+# PX4's modes, type_mask bits and command ids: the shared contract (arq_contracts/px4.py).
+MAV_MODE_FLAG_SAFETY_ARMED = int(ModeFlag.SAFETY_ARMED)
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = int(ModeFlag.CUSTOM_MODE_ENABLED)
 # SET_ATTITUDE_TARGET type_mask bits
-ATT_IGNORE_BODY_RATES = 1 | 2 | 4
-ATT_IGNORE_THRUST = 64
-ATT_IGNORE_ATTITUDE = 128
+ATT_IGNORE_BODY_RATES = int(AttitudeTargetIgnore.BODY_RATES)
+ATT_IGNORE_THRUST = int(AttitudeTargetIgnore.THROTTLE)
+ATT_IGNORE_ATTITUDE = int(AttitudeTargetIgnore.ATTITUDE)
 # SET_POSITION_TARGET_LOCAL_NED type_mask bits
-POS_IGNORE_POS = 1 | 2 | 4
-POS_IGNORE_VEL = 8 | 16 | 32
-POS_IGNORE_ACC = 64 | 128 | 256
-POS_IGNORE_YAW = 1024
-POS_IGNORE_YAW_RATE = 2048
+POS_IGNORE_POS = int(PositionTargetIgnore.POSITION)
+POS_IGNORE_VEL = int(PositionTargetIgnore.VELOCITY)
+POS_IGNORE_ACC = int(PositionTargetIgnore.ACCELERATION)
+POS_IGNORE_YAW = int(PositionTargetIgnore.YAW)
+POS_IGNORE_YAW_RATE = int(PositionTargetIgnore.YAW_RATE)
 
 # Message ids the companion asks for at the telemetry rate (SET_MESSAGE_INTERVAL).
-STREAM_IDS = {"ATTITUDE_QUATERNION": 31, "LOCAL_POSITION_NED": 32, "HIGHRES_IMU": 105}
-SLOW_STREAM_IDS = {"EXTENDED_SYS_STATE": 245}
+STREAM_IDS = {
+    "ATTITUDE_QUATERNION": mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    "LOCAL_POSITION_NED": mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+    "HIGHRES_IMU": mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU,
+}
+SLOW_STREAM_IDS = {"EXTENDED_SYS_STATE": mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE}
 
 
 def mode_name(custom_mode: int) -> str:
     """PX4 mode name from HEARTBEAT.custom_mode ("UNKNOWN(main/sub)" if not a known PX4 mode)."""
-    main = (int(custom_mode) >> 16) & 0xFF
-    sub = (int(custom_mode) >> 24) & 0xFF
-    if main != 4:
-        sub = 0
-    return _MAIN_SUB_TO_MODE.get((main, sub), f"UNKNOWN({main}/{sub})")
+    main, sub = CustomMode.unpack(custom_mode)
+    mode = mode_of(main, sub)
+    if mode is not None:
+        return mode.value
+    return f"UNKNOWN({main}/{sub if main == MainMode.AUTO else 0})"
 
 
 def set_mode_params(mode: str) -> tuple[float, float, float]:
     """(param1, param2, param3) of MAV_CMD_DO_SET_MODE for a PX4 mode name."""
-    main, sub = MODE_TO_MAIN_SUB[mode]
-    return float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)
+    c = Px4Mode(mode).custom
+    return float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(c.main), float(c.sub)
 
 
 def thrust_to_normalized(thrust_N: float, max_total_thrust_N: float) -> float:
@@ -81,7 +72,8 @@ def normalized_to_thrust(u: float, max_total_thrust_N: float) -> float:
 
 
 def is_autopilot_heartbeat(msg) -> bool:
-    return msg.get_type() == "HEARTBEAT" and msg.autopilot != MAV_AUTOPILOT_INVALID and msg.type != MAV_TYPE_GCS
+    return (msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink2.MAV_AUTOPILOT_INVALID
+            and msg.type != mavlink2.MAV_TYPE_GCS)
 
 
 @dataclass
@@ -118,7 +110,7 @@ class TelemetryState:
             self.mode = mode_name(msg.custom_mode)
             self.t_status_s = t_s
         elif kind == "EXTENDED_SYS_STATE":
-            self.landed = msg.landed_state == MAV_LANDED_STATE_ON_GROUND
+            self.landed = msg.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND
         elif kind == "HIGHRES_IMU":
             return imu_from_highres(t_s, msg)
         return None
@@ -188,27 +180,28 @@ def encode_position_target(mav, pt: PositionTarget, target_system: int, target_c
     a = frames.nwu_to_ned(pt.acc_nwu_m_s2) if pt.acc_nwu_m_s2 is not None else np.zeros(3)
     yaw = frames.yaw_nwu_to_ned(pt.yaw_rad) if pt.yaw_rad is not None else 0.0
     return mav.set_position_target_local_ned_encode(
-        _boot_ms(pt.t_s), target_system, target_component, MAV_FRAME_LOCAL_NED, position_type_mask(pt),
+        _boot_ms(pt.t_s), target_system, target_component, MavFrame.LOCAL_NED, position_type_mask(pt),
         *p.tolist(), *v.tolist(), *a.tolist(), float(yaw), 0.0)
 
 
 def encode_set_mode(mav, mode: str, target_system: int, target_component: int, confirmation: int = 0):
     p1, p2, p3 = set_mode_params(mode)
-    return mav.command_long_encode(target_system, target_component, MAV_CMD_DO_SET_MODE, confirmation,
+    return mav.command_long_encode(target_system, target_component, MavCmd.DO_SET_MODE, confirmation,
                                    p1, p2, p3, 0, 0, 0, 0)
 
 
 def encode_arm(mav, arm: bool, target_system: int, target_component: int, confirmation: int = 0):
-    return mav.command_long_encode(target_system, target_component, MAV_CMD_COMPONENT_ARM_DISARM, confirmation,
+    return mav.command_long_encode(target_system, target_component, MavCmd.COMPONENT_ARM_DISARM, confirmation,
                                    1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0)
 
 
 def encode_message_interval(mav, msg_id: int, rate_hz: float, target_system: int, target_component: int):
     interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
-    return mav.command_long_encode(target_system, target_component, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+    return mav.command_long_encode(target_system, target_component, MavCmd.SET_MESSAGE_INTERVAL, 0,
                                    float(msg_id), interval_us, 0, 0, 0, 0, 0)
 
 
 def encode_heartbeat(mav):
     """The companion's own 1 Hz heartbeat: an onboard computer (MAV_TYPE_ONBOARD_CONTROLLER, no autopilot)."""
-    return mav.heartbeat_encode(18, MAV_AUTOPILOT_INVALID, 0, 0, 4)
+    return mav.heartbeat_encode(mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
+                                mavlink2.MAV_STATE_ACTIVE)

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from arq_contracts.px4 import MavResult
 from companion.config import CompanionConfig
 from companion.mavlink import codec
 from arq_contracts.types import CoreInputs, CoreOutputs, ImuSample, Request, StampedHallFrame
 
-MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
-              5: "IN_PROGRESS", 6: "CANCELLED"}
+MAV_RESULT = {int(r): r.name for r in MavResult}
 _REQUEST_MODE = {Request.OFFBOARD: "OFFBOARD", Request.LAND: "LAND", Request.HOLD: "HOLD"}
 MAX_ATTEMPTS = 3
 
