@@ -63,3 +63,33 @@ def test_sequence_and_array_inputs_give_the_same_arrays(v, q):
 
 def test_batches_of_vectors_still_broadcast():
     assert np.array_equal(frames.nwu_to_ned(np.ones((2, 3))), [[1, -1, -1], [1, -1, -1]])
+
+
+# Absolute values for every direction (the round trips above would also pass an identity), worked
+# out by hand from PX4's conventions: world NED, body FRD, heading from north towards east.
+def test_each_direction_against_hand_made_vectors():
+    # 1 m north, 2 m west, 3 m up <-> 1 m north, -2 m east, -3 m down
+    assert np.array_equal(frames.nwu_to_ned((1.0, 2.0, 3.0)), [1.0, -2.0, -3.0])
+    assert np.array_equal(frames.ned_to_nwu((4.0, 5.0, 6.0)), [4.0, -5.0, -6.0])
+    # at rest PX4's accelerometer reads z = -g (FRD); the companion's FLU sample must read +g
+    assert np.array_equal(frames.frd_to_flu((0.0, 0.0, -9.81)), [0.0, 0.0, 9.81])
+    assert np.array_equal(frames.flu_to_frd((0.1, 0.2, 0.3)), [0.1, -0.2, -0.3])
+    # facing east in NED (+90 deg) is -90 deg about up
+    assert frames.yaw_ned_to_nwu(np.pi / 2) == -np.pi / 2
+
+
+def test_quaternions_against_hand_made_attitudes():
+    s = np.sin(np.pi / 4)
+    # nose west: +90 deg about up (NWU) is -90 deg about down (NED); the nose is at -east
+    q_ned = frames.q_nwu_flu_to_ned_frd((s, 0.0, 0.0, s))
+    assert np.allclose(q_ned, [s, 0.0, 0.0, -s])
+    assert np.allclose(_quat_to_R(q_ned) @ [1, 0, 0], [0.0, -1.0, 0.0])
+    # nose up 20 deg: +20 deg about FRD's right axis (PX4's positive pitch) is -20 deg about FLU's left axis
+    th = np.radians(20)
+    q_flu = frames.q_ned_frd_to_nwu_flu((np.cos(th / 2), 0.0, np.sin(th / 2), 0.0))
+    assert np.allclose(q_flu, [np.cos(th / 2), 0.0, -np.sin(th / 2), 0.0])
+    assert np.allclose(_quat_to_R(q_flu) @ [1, 0, 0], [np.cos(th), 0.0, np.sin(th)])  # nose above the horizon
+    # a 30 deg roll, right wing down, is +30 deg about forward in both frames: x is kept, not flipped
+    h = np.radians(15)
+    assert np.allclose(frames.q_ned_frd_to_nwu_flu((np.cos(h), np.sin(h), 0.0, 0.0)), [np.cos(h), np.sin(h), 0.0, 0.0])
+    assert np.allclose(frames.q_nwu_flu_to_ned_frd((0.5, 0.5, 0.5, 0.5)), [0.5, 0.5, -0.5, -0.5])
