@@ -8,7 +8,8 @@ Conventions (DESIGN.md s.3-4):
 - SI units, named in the field (`_m`, `_m_s`, `_rad`, `_N`, `_s`, `_us`, `_volts`).
 - Every input sample carries the time it was taken (`t_s`, the owner clock of DESIGN.md s.5).
 
-Only companion/mavlink/frames.py (and sim_bridge/mavlink_server.py) convert to NED/FRD.
+Only companion/mavlink/frames.py (the companion) and sim_bridge/ned.py (the simulator, its own) convert
+to NED/FRD, each at its MAVLink boundary.
 """
 from __future__ import annotations
 
