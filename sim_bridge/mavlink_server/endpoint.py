@@ -141,7 +141,7 @@ class Px4Endpoint:
             self._log(t_s, link.id, f"{msg.get_type()} handling failed and was dropped: {type(exc).__name__}: {exc}")
 
     # --- offboard setpoints ------------------------------------------------------------------
-    def _setpoint_result(self, t_s: float, link: Link, result) -> bool:
+    def _setpoint_result(self, t_s: float, link: Link, result: object) -> bool:
         """Count and log a rejection; True if the setpoint is good."""
         if isinstance(result, setpoints.Rejected):
             link.stats.setpoints_rejected += 1
@@ -149,7 +149,7 @@ class Px4Endpoint:
             return False
         return True
 
-    def _accepted(self, t_s: float, link: Link, sp) -> None:
+    def _accepted(self, t_s: float, link: Link, sp: OffboardSetpoint) -> None:
         self.ap.set_offboard(sp)
         link.stats.setpoints_accepted += 1
         mode = self.ap.commander.mode
