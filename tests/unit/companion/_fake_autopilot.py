@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as M
 
+from arq_contracts.px4 import Px4Mode
 from companion.mavlink import codec
 
 
@@ -49,9 +50,9 @@ class FakeAutopilot:
         if self.silent_from_s is not None and self.clock.now_s() >= self.silent_from_s:
             return []
         p = self._px4
-        main, sub = codec.MODE_TO_MAIN_SUB.get(self.mode, (3, 0))
+        mode = Px4Mode(self.mode) if self.mode in Px4Mode.__members__ else Px4Mode.POSCTL
         base = codec.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (codec.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
-        out = [p.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, main << 16 | sub << 24, 4),
+        out = [p.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, mode.custom.word, M.MAV_STATE_ACTIVE),
                p.local_position_ned_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
                p.attitude_quaternion_encode(0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), *self._acks]
         self._acks = []
