@@ -1,0 +1,228 @@
+"""The simulator side of PX4's simulator_mavlink link: a TCP server (PX4 connects to 4560+i) and
+the lockstep exchange, one step per HIL_SENSOR:
+
+    send HIL_SENSOR(t) [+ ODOMETRY due at t] [+ HIL_STATE_QUATERNION(t)]
+    wait for the HIL_ACTUATOR_CONTROLS PX4 computes from it (its time_usec is PX4's clock, i.e. t)
+    -> motor commands for [t, t + step]
+
+PX4's clock only moves with our HIL_SENSOR time stamps: when we stop, PX4's time stops. Before
+PX4's first answer (it boots, and skips a few) steps are paced to the wall clock and not waited
+for; after it, every step waits for its answer, with a timeout (PX4 dead or stuck -> Px4Error).
+"""
+from __future__ import annotations
+
+import select
+import socket
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from arq_contracts.errors import UserError
+from arq_contracts.types import ImuSample
+
+from . import hil_codec as hc
+from .mocap import MocapSample, MocapStream
+from .process import Px4Error
+
+M = mavlink2
+
+
+class _Sink:
+    def __init__(self):
+        self.buf = bytearray()
+
+    def write(self, data) -> None:
+        self.buf += data
+
+
+class SimulatorLink:
+    """TCP server for one PX4 (PX4 is the client and retries every 0.5 ms until we listen)."""
+
+    def __init__(self, port: int, host: str = "127.0.0.1"):
+        self.port = int(port)
+        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self.server.bind((host, self.port))
+        except OSError as exc:
+            self.server.close()
+            raise UserError(f"simulator port tcp://{host}:{self.port}: cannot bind ({exc.strerror or exc}); port in use?")
+        self.server.listen(1)
+        self.conn: socket.socket | None = None
+        self._sink = _Sink()
+        self._mav = mavlink2.MAVLink(self._sink, srcSystem=1, srcComponent=M.MAV_COMP_ID_SYSTEM_CONTROL + 1)
+        self._parser = mavlink2.MAVLink(None)
+        self._parser.robust_parsing = True
+        self.closed_by_peer = False
+
+    def accept(self, timeout_s: float, alive: Callable[[], None]) -> None:
+        """Wait for PX4 to connect; `alive()` raises if PX4 died meanwhile."""
+        deadline = time.monotonic() + timeout_s
+        while self.conn is None:
+            r, _, _ = select.select([self.server], [], [], 0.1)
+            if r:
+                self.conn, _ = self.server.accept()
+                self.conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                return
+            alive()
+            if time.monotonic() > deadline:
+                raise Px4Error(f"PX4 did not connect to the simulator port tcp 127.0.0.1:{self.port} within {timeout_s:g} s")
+
+    def send(self, msgs) -> None:
+        for m in msgs:
+            self._mav.send(m)
+        data = bytes(self._sink.buf)
+        self._sink.buf.clear()
+        try:
+            self.conn.sendall(data)
+        except OSError as exc:
+            self.closed_by_peer = True
+            raise Px4Error(f"PX4 closed the simulator link ({exc.strerror or exc})") from None
+
+    def receive(self, timeout_s: float) -> list:
+        """Messages that arrive within timeout_s (returns as soon as some have)."""
+        r, _, _ = select.select([self.conn], [], [], max(0.0, timeout_s))
+        if not r:
+            return []
+        try:
+            data = self.conn.recv(65536)
+        except OSError:
+            data = b""
+        if not data:
+            self.closed_by_peer = True
+            return []
+        return self._parser.parse_buffer(data) or []
+
+    def close(self) -> None:
+        for s in (self.conn, self.server):
+            if s is not None:
+                try:
+                    s.close()
+                except OSError:
+                    pass
+        self.conn = None
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    step_s: float = 0.004  # HIL_SENSOR period: 250 Hz, PX4's IMU_INTEG_RATE for simulation
+    mag_every: int = 2  # 125 Hz
+    baro_every: int = 5  # 50 Hz
+    ground_truth: bool = True  # HIL_STATE_QUATERNION (PX4's ground-truth log only)
+    gps: bool = False  # HIL_GPS at 10 Hz, for users who want GPS instead of mocap
+    mag_noise_gauss: float = 0.002
+    baro_noise_hPa: float = 0.012
+    answer_timeout_s: float = 3.0  # after PX4's first answer, per step
+    max_missed_answers: int = 3  # consecutive timed-out steps before PX4 counts as stuck
+    site: hc.Site = field(default_factory=hc.Site)
+
+
+@dataclass
+class BridgeStats:
+    steps: int = 0
+    answers: int = 0
+    missed: int = 0
+    wait_s: float = 0.0  # wall time spent waiting for PX4's answers
+    first_answer_t_s: float | None = None
+
+
+class Px4Bridge:
+    """One lockstep step per `exchange(t, imu, x, accel)`. `process` (a Px4Process) turns a
+    timeout into a Px4Error with the tail of PX4's log (and says so when PX4 has exited)."""
+
+    def __init__(self, link: SimulatorLink, cfg: BridgeConfig, mocap: MocapStream, max_thrust_per_motor_N: float,
+                 rng, process, realtime_before_first_answer: bool = True):
+        self.link = link
+        self.cfg = cfg
+        self.mocap = mocap
+        self.f_max_N = float(max_thrust_per_motor_N)
+        self.rng = rng
+        self.process = process
+        self.pace_boot = realtime_before_first_answer
+        self.stats = BridgeStats()
+        self.last: hc.ActuatorCommand | None = None
+        self.armed = False
+        self.statustext: list[str] = []
+        self._k = 0
+        self._wall_prev: float | None = None
+
+    def sensor_messages(self, t_s: float, imu: ImuSample, x, accel_nwu_m_s2) -> list:
+        """What PX4 gets at t_s: HIL_SENSOR (+ mag, baro on their rates), due mocap, ground truth."""
+        c = self.cfg
+        t_us = int(round(t_s * 1e6))
+        q = x[6:10].tolist()
+        mag = baro = None
+        if self._k % c.mag_every == 0:
+            m = hc.mag_body_frd_gauss(q, c.site)
+            n = self.rng.normal(0.0, c.mag_noise_gauss, 3).tolist()
+            mag = (m[0] + n[0], m[1] + n[1], m[2] + n[2])
+        if self._k % c.baro_every == 0:
+            b = hc.baro_at(float(x[2]), c.site)
+            baro = hc.Baro(b.abs_pressure_hPa + float(self.rng.normal(0.0, c.baro_noise_hPa)), b.pressure_alt_m,
+                           b.temperature_degC)
+        msgs = [hc.hil_sensor(t_us, imu.accel_flu_m_s2, imu.gyro_flu_rad_s, mag, baro)]
+        mc = self.mocap.cfg
+        for s in self.mocap.due(t_s):
+            msgs.append(hc.odometry(int(round(s.t_capture_s * 1e6)), s.pos_nwu_m, s.q_wxyz, s.vel_nwu_m_s,
+                                    mc.pos_noise_m, mc.att_noise_rad, mc.vel_noise_m_s))
+        if c.gps and self._k % max(1, round(0.1 / c.step_s)) == 0:
+            msgs.append(hc.hil_gps(t_us, x[0:3].tolist(), x[3:6].tolist(), c.site))
+        if c.ground_truth:
+            msgs.append(hc.hil_state_quaternion(t_us, x[0:3].tolist(), x[3:6].tolist(), q, x[10:13].tolist(),
+                                                accel_nwu_m_s2, c.site))
+        return msgs
+
+    def exchange(self, t_s: float, imu: ImuSample, x, accel_nwu_m_s2) -> list[float]:
+        """Send the step's messages, wait for PX4's answer, return the rotor thrust commands [N]."""
+        t_us = int(round(t_s * 1e6))
+        msgs = self.sensor_messages(t_s, imu, x, accel_nwu_m_s2)
+        self._k += 1
+        self.stats.steps += 1
+        if self.last is None and self.pace_boot:
+            # PX4 boots in wall time: do not race its clock ahead while nothing answers
+            now = time.monotonic()
+            if self._wall_prev is not None:
+                delay = self._wall_prev + self.cfg.step_s - now
+                if delay > 0:
+                    time.sleep(delay)
+            self._wall_prev = time.monotonic()
+        self.link.send(msgs)
+        w0 = time.monotonic()
+        got = self._await_answer(t_us)
+        self.stats.wait_s += time.monotonic() - w0
+        if got:
+            self.stats.answers += 1
+            if self.stats.first_answer_t_s is None:
+                self.stats.first_answer_t_s = t_s
+        if self.last is None:
+            return [0.0, 0.0, 0.0, 0.0]
+        self.armed = self.last.armed
+        return hc.motor_thrusts_N(self.last, self.f_max_N)
+
+    def _await_answer(self, t_us: int) -> bool:
+        """True when the answer to the step at t_us came (an answer stamped >= t_us)."""
+        booting = self.last is None
+        timeout = 0.002 if booting else self.cfg.answer_timeout_s
+        deadline = time.monotonic() + timeout
+        while True:
+            for m in self.link.receive(max(0.0, deadline - time.monotonic())):
+                if m.get_type() == "HIL_ACTUATOR_CONTROLS":
+                    self.last = hc.actuator_command(m)
+                    if self.last.time_us >= t_us:
+                        self.stats.missed = 0
+                        return True
+            if self.link.closed_by_peer:
+                time.sleep(0.2)  # let an exit code appear
+                self.process.check_alive()
+                raise self.process.error("closed the simulator link")
+            if time.monotonic() >= deadline:
+                if booting:
+                    return False
+                self.process.check_alive()
+                self.stats.missed += 1
+                if self.stats.missed >= self.cfg.max_missed_answers:
+                    raise self.process.error(f"stopped answering the simulator ({self.stats.missed} steps of "
+                                             f"{timeout:g} s without HIL_ACTUATOR_CONTROLS)")
+                return False

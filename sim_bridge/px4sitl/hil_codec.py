@@ -1,0 +1,195 @@
+"""Our world <-> PX4's simulator_mavlink messages, as pure functions (no sockets, no clock).
+
+PX4 reads (src/modules/simulation/simulator_mavlink/SimulatorMavlink.cpp):
+- HIL_SENSOR: body FRD; m/s^2, rad/s, gauss, hPa, degC, m. `fields_updated` counts a group only when
+  all its bits are set: accel 0x7, gyro 0x38, mag 0x1C0, baro 0x1A00 (abs_pressure bit 9,
+  pressure_alt bit 11, temperature bit 12). `id` 0 is the primary IMU; its `time_usec` sets PX4's clock.
+  PX4 scales IMU 0 into a FIFO of +-16 g / +-2000 deg/s (our IMU model clips at the same ranges).
+- ODOMETRY: pose in `frame_id` (LOCAL_NED here), velocity in `child_frame_id` (LOCAL_NED here),
+  q body FRD -> NED; `estimator_type` VISION or VIO reaches EKF2 (MOCAP goes to a topic EKF2 ignores).
+  The variances are diagonal entries 0, 6, 11 (x, y, z) and 15, 18, 20 (roll, pitch, yaw).
+  PX4 stamps it with its clock at arrival (not `time_usec`): latency is when we send it.
+- HIL_GPS (optional): lat/lon 1e7 deg, alt mm, eph/epv cm, velocities cm/s, cog cdeg.
+- HIL_STATE_QUATERNION: only PX4's ground-truth topics (never an estimator input).
+- HIL_ACTUATOR_CONTROLS (PX4 -> us): controls[0..3] the motors in 0..1 (zeros while disarmed),
+  `mode` bit 128 armed, `flags` bit 0 lockstep.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from arq_contracts.types import GRAVITY_M_S2
+
+from ._ned import flu_to_frd, nwu_to_ned, q_nwu_flu_to_ned_frd
+
+M = mavlink2
+NAN = float("nan")
+
+# HIL_SENSOR fields_updated groups (HIL_SENSOR_UPDATED_FLAGS bits)
+ACCEL_BITS = M.HIL_SENSOR_UPDATED_XACC | M.HIL_SENSOR_UPDATED_YACC | M.HIL_SENSOR_UPDATED_ZACC  # 0x7
+GYRO_BITS = M.HIL_SENSOR_UPDATED_XGYRO | M.HIL_SENSOR_UPDATED_YGYRO | M.HIL_SENSOR_UPDATED_ZGYRO  # 0x38
+MAG_BITS = M.HIL_SENSOR_UPDATED_XMAG | M.HIL_SENSOR_UPDATED_YMAG | M.HIL_SENSOR_UPDATED_ZMAG  # 0x1C0
+BARO_BITS = (M.HIL_SENSOR_UPDATED_ABS_PRESSURE | M.HIL_SENSOR_UPDATED_PRESSURE_ALT
+             | M.HIL_SENSOR_UPDATED_TEMPERATURE)  # 0x1A00
+ARMED_FLAG = M.MAV_MODE_FLAG_SAFETY_ARMED  # 128 in HIL_ACTUATOR_CONTROLS.mode
+LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
+
+EARTH_RADIUS_M = 6_371_000.0
+# PX4's standard atmosphere (lib/atmosphere: getAltitudeFromPressure), so its baro altitude is ours
+_T1_K = 15.0 + 273.15
+_LAPSE_K_M = -6.5 / 1000.0
+_R_J_KG_K = 287.05
+_G0 = 9.80665
+_P1_HPA = 1013.25
+
+
+@dataclass(frozen=True)
+class Site:
+    """Where the simulated lab is: PX4 SITL's default home, and an Earth field with declination 0
+    (mocap north is magnetic north, so a magnetometer never contradicts the mocap yaw)."""
+
+    lat_deg: float = 47.397742
+    lon_deg: float = 8.545594
+    alt_amsl_m: float = 488.0
+    mag_strength_gauss: float = 0.48
+    mag_inclination_deg: float = 63.0
+
+    @property
+    def mag_ned_gauss(self) -> tuple[float, float, float]:
+        inc = math.radians(self.mag_inclination_deg)
+        return (self.mag_strength_gauss * math.cos(inc), 0.0, self.mag_strength_gauss * math.sin(inc))
+
+
+@dataclass(frozen=True)
+class Baro:
+    abs_pressure_hPa: float
+    pressure_alt_m: float
+    temperature_degC: float
+
+
+def _rotate_inv(q_wxyz: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
+    """R(q)^T v for a unit quaternion q (world vector -> body)."""
+    w, x, y, z = (float(c) for c in q_wxyz)
+    vx, vy, vz = (float(c) for c in v)
+    # R^T = R(q*) : rotate by the conjugate
+    x, y, z = -x, -y, -z
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
+def mag_body_frd_gauss(q_nwu_flu: Sequence[float], site: Site = Site()) -> tuple[float, float, float]:
+    """The Earth field as a body-fixed magnetometer sees it, FRD [gauss]."""
+    return _rotate_inv(q_nwu_flu_to_ned_frd(q_nwu_flu), site.mag_ned_gauss)
+
+
+def baro_at(height_m: float, site: Site = Site()) -> Baro:
+    """Static pressure and temperature at `height_m` above the lab floor (PX4's standard atmosphere)."""
+    alt = site.alt_amsl_m + float(height_m)
+    p = _P1_HPA * ((alt * _LAPSE_K_M + _T1_K) / _T1_K) ** (-_G0 / (_LAPSE_K_M * _R_J_KG_K))
+    return Baro(p, alt, _T1_K + _LAPSE_K_M * alt - 273.15)
+
+
+def hil_sensor(time_us: int, accel_flu_m_s2: Sequence[float], gyro_flu_rad_s: Sequence[float],
+               mag_frd_gauss: Sequence[float] | None = None, baro: Baro | None = None,
+               imu_id: int = 0) -> mavlink2.MAVLink_hil_sensor_message:
+    """HIL_SENSOR with the IMU always and the magnetometer / barometer when given (their bits set)."""
+    a = flu_to_frd(accel_flu_m_s2)
+    g = flu_to_frd(gyro_flu_rad_s)
+    bits = ACCEL_BITS | GYRO_BITS
+    mx = my = mz = 0.0
+    if mag_frd_gauss is not None:
+        mx, my, mz = (float(c) for c in mag_frd_gauss)
+        bits |= MAG_BITS
+    p = alt = temp = 0.0
+    if baro is not None:
+        p, alt, temp = baro.abs_pressure_hPa, baro.pressure_alt_m, baro.temperature_degC
+        bits |= BARO_BITS
+    return M.MAVLink_hil_sensor_message(int(time_us), a[0], a[1], a[2], g[0], g[1], g[2], mx, my, mz,
+                                        p, 0.0, alt, temp, bits, imu_id)
+
+
+def odometry(time_us: int, pos_nwu_m: Sequence[float], q_nwu_flu: Sequence[float],
+             vel_nwu_m_s: Sequence[float] | None, pos_std_m: float, att_std_rad: float,
+             vel_std_m_s: float, reset_counter: int = 0) -> mavlink2.MAVLink_odometry_message:
+    """Motion capture as ODOMETRY (VISION): pose in LOCAL_NED, velocity in LOCAL_NED (or unset)."""
+    p = nwu_to_ned(pos_nwu_m)
+    q = q_nwu_flu_to_ned_frd(q_nwu_flu)
+    v = nwu_to_ned(vel_nwu_m_s) if vel_nwu_m_s is not None else (NAN, NAN, NAN)
+    pose_cov = [0.0] * 21
+    for i in (0, 6, 11):
+        pose_cov[i] = pos_std_m * pos_std_m
+    for i in (15, 18, 20):
+        pose_cov[i] = att_std_rad * att_std_rad
+    vel_cov = [0.0] * 21
+    for i in (0, 6, 11):
+        vel_cov[i] = vel_std_m_s * vel_std_m_s if vel_nwu_m_s is not None else NAN
+    return M.MAVLink_odometry_message(int(time_us), M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_NED,
+                                      p[0], p[1], p[2], list(q), v[0], v[1], v[2], NAN, NAN, NAN,
+                                      pose_cov, vel_cov, reset_counter, M.MAV_ESTIMATOR_TYPE_VISION, 100)
+
+
+def lat_lon_of(pos_nwu_m: Sequence[float], site: Site = Site()) -> tuple[float, float, float]:
+    """(lat deg, lon deg, alt AMSL m) of a lab position (flat Earth around the site: < 1 mm over 100 m)."""
+    n, e, d = nwu_to_ned(pos_nwu_m)
+    lat = site.lat_deg + math.degrees(n / EARTH_RADIUS_M)
+    lon = site.lon_deg + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(site.lat_deg))))
+    return lat, lon, site.alt_amsl_m - d
+
+
+def hil_gps(time_us: int, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float], site: Site = Site(),
+            eph_m: float = 0.3, epv_m: float = 0.4, satellites: int = 16) -> mavlink2.MAVLink_hil_gps_message:
+    """A 3D fix at the true position and velocity (noise is the caller's)."""
+    lat, lon, alt = lat_lon_of(pos_nwu_m, site)
+    vn, ve, vd = nwu_to_ned(vel_nwu_m_s)
+    speed = math.hypot(vn, ve)
+    cog = round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0) % 36000 if speed > 0.1 else 65535
+    return M.MAVLink_hil_gps_message(int(time_us), 3, round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0),
+                                     round(eph_m * 100), round(epv_m * 100), min(65534, round(speed * 100)),
+                                     round(vn * 100), round(ve * 100), round(vd * 100), cog, satellites)
+
+
+def hil_state_quaternion(time_us: int, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float],
+                         q_nwu_flu: Sequence[float], omega_flu_rad_s: Sequence[float],
+                         accel_nwu_m_s2: Sequence[float], site: Site = Site()) -> mavlink2.MAVLink_hil_state_quaternion_message:
+    """Ground truth for PX4's log (vehicle_*_groundtruth topics)."""
+    lat, lon, alt = lat_lon_of(pos_nwu_m, site)
+    q = q_nwu_flu_to_ned_frd(q_nwu_flu)
+    w = flu_to_frd(omega_flu_rad_s)
+    v = nwu_to_ned(vel_nwu_m_s)
+    f_world = (float(accel_nwu_m_s2[0]), float(accel_nwu_m_s2[1]), float(accel_nwu_m_s2[2]) + GRAVITY_M_S2)
+    f_body = flu_to_frd(_rotate_inv(q_nwu_flu, f_world))
+    mg = [max(-32768, min(32767, round(c / GRAVITY_M_S2 * 1000.0))) for c in f_body]
+    clip16 = lambda x: max(-32768, min(32767, round(x)))  # noqa: E731 - the int16 fields
+    return M.MAVLink_hil_state_quaternion_message(
+        int(time_us), list(q), w[0], w[1], w[2], round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0),
+        clip16(v[0] * 100), clip16(v[1] * 100), clip16(v[2] * 100), 0, 0, mg[0], mg[1], mg[2])
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """What PX4 asked of the motors in one HIL_ACTUATOR_CONTROLS."""
+
+    time_us: int
+    motors_norm: tuple[float, ...]  # controls[0..n-1], NaN -> 0, clipped to 0..1
+    armed: bool
+    lockstep: bool
+
+
+def actuator_command(msg, n_motors: int = 4) -> ActuatorCommand:
+    """Decode a HIL_ACTUATOR_CONTROLS message (pymavlink object)."""
+    u = []
+    for c in list(msg.controls)[:n_motors]:
+        c = float(c)
+        u.append(0.0 if not math.isfinite(c) else min(1.0, max(0.0, c)))
+    return ActuatorCommand(int(msg.time_usec), tuple(u), bool(int(msg.mode) & ARMED_FLAG),
+                           bool(int(msg.flags) & LOCKSTEP_FLAG))
+
+
+def motor_thrusts_N(cmd: ActuatorCommand, max_thrust_per_motor_N: float) -> list[float]:
+    """Normalized motor commands -> thrust [N] per rotor: linear, as THR_MDL_FAC = 0 tells PX4
+    (sim_bridge.autopilot.airframe's thrust model). PX4 motor i is our arm i+1 (px4_params)."""
+    return [u * float(max_thrust_per_motor_N) for u in cmd.motors_norm]

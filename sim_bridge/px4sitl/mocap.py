@@ -1,0 +1,78 @@
+"""Motion capture for PX4's EKF2: truth sampled at the mocap rate with noise, delivered after a latency.
+
+Pure (time passed in, seeded randomness). The paper's robots flew on a 200 Hz motion-capture system
+(Section V-A); a real pipeline (cameras, host, radio/serial to the Pixhawk) adds several ms, so a
+sample captured at t_c reaches PX4 at the first bridge step >= t_c + latency_s. PX4 stamps it on
+arrival, so EKF2_EV_DELAY must be the mean delivery delay (`mean_delay_s`, set by px4_params).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MocapStreamConfig:
+    rate_hz: float = 200.0
+    latency_s: float = 0.005
+    pos_noise_m: float = 0.001
+    att_noise_rad: float = math.radians(0.2)
+    vel_noise_m_s: float = 0.01
+    send_velocity: bool = True
+
+    def mean_delay_s(self, bridge_step_s: float) -> float:
+        """Mean capture-to-delivery delay when samples leave on a bridge_step_s grid."""
+        period = 1.0 / self.rate_hz
+        # captures at k*period, delivered at the next multiple of bridge_step_s after capture + latency
+        n = 1000
+        delays = [math.ceil((k * period + self.latency_s) / bridge_step_s - 1e-9) * bridge_step_s - k * period
+                  for k in range(n)]
+        return sum(delays) / n
+
+
+@dataclass(frozen=True)
+class MocapSample:
+    t_capture_s: float
+    pos_nwu_m: tuple[float, float, float]
+    vel_nwu_m_s: tuple[float, float, float] | None
+    q_wxyz: tuple[float, float, float, float]  # body FLU -> world NWU
+
+
+def _qmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+class MocapStream:
+    """`capture(t, pos, vel, q)` when a mocap frame is taken; `due(t)` -> the samples to send now."""
+
+    def __init__(self, config: MocapStreamConfig = MocapStreamConfig(), rng: np.random.Generator | None = None):
+        self.cfg = config
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.period_s = 1.0 / config.rate_hz
+        self._queue: deque[MocapSample] = deque()
+        self.sent = 0
+
+    def capture(self, t_s: float, pos_nwu_m, vel_nwu_m_s, q_wxyz) -> MocapSample:
+        c = self.cfg
+        n = self.rng.normal(0.0, 1.0, 9).tolist()
+        pos = tuple(float(pos_nwu_m[i]) + c.pos_noise_m * n[i] for i in range(3))
+        vel = tuple(float(vel_nwu_m_s[i]) + c.vel_noise_m_s * n[3 + i] for i in range(3)) if c.send_velocity else None
+        dq = (1.0, 0.5 * c.att_noise_rad * n[6], 0.5 * c.att_noise_rad * n[7], 0.5 * c.att_noise_rad * n[8])
+        q = _qmul(tuple(float(v) for v in q_wxyz), dq)
+        nq = math.sqrt(sum(v * v for v in q))
+        s = MocapSample(float(t_s), pos, vel, tuple(v / nq for v in q))  # type: ignore[arg-type]
+        self._queue.append(s)
+        return s
+
+    def due(self, t_s: float) -> list[MocapSample]:
+        out = []
+        while self._queue and self._queue[0].t_capture_s + self.cfg.latency_s <= t_s + 1e-9:
+            out.append(self._queue.popleft())
+        self.sent += len(out)
+        return out
