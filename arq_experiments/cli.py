@@ -50,6 +50,11 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--truth-log", metavar="FILE", type=out_file, help="write ground truth (CSV, 100 Hz) to FILE")
     sv.add_argument("--duration", type=positive, help="stop after this many seconds (default: until Ctrl-C)")
     sv.add_argument("--seed", type=seed, default=0, help=SEED_HELP)
+    sv.add_argument("--autopilot", choices=["emulated", "px4"], default="emulated",
+                    help="emulated PX4 (default) or real PX4 SITL driven by our physics (docs/px4.md)")
+    sv.add_argument("--px4", metavar="DIR", type=nonempty, help="PX4 SITL build folder (bin/px4 + etc/; default $ARQ_PX4_DIR)")
+    sv.add_argument("--px4-log", metavar="DIR", type=nonempty,
+                    help="with --autopilot px4: put PX4's run folder (console, ULog) under DIR")
     add_handler(sv, "sim_bridge.serve:cli_serve")
 
     e = sub.add_parser("experiment", help="flight experiments of Section V-B/V-C in lockstep")

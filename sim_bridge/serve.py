@@ -447,6 +447,10 @@ def build_server(args: argparse.Namespace) -> Server:
 def cli_serve(args: argparse.Namespace) -> int:
     import signal
 
+    if getattr(args, "autopilot", "emulated") == "px4":
+        from .px4sitl.serve import cli_serve_px4
+
+        return cli_serve_px4(args)
     server = build_server(args)
     w = server.world
     lines = [f"arq-sim serve: robot {args.robot}, physics {w.cfg.physics_hz} Hz, walls: "

@@ -135,4 +135,54 @@ def run_dir_for(base: str | Path | None, tag: str = "px4") -> Path:
     return d
 
 
-__all__ = ["Px4Sitl", "Px4SitlConfig", "Px4Error", "run_dir_for"]
+class Px4Sih:
+    """PX4 with its own SIH quadrotor (no physics of ours): an instance index, the process, boot.
+
+    SIH paces itself to the wall clock (PX4_SIM_SPEED_FACTOR for faster). MAV_SYS_ID is 1 as on a
+    robot. `offboard_port` is where PX4 sends the companion's MAVLink.
+    """
+
+    def __init__(self, build: Px4Build, run_dir: str | Path, params: Mapping[str, float | int] | None = None,
+                 instances: tuple[int, int] = (0, 9), boot_timeout_s: float = 60.0):
+        self.build = build
+        self.run_dir = Path(run_dir)
+        self.params = {"MAV_SYS_ID": 1, **(params or {})}
+        self.instances = instances
+        self.boot_timeout_s = boot_timeout_s
+        self.lock: InstanceLock | None = None
+        self.process: Px4Process | None = None
+        self.boot_s: float | None = None
+
+    @property
+    def instance(self) -> int:
+        return self.lock.index
+
+    @property
+    def offboard_port(self) -> int:
+        return offboard_port(self.instance)
+
+    def start(self) -> "Px4Sih":
+        try:
+            self.lock = InstanceLock(*self.instances)
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            self.process = Px4Process(self.build, Px4Mode.SIH, self.run_dir, self.lock.index, self.params).start()
+            self.boot_s = self.process.wait_for(READY_MARKER, self.boot_timeout_s, what="was not ready for takeoff")
+            return self
+        except BaseException:
+            self.stop()
+            raise
+
+    def stop(self) -> None:
+        if self.process is not None:
+            self.process.stop()
+        if self.lock is not None:
+            self.lock.release()
+
+    def __enter__(self) -> "Px4Sih":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+__all__ = ["Px4Sitl", "Px4SitlConfig", "Px4Sih", "Px4Error", "run_dir_for"]
