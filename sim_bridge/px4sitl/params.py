@@ -127,7 +127,7 @@ def link_params() -> list[Param]:
         Param("MAV_1_CONFIG", 102, "TELEM 2 to the Odroid", Scope.PIXHAWK),
         Param("MAV_1_MODE", 2, "onboard stream set", Scope.PIXHAWK),
         Param("MAV_1_RATE", 0, "B/s; 0 = half the link's maximum", Scope.PIXHAWK),
-        Param("MAV_1_FORWARD", 0, "", Scope.PIXHAWK),
+        Param("MAV_1_FORWARD", 0, "no forwarding to other links", Scope.PIXHAWK),
         Param("SER_TEL2_BAUD", 921600, "baud", Scope.PIXHAWK),
     ]
 
@@ -163,7 +163,8 @@ def render_params_file(robot_name: str, table: list[Param]) -> str:
         else:
             v = float(p.value)
             assert math.isfinite(v)
-            lines.append(f"1\t1\t{p.name}\t{v:.6g}\t9")
+            text = f"{v:.6g}"
+            lines.append(f"1\t1\t{p.name}\t{text if any(c in text for c in '.e') else text + '.0'}\t9")
     return "\n".join(lines) + "\n"
 
 
