@@ -38,6 +38,13 @@ BARO_BITS = (M.HIL_SENSOR_UPDATED_ABS_PRESSURE | M.HIL_SENSOR_UPDATED_PRESSURE_A
 ARMED_FLAG = M.MAV_MODE_FLAG_SAFETY_ARMED  # 128 in HIL_ACTUATOR_CONTROLS.mode
 LOCKSTEP_FLAG = 1  # HIL_ACTUATOR_CONTROLS.flags bit 0
 
+# PX4 converts IMU 0 to int16 FIFO counts (accel g/2048 per count, gyro 2000/32768 deg/s per count):
+# a value past +-32767 counts wraps around in its float -> int16 conversion (an impact then reads as
+# the opposite acceleration), so the HIL boundary clips to what a real 16 g / 2000 deg/s IMU can say.
+PX4_G = 9.80665
+ACCEL_LIMIT_M_S2 = 32767.0 * PX4_G / 2048.0 * (1.0 - 1e-6)
+GYRO_LIMIT_RAD_S = 32767.0 * math.radians(2000.0 / 32768.0) * (1.0 - 1e-6)
+
 EARTH_RADIUS_M = 6_371_000.0
 # PX4's standard atmosphere (lib/atmosphere: getAltitudeFromPressure), so its baro altitude is ours
 _T1_K = 15.0 + 273.15
@@ -96,9 +103,11 @@ def baro_at(height_m: float, site: Site = Site()) -> Baro:
 def hil_sensor(time_us: int, accel_flu_m_s2: Sequence[float], gyro_flu_rad_s: Sequence[float],
                mag_frd_gauss: Sequence[float] | None = None, baro: Baro | None = None,
                imu_id: int = 0) -> mavlink2.MAVLink_hil_sensor_message:
-    """HIL_SENSOR with the IMU always and the magnetometer / barometer when given (their bits set)."""
-    a = flu_to_frd(accel_flu_m_s2)
-    g = flu_to_frd(gyro_flu_rad_s)
+    """HIL_SENSOR with the IMU always and the magnetometer / barometer when given (their bits set).
+    The IMU is clipped to PX4's +-16 g / +-2000 deg/s FIFO (ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S)."""
+    al, gl = ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
+    a = tuple(min(al, max(-al, c)) for c in flu_to_frd(accel_flu_m_s2))
+    g = tuple(min(gl, max(-gl, c)) for c in flu_to_frd(gyro_flu_rad_s))
     bits = ACCEL_BITS | GYRO_BITS
     mx = my = mz = 0.0
     if mag_frd_gauss is not None:

@@ -122,10 +122,17 @@ def test_imu_model_saturates_where_px4s_fifo_does():
     assert cfg.accel_range_m_s2 == pytest.approx(16 * 9.81, rel=1e-3)
     assert cfg.gyro_range_rad_s == pytest.approx(math.radians(2000))
     imu = ImuModel(cfg, np.random.default_rng(0))
-    s = imu.sample(0.0, LEVEL, (300.0, 0.0, 0.0), (0.0, 0.0, 50.0))
-    m = hc.hil_sensor(0, s.accel_flu_m_s2, s.gyro_flu_rad_s)
-    assert imu.saturated and m.xacc == pytest.approx(cfg.accel_range_m_s2)
-    assert m.zgyro == pytest.approx(-cfg.gyro_range_rad_s)
+    s = imu.sample(0.0, LEVEL, (-330.0, 0.0, 0.0), (0.0, 0.0, 50.0))  # a wall impact: -34 g
+    m = roundtrip(hc.hil_sensor(0, s.accel_flu_m_s2, s.gyro_flu_rad_s))
+    assert imu.saturated and m.xacc == pytest.approx(-cfg.accel_range_m_s2, rel=1e-3)
+    assert m.zgyro == pytest.approx(-cfg.gyro_range_rad_s, rel=1e-3)
+    # what PX4 does with IMU 0 (SimulatorMavlink::update_sensors): float32 value / scale -> int16 counts.
+    # 16 * 9.81 m/s^2 is 32779 counts of g/2048 and would wrap to +32757: the impact would read as a push
+    counts = lambda v, scale: int(np.float32(v) / np.float32(scale))  # noqa: E731 - C's truncation
+    acc_scale, gyro_scale = 9.80665 / 2048.0, math.radians(2000.0 / 32768.0)
+    assert -32768 <= counts(m.xacc, acc_scale) <= -32766
+    assert -32768 <= counts(m.zgyro, gyro_scale) <= -32766
+    assert counts(-16 * GRAVITY_M_S2, acc_scale) < -32768  # why the codec clips
 
 
 def test_mocap_stream_latency_rate_and_mean_delay():

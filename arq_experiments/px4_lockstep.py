@@ -1,0 +1,164 @@
+"""The real companion flying real PX4 SITL in lockstep with our physics, on simulated time.
+
+Like arq_experiments.runner.LockstepRun, but the autopilot is PX4 (sim_bridge.px4sitl): PX4 is a
+process on UDP, as on the robot; the world steps one PX4 exchange per companion cycle (both 4 ms).
+Each cycle, at sim time t:
+
+  1. drain PX4's telemetry for t: read the companion's UDP socket until it is quiet (PX4's MAVLink
+     thread wakes when its clock moves, i.e. after our HIL_SENSOR, and sends within a fraction of a ms);
+  2. the Nano's bytes since the last cycle; core.step(t, inputs) -> setpoints and requests;
+  3. send them to PX4 (UDP 14580+i), which stamps them on its clock (= t);
+  4. advance the world 4 ms: one HIL_SENSOR -> PX4 -> HIL_ACTUATOR_CONTROLS exchange.
+
+PX4 is not bit-reproducible (its threads run on the wall clock between our steps), so two runs of a
+seed differ slightly. (When companion/cycle.py's transport interface lands on main this becomes
+one more transport of it.)
+"""
+from __future__ import annotations
+
+import math
+import select
+import socket
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from arq_contracts.errors import UserError
+from arq_contracts.types import StampedHallFrame
+from companion.config import CompanionConfig
+from companion.control.se3 import tilt_of
+from companion.core import CompanionCore
+from companion.hall.codec import FrameDecoder
+from companion.mavlink.session import OffboardSession
+from sim_bridge.px4sitl.session import Px4Sitl
+
+QUIET_S = 0.0005  # telemetry drained once nothing arrived for this long after the step
+DRAIN_MAX_S = 0.02
+
+
+class _Wire:
+    def __init__(self):
+        self.buf = bytearray()
+
+    def write(self, data) -> None:
+        self.buf += data
+
+
+def drain_udp(sock: socket.socket, quiet_s: float = QUIET_S, max_s: float = DRAIN_MAX_S) -> bytes:
+    """Everything that arrives until the socket has been quiet for quiet_s (at most max_s)."""
+    out = bytearray()
+    t_end = time.monotonic() + max_s
+    while True:
+        r, _, _ = select.select([sock], [], [], quiet_s)
+        if not r:
+            return bytes(out)
+        while True:
+            try:
+                out += sock.recv(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+        if time.monotonic() > t_end:
+            return bytes(out)
+
+
+@dataclass
+class Px4Trace:
+    t_s: list = field(default_factory=list)
+    pos: list = field(default_factory=list)
+    tilt_deg: list = field(default_factory=list)
+    phase: list = field(default_factory=list)
+    ref_pos: list = field(default_factory=list)
+    armed: list = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+@dataclass
+class Px4RunResult:
+    trace: dict
+    summary: dict
+    first_contact_t_s: float | None
+    failures: list
+    wall_s: float
+    sim_s: float
+
+
+class Px4LockstepRun:
+    """A companion mission on a started Px4Sitl. `run(t_max_s)` -> Px4RunResult."""
+
+    def __init__(self, sitl: Px4Sitl, mission: str, config: CompanionConfig):
+        if abs(1.0 / config.control.rate_hz - sitl.cfg.bridge.step_s) > 1e-9:
+            raise UserError(f"the companion's rate {config.control.rate_hz:g} Hz must equal PX4's lockstep rate "
+                            f"{1.0 / sitl.cfg.bridge.step_s:g} Hz")
+        self.sitl = sitl
+        self.world = sitl.world
+        self.cfg = config
+        self.dt_s = sitl.cfg.bridge.step_s
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind(("127.0.0.1", sitl.offboard_port))
+        except OSError as exc:
+            self.sock.close()
+            raise UserError(f"udp 127.0.0.1:{sitl.offboard_port} (PX4's offboard link): cannot bind ({exc.strerror or exc})")
+        self.sock.setblocking(False)
+        self.px4_addr = ("127.0.0.1", 14580 + sitl.instance)
+        self.wire = _Wire()
+        self.mav = mavlink2.MAVLink(self.wire, srcSystem=config.link.system_id, srcComponent=config.link.component_id)
+        self.mav.robust_parsing = True
+        self.session = OffboardSession(self.mav, config)
+        self.decoder = FrameDecoder()
+        self.core = CompanionCore(config, mission)
+        self.trace = Px4Trace()
+
+    def _send(self) -> None:
+        data = bytes(self.wire.buf)
+        self.wire.buf.clear()
+        if data:
+            self.sock.sendto(data, self.px4_addr)
+
+    def cycle(self) -> None:
+        w, t = self.world, self.world.t_s
+        mav_bytes = drain_udp(self.sock)
+        hall_bytes = w.take_hall()
+        for msg in self.mav.parse_buffer(mav_bytes) or ():
+            self.session.receive(t, msg)
+        frames = tuple(StampedHallFrame(t, f) for f in self.decoder.feed(hall_bytes)) if hall_bytes else ()
+        out = self.core.step(t, self.session.inputs(frames))
+        for m in self.session.apply(t, out) + self.session.due(t):
+            self.mav.send(m)
+        self._send()
+        self._record(out)
+        w.advance(self.dt_s)
+
+    def _record(self, out) -> None:
+        x = self.world.state.x
+        tr = self.trace
+        tr.t_s.append(self.world.t_s)
+        tr.pos.append(x[0:3].copy())
+        tr.tilt_deg.append(math.degrees(tilt_of(tuple(x[6:10]))))
+        tr.phase.append(out.phase)
+        s = self.core.signals
+        tr.ref_pos.append((s.get("ref_px", np.nan), s.get("ref_py", np.nan), s.get("ref_pz", np.nan)))
+        tr.armed.append(self.world.armed)
+
+    def run(self, t_max_s: float, stop=None) -> Px4RunResult:
+        w0, t0 = time.monotonic(), self.world.t_s
+        try:
+            for m in self.session.stream_requests():
+                self.mav.send(m)
+            self._send()
+            while self.world.t_s - t0 < t_max_s and not self.core.done:
+                self.cycle()
+                if self.session.failures:
+                    break
+                if stop is not None and stop(self):
+                    break
+        finally:
+            self.sock.close()
+        return Px4RunResult(self.trace.arrays(), self.core.summary(), self.world.first_wall_contact_t_s,
+                            list(self.session.failures), time.monotonic() - w0, self.world.t_s - t0)

@@ -1,0 +1,116 @@
+"""Finding a PX4 build, instance indices that never collide, PX4's environment, failures as one line."""
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from arq_contracts.errors import UserError
+from sim_bridge.px4sitl.locate import locate_px4
+from sim_bridge.px4sitl.process import InstanceLock, Px4Error, Px4Mode, Px4Process, px4_environment
+
+
+def fake_build(tmp_path: Path, script: str) -> Path:
+    """A folder shaped like a PX4 SITL build whose bin/px4 is a shell script."""
+    root = tmp_path / "px4"
+    (root / "bin").mkdir(parents=True)
+    (root / "etc" / "init.d-posix").mkdir(parents=True)
+    (root / "etc" / "init.d-posix" / "rcS").write_text("")
+    (root / "bin" / "px4-alias.sh").write_text("alias commander='px4-commander --instance $px4_instance'\n")
+    px4 = root / "bin" / "px4"
+    px4.write_text("#!/bin/sh\n" + textwrap.dedent(script))
+    px4.chmod(0o755)
+    return root
+
+
+def test_locate_needs_a_folder(tmp_path):
+    with pytest.raises(UserError, match="--px4 DIR or set ARQ_PX4_DIR"):
+        locate_px4(None, environ={})
+    with pytest.raises(UserError, match="does not exist"):
+        locate_px4(str(tmp_path / "nope"), environ={})
+    with pytest.raises(UserError, match="no executable bin/px4"):
+        locate_px4(str(tmp_path), environ={})
+    root = fake_build(tmp_path, "exit 0")
+    assert locate_px4(None, environ={"ARQ_PX4_DIR": str(root)}).root == root.resolve()
+    assert locate_px4(str(root), environ={"ARQ_PX4_DIR": "/elsewhere"}).root == root.resolve()  # --px4 wins
+
+
+def test_instance_locks_never_share_an_index(tmp_path):
+    with InstanceLock(0, 9, lock_dir=tmp_path) as a, InstanceLock(0, 9, lock_dir=tmp_path) as b:
+        assert a.index != b.index
+        # another process sees both taken
+        code = ("import sys; from pathlib import Path; from sim_bridge.px4sitl.process import InstanceLock;"
+                f"l = InstanceLock(0, 9, lock_dir=Path({str(tmp_path)!r})); print(l.index)")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+        assert int(out) not in (a.index, b.index)
+    # released: the first index is free again (a crashed holder's flock goes with its process)
+    with InstanceLock(0, 9, lock_dir=tmp_path) as c:
+        assert c.index == min(a.index, b.index)
+
+
+def test_instance_lock_runs_out_in_one_line(tmp_path):
+    with InstanceLock(3, 3, lock_dir=tmp_path):
+        with pytest.raises(UserError, match=r"no free PX4 instance index in 3\.\.3"):
+            InstanceLock(3, 3, lock_dir=tmp_path)
+
+
+def test_environment_sets_model_and_parameters(tmp_path):
+    env = px4_environment(Px4Mode.EXTERNAL, {"EKF2_EV_CTRL": 15, "MPC_THR_HOVER": 0.58}, tmp_path,
+                          base={"PATH": "/usr/bin", "PX4_PARAM_STALE": "1", "HOME": "/root"})
+    assert env["PX4_SIM_MODEL"] == "none_iris" and "PX4_SIMULATOR" not in env
+    assert env["PX4_PARAM_EKF2_EV_CTRL"] == "15" and env["PX4_PARAM_MPC_THR_HOVER"] == "0.58"
+    assert "PX4_PARAM_STALE" not in env and env["HOME"] == "/root"
+    assert env["PATH"].startswith(str(tmp_path))
+    sih = px4_environment(Px4Mode.SIH, {}, tmp_path, base={})
+    assert (sih["PX4_SIMULATOR"], sih["PX4_SIM_MODEL"]) == ("sihsim", "sihsim_quadx")
+    with pytest.raises(UserError, match="not a PX4 name"):
+        px4_environment(Px4Mode.SIH, {"bad name": 1}, tmp_path, base={})
+
+
+def test_px4_that_fails_to_boot_is_one_line_with_its_log(tmp_path):
+    root = fake_build(tmp_path, """
+        echo "INFO  [px4] instance: $3"
+        echo "ERROR [simulator_mavlink] something is broken"
+        exit 3
+    """)
+    p = Px4Process(locate_px4(str(root), environ={}), Px4Mode.SIH, tmp_path / "run", 4).start()
+    try:
+        with pytest.raises(Px4Error) as e:
+            p.wait_for("Ready for takeoff", timeout_s=10.0)
+        msg = str(e.value)
+        assert "\n" not in msg and "exited with code 3" in msg and "something is broken" in msg
+        assert "instance 4" in msg
+    finally:
+        p.stop()
+
+
+def test_px4_that_never_gets_ready_times_out(tmp_path):
+    root = fake_build(tmp_path, "echo booting; exec sleep 30\n")
+    p = Px4Process(locate_px4(str(root), environ={}), Px4Mode.SIH, tmp_path / "run", 5).start()
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(Px4Error, match=r"was not ready within 0\.5 s .*booting"):
+            p.wait_for("Ready for takeoff", timeout_s=0.5, what="was not ready")
+    finally:
+        p.stop(timeout_s=1.0)
+    assert time.monotonic() - t0 < 5.0
+    assert not p.alive()
+
+
+def test_stop_is_clean_and_collects_ulogs(tmp_path):
+    # a PX4 stand-in that writes a log file under its working directory and exits on SIGINT
+    root = fake_build(tmp_path, """
+        mkdir -p log/2026-01-01 && echo data > log/2026-01-01/10_00_00.ulg
+        trap 'echo "PX4 Exiting..."; exit 0' INT
+        while true; do sleep 0.05; done
+    """)
+    p = Px4Process(locate_px4(str(root), environ={}), Px4Mode.EXTERNAL, tmp_path / "run", 6).start()
+    time.sleep(0.5)
+    assert p.alive()
+    assert p.stop(timeout_s=5.0) == 0
+    assert [x.name for x in p.ulogs] == ["2026-01-01_10_00_00.ulg"]
+    assert (tmp_path / "run" / "rootfs" / "bin" / "px4-commander").is_symlink()
+    assert "PX4 Exiting" in p.log_text()
