@@ -100,6 +100,7 @@ class Px4LockstepRun:
         self.cfg = config
         self.dt_s = sitl.cfg.bridge.step_s
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)  # never drop telemetry
         try:
             self.sock.bind(("127.0.0.1", sitl.offboard_port))
         except OSError as exc:

@@ -1,0 +1,51 @@
+"""The companion on real PX4 with our ARQ physics, in lockstep (simulated time: load-independent).
+
+PX4 gets only what a robot's Pixhawk gets: our IMU model, magnetometer and barometer, and the motion
+capture as ODOMETRY (VISION) at 200 Hz with its latency; the ground truth is for its log only.
+"""
+import numpy as np
+import pytest
+
+from companion.config import CompanionConfig
+from arq_experiments.px4_lockstep import Px4LockstepRun
+from sim_bridge.px4sitl.session import Px4Sitl, Px4SitlConfig
+
+pytestmark = [pytest.mark.px4, pytest.mark.slow]
+
+
+@pytest.fixture
+def sitl(px4_build, tmp_path):
+    with Px4Sitl(px4_build, Px4SitlConfig(robot="arq", instances=(1, 9)), tmp_path / "px4") as s:
+        yield s
+
+
+def test_hover_holds_height_within_5_cm(sitl):
+    assert sitl.boot_s < 30.0
+    r = Px4LockstepRun(sitl, "hover", CompanionConfig()).run(40.0)
+    assert r.summary["completed"] is True and not r.failures
+    tr = r.trace
+    hold = np.isin(tr["phase"], ("mission", "hover_post"))
+    assert hold.sum() > 250  # > 1 s at 250 Hz
+    err = tr["pos"][hold, 2] - np.asarray(tr["ref_pos"], dtype=float)[hold, 2]  # truth minus setpoint
+    assert np.abs(err).max() <= 0.05
+    assert tr["tilt_deg"][hold].max() < 5.0
+
+
+def test_wall_mission_hall_detection_recovery_landing_disarm(sitl):
+    run = Px4LockstepRun(sitl, "wall", CompanionConfig())
+    r = run.run(60.0)
+    s = r.summary
+    assert s["completed"] is True and not r.failures
+    assert len(s["impacts"]) == 1
+    imp = s["impacts"][0]
+    assert imp["direction_nwu"][0] > 0.95  # the wall is at +x
+    assert 1.5 < imp["speed_m_s"] < 2.5
+    assert r.first_contact_t_s is not None and 0.0 <= imp["t_s"] - r.first_contact_t_s < 0.010  # Hall, < 10 ms
+    assert s["final_pos_nwu_m"][2] < 0.1 and sitl.world.state.x[2] < 0.1  # landed (estimate and truth)
+    assert 1.5 < s["final_pos_nwu_m"][0] < 2.7  # short of the wall (2.75 m), not bounced away
+    # PX4's land detector disarms on its own (COM_DISARM_LAND = 2 s)
+    for _ in range(int(5.0 / sitl.cfg.bridge.step_s)):
+        if not sitl.world.armed:
+            break
+        sitl.world.advance(sitl.cfg.bridge.step_s)
+    assert not sitl.world.armed
