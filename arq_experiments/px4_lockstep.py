@@ -115,6 +115,7 @@ class Px4LockstepRun:
         self.decoder = FrameDecoder()
         self.core = CompanionCore(config, mission)
         self.trace = Px4Trace()
+        self.telemetry_age_ms: list[float] = []
 
     def _send(self) -> None:
         data = bytes(self.wire.buf)
@@ -127,6 +128,9 @@ class Px4LockstepRun:
         mav_bytes = drain_udp(self.sock)
         hall_bytes = w.take_hall()
         for msg in self.mav.parse_buffer(mav_bytes) or ():
+            boot_ms = getattr(msg, "time_boot_ms", None)
+            if boot_ms is not None:  # how old PX4's telemetry is when the companion gets it
+                self.telemetry_age_ms.append(t * 1000.0 - boot_ms)
             self.session.receive(t, msg)
         frames = tuple(StampedHallFrame(t, f) for f in self.decoder.feed(hall_bytes)) if hall_bytes else ()
         out = self.core.step(t, self.session.inputs(frames))

@@ -110,7 +110,7 @@ class BridgeConfig:
     step_s: float = 0.004  # HIL_SENSOR period: 250 Hz, PX4's IMU_INTEG_RATE for simulation
     mag_every: int = 2  # 125 Hz
     baro_every: int = 5  # 50 Hz
-    ground_truth: bool = True  # HIL_STATE_QUATERNION (PX4's ground-truth log only)
+    ground_truth_every: int = 5  # HIL_STATE_QUATERNION at 50 Hz, the rate PX4 logs it (0: never)
     gps: bool = False  # HIL_GPS at 10 Hz, for users who want GPS instead of mocap
     mag_noise_gauss: float = 0.002
     baro_noise_hPa: float = 0.012
@@ -169,7 +169,7 @@ class Px4Bridge:
                                     mc.pos_noise_m, mc.att_noise_rad, mc.vel_noise_m_s))
         if c.gps and self._k % max(1, round(0.1 / c.step_s)) == 0:
             msgs.append(hc.hil_gps(t_us, x[0:3].tolist(), x[3:6].tolist(), c.site))
-        if c.ground_truth:
+        if c.ground_truth_every and self._k % c.ground_truth_every == 0:
             msgs.append(hc.hil_state_quaternion(t_us, x[0:3].tolist(), x[3:6].tolist(), q, x[10:13].tolist(),
                                                 accel_nwu_m_s2, c.site))
         return msgs
