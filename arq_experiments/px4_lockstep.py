@@ -147,8 +147,8 @@ class Px4LockstepRun:
         tr.pos.append(x[0:3].copy())
         tr.tilt_deg.append(math.degrees(tilt_of(tuple(x[6:10]))))
         tr.phase.append(out.phase)
-        s = self.core.signals
-        tr.ref_pos.append((s.get("ref_px", np.nan), s.get("ref_py", np.nan), s.get("ref_pz", np.nan)))
+        s, nan3 = out.signals, (np.nan, np.nan, np.nan)  # the companion's reference
+        tr.ref_pos.append(s.ref_pos_nwu_m if s is not None and s.ref_pos_nwu_m is not None else nan3)
         tr.armed.append(self.world.armed)
 
     def run(self, t_max_s: float, stop=None) -> Px4RunResult:

@@ -33,7 +33,7 @@ def _signals(path: Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     num = lambda k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows])  # noqa: E731
-    return {"t_s": num("t_s"), "pz": num("pz"), "ref_pz": num("ref_pz"), "tilt_deg": num("tilt_deg"),
+    return {"t_s": num("t_s"), "pz": num("z_nwu_m"), "ref_pz": num("ref_z_nwu_m"), "tilt_deg": num("tilt_deg"),
             "phase": np.array([r["phase"] for r in rows])}
 
 
