@@ -65,6 +65,12 @@ def main() -> int:
           f"{st.answers}/{st.steps} steps")
     print(f"  telemetry age at the companion: median {np.median(age):.1f} ms, p99 {np.percentile(age, 99):.1f} ms, "
           f"max {age.max():.1f} ms ({len(age)} messages)")
+    tr = r.trace
+    hold = np.isin(tr["phase"], ("mission", "hover_post") if a.mission == "hover" else ("hover_pre",))
+    if hold.any():
+        e = tr["pos"][hold, 2] - np.asarray(tr["ref_pos"], dtype=float)[hold, 2]
+        print(f"  hover height error (truth - setpoint) in {'the hold' if a.mission == 'hover' else 'hover_pre'}: "
+              f"max {np.abs(e).max():.4f} m, mean |e| {np.abs(e).mean():.4f} m, max tilt {tr['tilt_deg'][hold].max():.2f} deg")
     print(f"  machine load (1 min): {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; logs: {work}")
     return 0
 
