@@ -1,4 +1,4 @@
-"""The companion on real PX4 with our ARQ physics, in lockstep (simulated time: load-independent).
+"""The companion on real PX4 with our ARQ and Quad physics, in lockstep (simulated time: load-independent).
 
 PX4 gets only what a robot's Pixhawk gets: our IMU model, magnetometer and barometer, and the motion
 capture as ODOMETRY (VISION) at 200 Hz with its latency; the ground truth is for its log only.
@@ -6,7 +6,7 @@ capture as ODOMETRY (VISION) at 200 Hz with its latency; the ground truth is for
 import numpy as np
 import pytest
 
-from companion.config import CompanionConfig
+from companion.config import CompanionConfig, config_from_dict
 from arq_experiments.px4_lockstep import Px4LockstepRun
 from sim_bridge.px4sitl.session import Px4Sitl, Px4SitlConfig
 
@@ -49,3 +49,19 @@ def test_wall_mission_hall_detection_recovery_landing_disarm(sitl):
             break
         sitl.world.advance(sitl.cfg.bridge.step_s)
     assert not sitl.world.armed
+
+
+def test_quad_wall_mission_with_imu_detection(px4_build, tmp_path):
+    from sim_bridge.dynamics import QUAD
+
+    cfg = config_from_dict({"vehicle": {"robot": "quad", "mass_kg": QUAD.mass_kg,
+                                        "max_total_thrust_N": 4 * QUAD.max_thrust_per_motor_N}})
+    with Px4Sitl(px4_build, Px4SitlConfig(robot="quad", instances=(1, 9)), tmp_path / "px4") as sitl:
+        r = Px4LockstepRun(sitl, "wall", cfg).run(60.0)
+    s = r.summary
+    assert s["completed"] is True and not r.failures
+    assert len(s["impacts"]) == 1  # from PX4's HIGHRES_IMU: the rigid robot has no Hall sensors
+    imp = s["impacts"][0]
+    assert imp["direction_nwu"][0] > 0.95 and 1.5 < imp["speed_m_s"] < 2.5
+    assert 0.0 <= imp["t_s"] - r.first_contact_t_s < 0.05
+    assert s["final_pos_nwu_m"][2] < 0.1 and 1.5 < s["final_pos_nwu_m"][0] < 2.7
