@@ -14,6 +14,12 @@ JSON_HELP = "print one JSON object on stdout and nothing else"
 PLOTS_HELP = "write the figures (PNG) into folder DIR (created if needed; checked before the run)"
 
 
+def _autopilot_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--autopilot", choices=["emulated", "px4"], default="emulated",
+                   help="emulated PX4 (default) or real PX4 SITL in lockstep with the same world (docs/px4.md)")
+    p.add_argument("--px4", metavar="DIR", type=nonempty, help="PX4 SITL build folder (bin/px4 + etc/; default $ARQ_PX4_DIR)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = CliParser(prog="arq-sim", description="ARQ/Quad simulator: validation, experiments, emulated PX4.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -76,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall friction coefficient (default: Table II's 0.8)")
     c.add_argument("--world", metavar="wall|FILE", type=nonempty,
                    help="wall (default): the paper's wall at x = 2.75 m; FILE: a walls TOML (the approach still flies +x to x = 2.75 m)")
+    _autopilot_args(c)
     add_handler(c, "arq_experiments.collision:cli_collision")
     for name, helptext in (("step", "step-setpoint test (Table IV)"), ("circle", "circle tracking (Table IV)")):
         f = esub.add_parser(name, help=helptext)
@@ -83,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
         f.add_argument("--seed", type=seed, default=0, help=SEED_HELP)
         f.add_argument("--json", action="store_true", help=JSON_HELP)
         f.add_argument("--plots", metavar="DIR", type=out_dir, help=PLOTS_HELP)
+        _autopilot_args(f)
         add_handler(f, f"arq_experiments.freeflight:cli_{name}")
     add_verbosity(p)
     return p

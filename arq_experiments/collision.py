@@ -191,13 +191,15 @@ def trial_walls(friction: str = "coulomb", wall_mu: float | None = None, world: 
 
 def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False,
               friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
-              yaw_deg: float = 0.0, params: dict | None = None, **world_kw) -> Trial:
+              yaw_deg: float = 0.0, params: dict | None = None, autopilot: str = "emulated",
+              px4_dir: str | None = None, **world_kw) -> Trial:
     """One trial against the wall with `friction` law and `wall_mu` (None: Table II's 0.8).
 
     yaw_deg: the robot's heading relative to the wall's normal (0: two cages meet the wall, as in the
     paper). params: robot-parameter overrides, RobotParams field -> value (e.g. {"k_l_N_m": 3e3});
     the mass, maximum thrust and arm length also reach the companion's vehicle model.
     world_kw goes to the simulated world (sensitivity studies only, e.g. autopilot=...).
+    autopilot "px4": real PX4 SITL (px4_dir, else $ARQ_PX4_DIR) in lockstep with the same world.
     """
     (v_lo, v_hi), (a_lo, a_hi) = COLLISION_SPEED_M_S, COLLISION_ANGLE_DEG
     if not v_lo <= speed <= v_hi:
@@ -216,7 +218,6 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         world_kw["params"] = robot_params
     if yaw_deg:
         world_kw["start_yaw_rad"] = math.radians(yaw_deg)
-    run = LockstepRun(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
     obs = _Observer()
 
     def stop(r: LockstepRun) -> bool:
@@ -226,7 +227,15 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
             return r.ls.t_s > fc + WINDOW_S
         return r.core.m.stage in ("land", "landing", "done")
 
-    res = run.run(60.0, stop=stop)
+    if autopilot == "px4":
+        from arq_experiments.px4_lockstep import open_px4_run
+
+        with open_px4_run(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0),
+                          px4_dir=px4_dir, **world_kw) as run:
+            res = run.run(60.0, stop=stop)
+    else:
+        run = LockstepRun(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
+        res = run.run(60.0, stop=stop)
     tr = res.trace
     trial = Trial(seed=seed, success=False)
     companion_failed = bool(res.failures or run.core.failure)
@@ -380,15 +389,21 @@ def _settle_time(t_rel: np.ndarray, ok: np.ndarray) -> float | None:
 
 def collision_experiment(robot: str, speed: float, angle: float, trials: int, seed: int = 0,
                          keep_first_trace: bool = False, friction: str = "coulomb",
-                         wall_mu: float | None = None, world: list | None = None) -> tuple[dict, list[Trial]]:
+                         wall_mu: float | None = None, world: list | None = None, autopilot: str = "emulated",
+                         px4_dir: str | None = None) -> tuple[dict, list[Trial]]:
     """`trials` seeded trials (seed, seed+1, ...) -> (DESIGN.md s.6 JSON summary + "friction", "wall_mu"; trials)."""
     from sim_bridge.dynamics.params import MU  # Table II
 
     if not TRIALS[0] <= trials <= TRIALS[1]:
         raise UserError(f"--trials must be in [{TRIALS[0]}, {TRIALS[1]}], got {trials}")
     trial_walls(friction, wall_mu, world)  # bad --friction/--wall-mu: fail before the first trial is flown
+    if autopilot == "px4":
+        from sim_bridge.px4sitl.locate import locate_px4
+
+        locate_px4(px4_dir)  # a wrong PX4 folder: fail before the first trial too
     results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
-                         friction=friction, wall_mu=wall_mu, world=world) for k in range(trials)]
+                         friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir)
+               for k in range(trials)]
     succ = sum(r.success for r in results)
     succ_strict = sum(r.success_strict for r in results)
     summary = {
@@ -402,6 +417,7 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         "successes_strict": succ_strict,
         "success_rate_strict": succ_strict / trials,
         "trials_detail": [trial_detail(r) for r in results],
+        "autopilot": autopilot,
     }
     return summary, results
 
@@ -502,7 +518,8 @@ def cli_collision(args) -> int:
         ensure_out_dir(args.plots, "--plots")  # before the trials, not after them
     summary, results = collision_experiment(args.robot, args.speed, args.angle, args.trials, args.seed,
                                             keep_first_trace=bool(args.plots), friction=args.friction,
-                                            wall_mu=args.wall_mu, world=collision_world(args.world))
+                                            wall_mu=args.wall_mu, world=collision_world(args.world),
+                                            autopilot=getattr(args, "autopilot", "emulated"), px4_dir=getattr(args, "px4", None))
     if args.plots:
         plot_trial(results[0], args.robot, args.speed, args.angle, args.plots, friction=args.friction,
                    wall_mu=args.wall_mu)
@@ -511,7 +528,8 @@ def cli_collision(args) -> int:
         return 0
     print(f"{args.robot} at {args.speed:g} m/s, {args.angle:g} deg, wall friction {summary['friction']} "
           f"mu {summary['wall_mu']:g}: {summary['successes']}/{args.trials} successes paper-like (P1-P4), "
-          f"{summary['successes_strict']}/{args.trials} strict (S1-S5) (paper: {PAPER_SUCCESS[args.robot]})")
+          f"{summary['successes_strict']}/{args.trials} strict (S1-S5) (paper: {PAPER_SUCCESS[args.robot]})"
+          + (" on real PX4 SITL" if summary["autopilot"] == "px4" else ""))
     for r in results:
         lat = f"{r.detection_latency_ms:5.1f} ms" if r.detection_latency_ms is not None else "   -    "
         st = f"{r.settle_time_s:4.2f} s" if r.settle_time_s is not None else "  -   "

@@ -46,10 +46,20 @@ def rise_time_s(t: np.ndarray, y: np.ndarray, y0: float, t_step: float) -> float
     return float(tt[i90] - tt[i10])
 
 
-def _fly(robot: str, mission: str, seed: int, t_max_s: float, **mission_over):
+def _fly(robot: str, mission: str, seed: int, t_max_s: float, autopilot: str = "emulated",
+         px4_dir: str | None = None, **mission_over):
     cfg = default_config(robot, mission={"hover_s": 3.0, **mission_over})
+
+    def stop(r) -> bool:
+        return r.core.m.stage in ("hover_post", "land", "landing", "done")
+
+    if autopilot == "px4":  # real PX4 SITL in lockstep with the same world (docs/px4.md)
+        from arq_experiments.px4_lockstep import open_px4_run
+
+        with open_px4_run(robot, mission, cfg, seed=seed, walls=_floor_only(), px4_dir=px4_dir) as run:
+            return run, run.run(t_max_s, stop=stop)
     run = LockstepRun(robot, mission, cfg, seed=seed, walls=_floor_only())
-    res = run.run(t_max_s, stop=lambda r: r.core.m.stage in ("hover_post", "land", "landing", "done"))
+    res = run.run(t_max_s, stop=stop)
     return run, res
 
 
@@ -59,9 +69,9 @@ def _floor_only():
     return [floor()]
 
 
-def step_experiment(robot: str, seed: int = 0) -> dict:
+def step_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_dir: str | None = None) -> dict:
     """Table IV step response for one robot. Returns the JSON of DESIGN.md s.6 plus traces."""
-    run, res = _fly(robot, "step", seed, 60.0)
+    run, res = _fly(robot, "step", seed, 60.0, autopilot, px4_dir)
     tr = res.trace
     core = run.core
     t = tr["t_s"]
@@ -70,7 +80,7 @@ def step_experiment(robot: str, seed: int = 0) -> dict:
     interval = core.cfg.mission.step_interval_s
     o = core.m.origin_nwu_m
     pos = tr["pos"]
-    out = {"rise_time_s": {}, "mse_m": {}}
+    out = {"rise_time_s": {}, "mse_m": {}, "autopilot": autopilot}
     # axis z steps first (1 -> 2 m), then x (0 -> 1), then y (0 -> 1)
     for k, (axis, i, y0, y1) in enumerate((("z", 2, o[2] + 1.0, o[2] + 2.0), ("x", 0, o[0], o[0] + 1.0),
                                             ("y", 1, o[1], o[1] + 1.0))):
@@ -82,14 +92,14 @@ def step_experiment(robot: str, seed: int = 0) -> dict:
     return out
 
 
-def circle_experiment(robot: str, seed: int = 0) -> dict:
+def circle_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_dir: str | None = None) -> dict:
     """Table IV planar circles for one robot (MSE x 1e-3)."""
-    run, res = _fly(robot, "circle", seed, 80.0)
+    run, res = _fly(robot, "circle", seed, 80.0, autopilot, px4_dir)
     tr = res.trace
     t, ph = tr["t_s"], tr["phase"]
     cfg = run.core.cfg.mission
     start = float(t[np.argmax(ph == "mission")])
-    out = {"mse": {}}
+    out = {"mse": {}, "autopilot": autopilot}
     traces = {}
     t0 = start
     r = cfg.circle_radius_m
@@ -169,7 +179,7 @@ def cli_step(args) -> int:
 
     if args.plots:
         ensure_out_dir(args.plots, "--plots")  # before the flight, not after it
-    res = step_experiment(args.robot, args.seed)
+    res = step_experiment(args.robot, args.seed, getattr(args, "autopilot", "emulated"), getattr(args, "px4", None))
     if args.plots:
         _plot_step(args.robot, res, args.plots)
     pub = _public(res)
@@ -190,7 +200,7 @@ def cli_circle(args) -> int:
 
     if args.plots:
         ensure_out_dir(args.plots, "--plots")  # before the flight, not after it
-    res = circle_experiment(args.robot, args.seed)
+    res = circle_experiment(args.robot, args.seed, getattr(args, "autopilot", "emulated"), getattr(args, "px4", None))
     if args.plots:
         _plot_circle(args.robot, res, args.plots)
     pub = _public(res)

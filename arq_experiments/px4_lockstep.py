@@ -20,7 +20,9 @@ import math
 import select
 import socket
 import time
-from dataclasses import dataclass, field
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -28,11 +30,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 from arq_contracts.errors import UserError
 from arq_contracts.types import StampedHallFrame
 from companion.config import CompanionConfig
-from companion.control.se3 import tilt_of
+from companion.control.se3 import pitch_of, tilt_of
 from companion.core import CompanionCore
 from companion.hall.codec import FrameDecoder
 from companion.mavlink.session import OffboardSession
-from sim_bridge.px4sitl.session import Px4Sitl
+from arq_experiments.runner import RunResult, Trace
+from sim_bridge.px4sitl.session import Px4Sitl, Px4SitlConfig
 
 QUIET_S = 0.0005  # telemetry drained once nothing arrived for this long after the step
 DRAIN_MAX_S = 0.02
@@ -65,31 +68,27 @@ def drain_udp(sock: socket.socket, quiet_s: float = QUIET_S, max_s: float = DRAI
             return bytes(out)
 
 
-@dataclass
-class Px4Trace:
-    t_s: list = field(default_factory=list)
-    pos: list = field(default_factory=list)
-    tilt_deg: list = field(default_factory=list)
-    phase: list = field(default_factory=list)
-    ref_pos: list = field(default_factory=list)
-    armed: list = field(default_factory=list)
+class _WorldView:
+    """What LockstepRun's `ls` offers the experiments: the world, its time, its ground truth."""
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+    def __init__(self, world):
+        self.world = world
 
+    @property
+    def t_s(self) -> float:
+        return self.world.t_s
 
-@dataclass
-class Px4RunResult:
-    trace: dict
-    summary: dict
-    first_contact_t_s: float | None
-    failures: list
-    wall_s: float
-    sim_s: float
+    @property
+    def truth(self):
+        return self.world.truth()
 
 
 class Px4LockstepRun:
-    """A companion mission on a started Px4Sitl. `run(t_max_s)` -> Px4RunResult."""
+    """A companion mission on a started Px4Sitl; `run(t_max_s, stop=...)` -> runner.RunResult.
+
+    Offers what arq_experiments.runner.LockstepRun offers the experiments (`ls.world`, `ls.t_s`,
+    `ls.truth`, `core`, the same Trace columns), so they score PX4 trials with the same code.
+    """
 
     def __init__(self, sitl: Px4Sitl, mission: str, config: CompanionConfig):
         if abs(1.0 / config.control.rate_hz - sitl.cfg.bridge.step_s) > 1e-9:
@@ -97,6 +96,7 @@ class Px4LockstepRun:
                             f"{1.0 / sitl.cfg.bridge.step_s:g} Hz")
         self.sitl = sitl
         self.world = sitl.world
+        self.ls = _WorldView(sitl.world)
         self.cfg = config
         self.dt_s = sitl.cfg.bridge.step_s
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -114,8 +114,10 @@ class Px4LockstepRun:
         self.session = OffboardSession(self.mav, config)
         self.decoder = FrameDecoder()
         self.core = CompanionCore(config, mission)
-        self.trace = Px4Trace()
+        self.trace = Trace()
         self.telemetry_age_ms: list[float] = []
+        self.wall_s = self.sim_s = 0.0
+        self._floor_idx = {i for i, w in enumerate(self.world.walls) if w.name == "floor"}
 
     def _send(self) -> None:
         data = bytes(self.wire.buf)
@@ -141,17 +143,26 @@ class Px4LockstepRun:
         w.advance(self.dt_s)
 
     def _record(self, out) -> None:
-        x = self.world.state.x
+        """The row LockstepRun._record writes (same Trace columns)."""
+        w = self.world
+        x = w.state.x
         tr = self.trace
-        tr.t_s.append(self.world.t_s)
+        q = tuple(x[6:10])
+        tr.t_s.append(w.t_s)
         tr.pos.append(x[0:3].copy())
-        tr.tilt_deg.append(math.degrees(tilt_of(tuple(x[6:10]))))
+        tr.vel.append(x[3:6].copy())
+        tr.pitch_deg.append(math.degrees(pitch_of(q)))
+        tr.tilt_deg.append(math.degrees(tilt_of(q)))
+        tr.arm_length_m.append(x[13:17].copy() if len(x) >= 17 else np.full(4, np.nan))
         tr.phase.append(out.phase)
-        s, nan3 = out.signals, (np.nan, np.nan, np.nan)  # the companion's reference
+        s, nan3 = out.signals, (np.nan, np.nan, np.nan)  # the companion's reference and estimate
         tr.ref_pos.append(s.ref_pos_nwu_m if s is not None and s.ref_pos_nwu_m is not None else nan3)
-        tr.armed.append(self.world.armed)
+        tr.est_pos.append(s.pos_nwu_m if s is not None and s.pos_nwu_m is not None else nan3)
+        contacts = w.contacts()
+        tr.wall_contact.append(any(c.wall_index not in self._floor_idx for c in contacts))
+        tr.floor_contact.append(any(c.wall_index in self._floor_idx for c in contacts))
 
-    def run(self, t_max_s: float, stop=None) -> Px4RunResult:
+    def run(self, t_max_s: float, stop=None) -> RunResult:
         w0, t0 = time.monotonic(), self.world.t_s
         try:
             for m in self.session.stream_requests():
@@ -165,5 +176,38 @@ class Px4LockstepRun:
                     break
         finally:
             self.sock.close()
-        return Px4RunResult(self.trace.arrays(), self.core.summary(), self.world.first_wall_contact_t_s,
-                            list(self.session.failures), time.monotonic() - w0, self.world.t_s - t0)
+            self.wall_s, self.sim_s = time.monotonic() - w0, self.world.t_s - t0
+        truth = self.world.truth()
+        return RunResult(self.trace.arrays(), self.core, self.core.summary(), truth.first_contact_t_s,
+                         truth.max_body_accel_after_contact_m_s2, list(self.session.failures))
+
+
+@contextmanager
+def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 0, walls=None,
+                 start_pos_nwu_m=(0.0, 0.0, 0.0), px4_dir: str | None = None,
+                 run_dir: str | Path | None = None) -> Iterator[Px4LockstepRun]:
+    """PX4 booted for one trial (its own instance and run folder), the run ready to fly:
+
+        with open_px4_run("arq", "wall", cfg, seed=3, px4_dir=None) as run:   # $ARQ_PX4_DIR
+            res = run.run(60.0, stop=...)
+
+    run_dir: where PX4's console and ULog stay (run_dir_for(run_dir, tag) below it); None: a
+    temporary folder, removed afterwards (a 20 s trial logs ~8 MB).
+    """
+    import shutil
+    import tempfile
+
+    from sim_bridge.px4sitl.locate import locate_px4
+    from sim_bridge.px4sitl.session import run_dir_for
+
+    build = locate_px4(px4_dir)
+    cfg = Px4SitlConfig(robot=robot, walls=tuple(walls) if walls is not None else None, seed=seed,
+                        start_pos_nwu_m=tuple(float(v) for v in start_pos_nwu_m))
+    keep = run_dir is not None
+    d = run_dir_for(run_dir, f"px4-{robot}-{mission}-{seed}") if keep else Path(tempfile.mkdtemp(prefix="arq-px4-"))
+    try:
+        with Px4Sitl(build, cfg, d) as sitl:
+            yield Px4LockstepRun(sitl, mission, config)
+    finally:
+        if not keep:
+            shutil.rmtree(d, ignore_errors=True)

@@ -58,9 +58,9 @@ def main() -> int:
     st = s.bridge.stats
     print(f"PX4 boot to ready: {s.boot_s:.1f} s wall ({st.first_answer_t_s:.3f} s sim to PX4's first answer)")
     print(f"{a.robot} {a.mission} on PX4 in lockstep: completed {r.summary['completed']}, impacts "
-          f"{[round(i['speed_m_s'], 2) for i in r.summary['impacts']]} m/s; {r.sim_s:.1f} s simulated in "
-          f"{r.wall_s:.1f} s wall = {r.sim_s / r.wall_s:.2f}x real time")
-    print(f"  CPU: ours {cpu_ours:.1f} s, PX4 {cpu_px4:.1f} s -> {r.sim_s / (cpu_ours + cpu_px4):.2f}x real time "
+          f"{[round(i['speed_m_s'], 2) for i in r.summary['impacts']]} m/s; {run.sim_s:.1f} s simulated in "
+          f"{run.wall_s:.1f} s wall = {run.sim_s / run.wall_s:.2f}x real time")
+    print(f"  CPU: ours {cpu_ours:.1f} s, PX4 {cpu_px4:.1f} s -> {run.sim_s / (cpu_ours + cpu_px4):.2f}x real time "
           f"per CPU second of all processes; waiting for PX4's answers {st.wait_s:.1f} s wall; PX4 answered "
           f"{st.answers}/{st.steps} steps")
     print(f"  telemetry age at the companion: median {np.median(age):.1f} ms, p99 {np.percentile(age, 99):.1f} ms, "

@@ -19,7 +19,9 @@ def test_collision_cli_json_contract_and_arq_recovers(capsys):
     d = json.loads(out)
     assert set(d) == {"robot", "speed_m_s", "angle_deg", "trials", "successes", "success_rate", "a_max_m_s2",
                       "detection_latency_ms", "settle_time_s", "friction", "wall_mu",
-                      "successes_strict", "success_rate_strict", "trials_detail"}  # issue 10 (DESIGN.md s.6)
+                      "successes_strict", "success_rate_strict", "trials_detail",  # issue 10 (DESIGN.md s.6)
+                      "autopilot"}
+    assert d["autopilot"] == "emulated"  # DESIGN.md s.6: the experiment JSON names its autopilot
     assert d["friction"] == "coulomb" and d["wall_mu"] == 0.8  # the defaults: Table II's isotropic Coulomb wall
     assert d["robot"] == "arq" and d["trials"] == 1 and d["successes"] == 1 and d["success_rate"] == 1.0
     assert 0 <= d["detection_latency_ms"][0] <= 20  # Hall detection within a few frames of the contact
@@ -76,7 +78,7 @@ def test_bad_arguments_are_one_line_errors(capsys):
 def test_step_json_contract_and_rise_times(capsys):
     rc = sim_main(["experiment", "step", "--robot", "quad", "--json"])
     d = json.loads(capsys.readouterr().out)
-    assert rc == 0 and set(d) == {"rise_time_s", "mse_m"}
+    assert rc == 0 and set(d) == {"rise_time_s", "mse_m", "autopilot"} and d["autopilot"] == "emulated"
     for k in ("rise_time_s", "mse_m"):
         assert set(d[k]) == {"x", "y", "z"}
     assert all(0.2 < d["rise_time_s"][a] < 1.5 for a in "xyz")
@@ -87,7 +89,7 @@ def test_step_json_contract_and_rise_times(capsys):
 def test_circle_json_contract(capsys):
     rc = sim_main(["experiment", "circle", "--robot", "arq", "--json"])
     d = json.loads(capsys.readouterr().out)
-    assert rc == 0 and set(d) == {"mse"} and set(d["mse"]) == {"slow", "fast"}
+    assert rc == 0 and set(d) == {"mse", "autopilot"} and set(d["mse"]) == {"slow", "fast"}
     for speed in ("slow", "fast"):
         assert set(d["mse"][speed]) == {"px", "py", "vx", "vy"}
     # the fast circle (2 m/s, 4 m/s^2) is tracked worse than the slow one, as in Table IV
