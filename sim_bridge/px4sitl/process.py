@@ -31,7 +31,7 @@ from .locate import Px4Build
 LOCK_DIR = Path(tempfile.gettempdir())
 MAX_INSTANCES = 10  # PX4 maps instances > 9 onto one offboard port (px4-rc.mavlink)
 READY_MARKER = "Ready for takeoff"  # commander, once the preflight checks pass
-BOOT_ERROR_MARKERS = ("ERROR [init]", "Startup script returned with")
+STARTUP_FAILED_MARKER = "Startup script returned with"  # PX4: rcS exited non-zero
 
 
 class Px4Error(UserError):
@@ -223,16 +223,12 @@ class Px4Process:
         """Wait until `marker` appears in PX4's console, calling `pump()` meanwhile (e.g. to step an
         external simulator). Returns the seconds since start; Px4Error on timeout, exit or a boot error."""
         deadline = time.monotonic() + timeout_s
-        seen = 0
         while True:
             text = self.log_text()
             if marker in text:
                 return time.monotonic() - (self.t_start or 0.0)
-            for bad in BOOT_ERROR_MARKERS:
-                k = text.find(bad, seen)
-                if k >= 0 and bad == "Startup script returned with":
-                    raise self.error("start-up script failed")
-            seen = max(0, len(text) - 64)
+            if STARTUP_FAILED_MARKER in text:
+                raise self.error("start-up script failed")
             self.check_alive()
             if time.monotonic() > deadline:
                 raise self.error(f"{what} within {timeout_s:g} s (no {marker!r})")

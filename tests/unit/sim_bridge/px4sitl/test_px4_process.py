@@ -87,6 +87,19 @@ def test_px4_that_fails_to_boot_is_one_line_with_its_log(tmp_path):
         p.stop()
 
 
+def test_px4_whose_startup_script_fails_is_reported_at_once(tmp_path):
+    root = fake_build(tmp_path, """
+        echo "ERROR [px4] Startup script returned with return value: 256"
+        exec sleep 30
+    """)
+    p = Px4Process(locate_px4(str(root), environ={}), Px4Mode.EXTERNAL, tmp_path / "run", 4).start()
+    try:
+        with pytest.raises(Px4Error, match="start-up script failed.*return value: 256"):
+            p.wait_for("Ready for takeoff", timeout_s=20.0)
+    finally:
+        p.stop(timeout_s=1.0)
+
+
 def test_px4_that_never_gets_ready_times_out(tmp_path):
     root = fake_build(tmp_path, "echo booting; exec sleep 30\n")
     p = Px4Process(locate_px4(str(root), environ={}), Px4Mode.SIH, tmp_path / "run", 5).start()
