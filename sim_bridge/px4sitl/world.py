@@ -19,21 +19,18 @@ from .bridge import Px4Bridge
 
 
 class Px4World(World):
-    def __init__(self, cfg: WorldConfig, bridge: Px4Bridge | None = None):
-        step_hz = None
-        if bridge is not None:
-            step_hz = round(1.0 / bridge.cfg.step_s)
-            if abs(step_hz * bridge.cfg.step_s - 1.0) > 1e-9 or cfg.physics_hz % step_hz:
-                raise UserError(f"PX4 bridge step {bridge.cfg.step_s} s must divide the physics step 1/{cfg.physics_hz} s")
-            cfg = dataclasses.replace(cfg, control_hz=step_hz)
-        super().__init__(dataclasses.replace(cfg, links={}))
+    def __init__(self, cfg: WorldConfig, bridge: Px4Bridge):
+        step_hz = round(1.0 / bridge.cfg.step_s)
+        if abs(step_hz * bridge.cfg.step_s - 1.0) > 1e-9 or cfg.physics_hz % step_hz:
+            raise UserError(f"PX4 bridge step {bridge.cfg.step_s} s must be a whole number of physics steps "
+                            f"(1/{cfg.physics_hz} s)")
+        rate = bridge.mocap.cfg.rate_hz
+        div = cfg.physics_hz / rate
+        if abs(div - round(div)) > 1e-9:
+            raise UserError(f"mocap rate {rate:g} Hz must divide the physics rate {cfg.physics_hz} Hz")
+        super().__init__(dataclasses.replace(cfg, control_hz=step_hz, links={}))
         self.bridge = bridge
-        if bridge is not None:
-            rate = bridge.mocap.cfg.rate_hz
-            div = cfg.physics_hz / rate
-            if abs(div - round(div)) > 1e-9:
-                raise UserError(f"mocap rate {rate:g} Hz must divide the physics rate {cfg.physics_hz} Hz")
-            self._mocap_div = int(round(div))
+        self._mocap_div = int(round(div))
 
     def _control(self, t: float, s) -> None:
         x = s.x
@@ -50,7 +47,8 @@ class Px4World(World):
 
     @property
     def armed(self) -> bool:
-        return self.bridge.armed if self.bridge is not None else False
+        """PX4's arming state, from the mode flags of its last HIL_ACTUATOR_CONTROLS."""
+        return self.bridge.armed
 
     def truth(self) -> Truth:
         return dataclasses.replace(super().truth(), mode="px4", armed=self.armed)
