@@ -50,6 +50,7 @@ class SimulatorLink:
             self.server.close()
             raise UserError(f"simulator port tcp://{host}:{self.port}: cannot bind ({exc.strerror or exc}); port in use?")
         self.server.listen(1)
+        self.port = self.server.getsockname()[1]  # (port 0: any free one, for tests)
         self.conn: socket.socket | None = None
         self._sink = _Sink()
         self._mav = mavlink2.MAVLink(self._sink, srcSystem=1, srcComponent=M.MAV_COMP_ID_SYSTEM_CONTROL + 1)
