@@ -104,8 +104,12 @@ class LockstepRun:
 
     def __init__(self, robot: str, mission: str, config: CompanionConfig, seed: int = 0, walls=None,
                  start_pos_nwu_m=(0.0, 0.0, 0.0), physics_hz: int = 1000, hall_cut_at_s: float | None = None,
-                 **world_kw):
+                 lockstep=None, **world_kw):
         """world_kw: passed to Lockstep/WorldConfig (e.g. autopilot=AutopilotConfig(...) for sensitivity runs).
+
+        lockstep: an already running world with Lockstep's interface to fly instead of a new emulated
+        one (arq_experiments.px4_lockstep: real PX4 SITL); robot, seed, walls, physics_hz,
+        start_pos_nwu_m and world_kw are then the caller's business.
 
         hall_cut_at_s: from this simulated time on (s), the emulated Nano's serial bytes are read and
         discarded instead of reaching the companion -- a cut Hall cable in flight (fault-injection tests).
@@ -120,8 +124,8 @@ class LockstepRun:
             raise ValueError(f"physics_hz={physics_hz} is not a multiple of the control rate {rate:g} Hz")
         self.dt_s = round(self.steps_per_cycle) / physics_hz
         self.hall_cut_at_s = hall_cut_at_s
-        self.ls = Lockstep(robot=robot, walls=walls, seed=seed, physics_hz=physics_hz, start_pos_nwu_m=start_pos_nwu_m,
-                           **world_kw)
+        self.ls = lockstep if lockstep is not None else Lockstep(
+            robot=robot, walls=walls, seed=seed, physics_hz=physics_hz, start_pos_nwu_m=start_pos_nwu_m, **world_kw)
         self.mavlink = LockstepMavlink(self.ls, config.link.system_id, config.link.component_id)
         self.hall = HallBytesPort(self._hall_bytes, lambda: self.ls.t_s)
         self.companion = CompanionCycle(CompanionCore(config, mission), OffboardSession(self.mavlink.mav, config),

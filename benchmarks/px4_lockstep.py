@@ -19,7 +19,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from arq_contracts.errors import UserError  # noqa: E402
-from arq_experiments.px4_lockstep import Px4LockstepRun  # noqa: E402
+from arq_experiments.px4_lockstep import px4_lockstep_run  # noqa: E402
 from companion.config import config_from_dict  # noqa: E402
 from sim_bridge.px4sitl.locate import locate_px4  # noqa: E402
 from sim_bridge.px4sitl.session import Px4Sitl, Px4SitlConfig  # noqa: E402
@@ -51,16 +51,19 @@ def main() -> int:
     with Px4Sitl(build, Px4SitlConfig(robot=a.robot), work) as s:
         pid = s.process.proc.pid
         cpu_ours0, cpu_px4_0 = time.process_time(), _cpu_s(pid)
-        run = Px4LockstepRun(s, a.mission, cfg)
+        run = px4_lockstep_run(s, a.mission, cfg, measure_telemetry_age=True)
+        w0, t0 = time.monotonic(), s.world.t_s
         r = run.run(60.0)
+        wall_s, sim_s = time.monotonic() - w0, s.world.t_s - t0
         cpu_ours, cpu_px4 = time.process_time() - cpu_ours0, _cpu_s(pid) - cpu_px4_0
-    age = np.asarray(run.telemetry_age_ms)
+        run.ls.close()
+    age = np.asarray(run.ls.telemetry_age_ms)
     st = s.bridge.stats
     print(f"PX4 boot to ready: {s.boot_s:.1f} s wall ({st.first_answer_t_s:.3f} s sim to PX4's first answer)")
     print(f"{a.robot} {a.mission} on PX4 in lockstep: completed {r.summary['completed']}, impacts "
-          f"{[round(i['speed_m_s'], 2) for i in r.summary['impacts']]} m/s; {run.sim_s:.1f} s simulated in "
-          f"{run.wall_s:.1f} s wall = {run.sim_s / run.wall_s:.2f}x real time")
-    print(f"  CPU: ours {cpu_ours:.1f} s, PX4 {cpu_px4:.1f} s -> {run.sim_s / (cpu_ours + cpu_px4):.2f}x real time "
+          f"{[round(i['speed_m_s'], 2) for i in r.summary['impacts']]} m/s; {sim_s:.1f} s simulated in "
+          f"{wall_s:.1f} s wall = {sim_s / wall_s:.2f}x real time")
+    print(f"  CPU: ours {cpu_ours:.1f} s, PX4 {cpu_px4:.1f} s -> {sim_s / (cpu_ours + cpu_px4):.2f}x real time "
           f"per CPU second of all processes; waiting for PX4's answers {st.wait_s:.1f} s wall; PX4 answered "
           f"{st.answers}/{st.steps} steps")
     print(f"  telemetry age at the companion: median {np.median(age):.1f} ms, p99 {np.percentile(age, 99):.1f} ms, "

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import math
 import signal
-import sys
 
 from arq_contracts.errors import UserError
 
@@ -37,16 +36,11 @@ def refuse_unsupported(args: argparse.Namespace) -> None:
 
 
 def build_px4_session(args: argparse.Namespace) -> Px4Sitl:
-    from ..serve import default_walls, load_walls
+    from ..world_option import resolve_world
 
     refuse_unsupported(args)
     build = locate_px4(getattr(args, "px4", None))
-    if args.walls:
-        walls = load_walls(args.walls)
-    else:
-        if not math.isfinite(args.wall_x):
-            raise UserError(f"--wall-x must be finite, got {args.wall_x!r}")
-        walls = default_walls(args.wall_x)
+    walls = resolve_world(getattr(args, "world", None), args.walls, args.wall_x)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UserError(f"--duration must be a number > 0, got {args.duration!r}")
     # real time has CPU to spare: hand Hall frames to the pty every 2 ms even while the arms are still
@@ -77,7 +71,7 @@ def cli_serve_px4(args: argparse.Namespace) -> int:
                 hall_port = PtyHallPort(link_path=args.hall_link)
             except (OSError, FileExistsError) as exc:
                 raise UserError(f"--hall-link {args.hall_link!r}: {exc}")
-        server = Server(w, {}, hall_port, args.truth_log, log_stream=sys.stderr)
+        server = Server(w, {}, hall_port, args.truth_log)
         i = sitl.instance
         lines = [f"arq-sim serve: robot {args.robot}, autopilot px4 (instance {i}, ready after {sitl.boot_s:.1f} s), "
                  f"physics {w.cfg.physics_hz} Hz, lockstep {1.0 / sitl.cfg.bridge.step_s:g} Hz, walls: "

@@ -7,10 +7,18 @@ import numpy as np
 import pytest
 
 from companion.config import CompanionConfig, config_from_dict
-from arq_experiments.px4_lockstep import Px4LockstepRun
+from arq_experiments.px4_lockstep import px4_lockstep_run
 from sim_bridge.px4sitl.session import Px4Sitl, Px4SitlConfig
 
 pytestmark = [pytest.mark.px4, pytest.mark.slow]
+
+
+def fly(sitl, mission: str, cfg, t_max_s: float = 60.0):
+    run = px4_lockstep_run(sitl, mission, cfg)
+    try:
+        return run.run(t_max_s)
+    finally:
+        run.ls.close()
 
 
 @pytest.fixture
@@ -21,7 +29,7 @@ def sitl(px4_build, tmp_path):
 
 def test_hover_holds_height_within_5_cm(sitl):
     assert sitl.boot_s < 30.0
-    r = Px4LockstepRun(sitl, "hover", CompanionConfig()).run(40.0)
+    r = fly(sitl, "hover", CompanionConfig(), 40.0)
     assert r.summary["completed"] is True and not r.failures
     tr = r.trace
     hold = np.isin(tr["phase"], ("mission", "hover_post"))
@@ -32,8 +40,7 @@ def test_hover_holds_height_within_5_cm(sitl):
 
 
 def test_wall_mission_hall_detection_recovery_landing_disarm(sitl):
-    run = Px4LockstepRun(sitl, "wall", CompanionConfig())
-    r = run.run(60.0)
+    r = fly(sitl, "wall", CompanionConfig())
     s = r.summary
     assert s["completed"] is True and not r.failures
     assert len(s["impacts"]) == 1
@@ -57,7 +64,7 @@ def test_quad_wall_mission_with_imu_detection(px4_build, tmp_path):
     cfg = config_from_dict({"vehicle": {"robot": "quad", "mass_kg": QUAD.mass_kg,
                                         "max_total_thrust_N": 4 * QUAD.max_thrust_per_motor_N}})
     with Px4Sitl(px4_build, Px4SitlConfig(robot="quad", instances=(1, 9)), tmp_path / "px4") as sitl:
-        r = Px4LockstepRun(sitl, "wall", cfg).run(60.0)
+        r = fly(sitl, "wall", cfg)
     s = r.summary
     assert s["completed"] is True and not r.failures
     assert len(s["impacts"]) == 1  # from PX4's HIGHRES_IMU: the rigid robot has no Hall sensors

@@ -117,7 +117,10 @@ def test_px4s_motor_commands_drive_our_motors(rig):
     assert world.armed and world.truth().armed
     # 10 time constants of the 30 ms motor lag: the rotors are at half of their maximum thrust
     assert world.truth().rotor_thrusts_N == pytest.approx([0.5 * QUAD.max_thrust_per_motor_N] * 4, rel=1e-3)
-    assert bridge.stats.answers == bridge.stats.steps
+    # every step from PX4's first answer on waited for its own answer (before it, PX4 "boots" and
+    # steps do not wait: on a loaded machine the stand-in may miss the first one or two)
+    before_first = round(bridge.stats.first_answer_t_s / bridge.cfg.step_s)
+    assert before_first < 10 and bridge.stats.answers == bridge.stats.steps - before_first
 
 
 def test_answers_are_matched_to_their_step(rig):
