@@ -22,9 +22,10 @@ from typing import Sequence
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from arq_contracts.quat import qrotate_inv
 from arq_contracts.types import GRAVITY_M_S2
 
-from ._ned import flu_to_frd, nwu_to_ned, q_nwu_flu_to_ned_frd
+from ..ned import frd_from_flu, ned_from_nwu, q_ned_frd_from_nwu_flu
 
 M = mavlink2
 NAN = float("nan")
@@ -78,19 +79,9 @@ class Baro:
     temperature_degC: float
 
 
-def _rotate_inv(q_wxyz: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
-    """R(q)^T v for a unit quaternion q (world vector -> body)."""
-    w, x, y, z = (float(c) for c in q_wxyz)
-    vx, vy, vz = (float(c) for c in v)
-    # R^T = R(q*) : rotate by the conjugate
-    x, y, z = -x, -y, -z
-    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
-    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
-
-
 def mag_body_frd_gauss(q_nwu_flu: Sequence[float], site: Site = Site()) -> tuple[float, float, float]:
     """The Earth field as a body-fixed magnetometer sees it, FRD [gauss]."""
-    return _rotate_inv(q_nwu_flu_to_ned_frd(q_nwu_flu), site.mag_ned_gauss)
+    return qrotate_inv(q_ned_frd_from_nwu_flu(q_nwu_flu), site.mag_ned_gauss)
 
 
 def baro_at(height_m: float, site: Site = Site()) -> Baro:
@@ -106,8 +97,8 @@ def hil_sensor(time_us: int, accel_flu_m_s2: Sequence[float], gyro_flu_rad_s: Se
     """HIL_SENSOR with the IMU always and the magnetometer / barometer when given (their bits set).
     The IMU is clipped to PX4's +-16 g / +-2000 deg/s FIFO (ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S)."""
     al, gl = ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
-    a = tuple(min(al, max(-al, c)) for c in flu_to_frd(accel_flu_m_s2))
-    g = tuple(min(gl, max(-gl, c)) for c in flu_to_frd(gyro_flu_rad_s))
+    a = tuple(min(al, max(-al, c)) for c in frd_from_flu(accel_flu_m_s2))
+    g = tuple(min(gl, max(-gl, c)) for c in frd_from_flu(gyro_flu_rad_s))
     bits = ACCEL_BITS | GYRO_BITS
     mx = my = mz = 0.0
     if mag_frd_gauss is not None:
@@ -125,9 +116,9 @@ def odometry(time_us: int, pos_nwu_m: Sequence[float], q_nwu_flu: Sequence[float
              vel_nwu_m_s: Sequence[float] | None, pos_std_m: float, att_std_rad: float,
              vel_std_m_s: float, reset_counter: int = 0) -> mavlink2.MAVLink_odometry_message:
     """Motion capture as ODOMETRY (VISION): pose in LOCAL_NED, velocity in LOCAL_NED (or unset)."""
-    p = nwu_to_ned(pos_nwu_m)
-    q = q_nwu_flu_to_ned_frd(q_nwu_flu)
-    v = nwu_to_ned(vel_nwu_m_s) if vel_nwu_m_s is not None else (NAN, NAN, NAN)
+    p = ned_from_nwu(pos_nwu_m)
+    q = q_ned_frd_from_nwu_flu(q_nwu_flu)
+    v = ned_from_nwu(vel_nwu_m_s) if vel_nwu_m_s is not None else (NAN, NAN, NAN)
     pose_cov = [0.0] * 21
     for i in (0, 6, 11):
         pose_cov[i] = pos_std_m * pos_std_m
@@ -143,7 +134,7 @@ def odometry(time_us: int, pos_nwu_m: Sequence[float], q_nwu_flu: Sequence[float
 
 def lat_lon_of(pos_nwu_m: Sequence[float], site: Site = Site()) -> tuple[float, float, float]:
     """(lat deg, lon deg, alt AMSL m) of a lab position (flat Earth around the site: < 1 mm over 100 m)."""
-    n, e, d = nwu_to_ned(pos_nwu_m)
+    n, e, d = ned_from_nwu(pos_nwu_m)
     lat = site.lat_deg + math.degrees(n / EARTH_RADIUS_M)
     lon = site.lon_deg + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(site.lat_deg))))
     return lat, lon, site.alt_amsl_m - d
@@ -153,7 +144,7 @@ def hil_gps(time_us: int, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[floa
             eph_m: float = 0.3, epv_m: float = 0.4, satellites: int = 16) -> mavlink2.MAVLink_hil_gps_message:
     """A 3D fix at the true position and velocity (noise is the caller's)."""
     lat, lon, alt = lat_lon_of(pos_nwu_m, site)
-    vn, ve, vd = nwu_to_ned(vel_nwu_m_s)
+    vn, ve, vd = ned_from_nwu(vel_nwu_m_s)
     speed = math.hypot(vn, ve)
     cog = round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100.0) % 36000 if speed > 0.1 else 65535
     return M.MAVLink_hil_gps_message(int(time_us), 3, round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0),
@@ -166,11 +157,11 @@ def hil_state_quaternion(time_us: int, pos_nwu_m: Sequence[float], vel_nwu_m_s: 
                          accel_nwu_m_s2: Sequence[float], site: Site = Site()) -> mavlink2.MAVLink_hil_state_quaternion_message:
     """Ground truth for PX4's log (vehicle_*_groundtruth topics)."""
     lat, lon, alt = lat_lon_of(pos_nwu_m, site)
-    q = q_nwu_flu_to_ned_frd(q_nwu_flu)
-    w = flu_to_frd(omega_flu_rad_s)
-    v = nwu_to_ned(vel_nwu_m_s)
+    q = q_ned_frd_from_nwu_flu(q_nwu_flu)
+    w = frd_from_flu(omega_flu_rad_s)
+    v = ned_from_nwu(vel_nwu_m_s)
     f_world = (float(accel_nwu_m_s2[0]), float(accel_nwu_m_s2[1]), float(accel_nwu_m_s2[2]) + GRAVITY_M_S2)
-    f_body = flu_to_frd(_rotate_inv(q_nwu_flu, f_world))
+    f_body = frd_from_flu(qrotate_inv(q_nwu_flu, f_world))
     mg = [max(-32768, min(32767, round(c / GRAVITY_M_S2 * 1000.0))) for c in f_body]
     clip16 = lambda x: max(-32768, min(32767, round(x)))  # noqa: E731 - the int16 fields
     return M.MAVLink_hil_state_quaternion_message(

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from arq_contracts.quat import qmul, qnormalize
+
 
 @dataclass(frozen=True)
 class MocapStreamConfig:
@@ -41,13 +43,6 @@ class MocapSample:
     q_wxyz: tuple[float, float, float, float]  # body FLU -> world NWU
 
 
-def _qmul(a, b):
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
-
-
 class MocapStream:
     """`capture(t, pos, vel, q)` when a mocap frame is taken; `due(t)` -> the samples to send now."""
 
@@ -64,9 +59,8 @@ class MocapStream:
         pos = tuple(float(pos_nwu_m[i]) + c.pos_noise_m * n[i] for i in range(3))
         vel = tuple(float(vel_nwu_m_s[i]) + c.vel_noise_m_s * n[3 + i] for i in range(3)) if c.send_velocity else None
         dq = (1.0, 0.5 * c.att_noise_rad * n[6], 0.5 * c.att_noise_rad * n[7], 0.5 * c.att_noise_rad * n[8])
-        q = _qmul(tuple(float(v) for v in q_wxyz), dq)
-        nq = math.sqrt(sum(v * v for v in q))
-        s = MocapSample(float(t_s), pos, vel, tuple(v / nq for v in q))  # type: ignore[arg-type]
+        q = qnormalize(qmul(tuple(float(v) for v in q_wxyz), dq))
+        s = MocapSample(float(t_s), pos, vel, q)
         self._queue.append(s)
         return s
 

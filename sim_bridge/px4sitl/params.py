@@ -21,7 +21,7 @@ from pathlib import Path
 
 from arq_contracts.types import ARM_DIRS_FLU
 
-from ._ned import flu_to_frd
+from ..ned import frd_from_flu
 from .bridge import BridgeConfig
 from .mocap import MocapStreamConfig
 
@@ -64,7 +64,7 @@ def airframe_params(robot_params) -> list[Param]:
     hover = robot_params.mass_kg * 9.81 / (4.0 * f_max)
     out = [Param("CA_AIRFRAME", 0, "multicopter"), Param("CA_ROTOR_COUNT", 4, "X quadrotor")]
     for i in range(4):
-        p = flu_to_frd(L * ARM_DIRS_FLU[i])
+        p = frd_from_flu(L * ARM_DIRS_FLU[i])
         km = c_tau if i in (0, 2) else -c_tau
         out += [
             Param(f"CA_ROTOR{i}_PX", _r(p[0]), f"arm {i + 1} at L e_{i + 1}, L = {L:g} m (FRD x)"),
