@@ -27,12 +27,39 @@ from typing import Iterator
 from pymavlink.dialects.v20 import common as mavlink2
 
 from arq_contracts.errors import UserError
+from arq_contracts.px4 import PX4_COMPONENT_ID, PX4_SYSTEM_ID
 from arq_experiments.runner import LockstepRun
 from companion.config import CompanionConfig
 from sim_bridge.px4sitl.session import Px4Sitl, Px4SitlConfig
 
 QUIET_S = 0.0005  # telemetry drained once nothing arrived for this long after the step
 DRAIN_MAX_S = 0.02
+
+
+def heartbeats(data: bytes) -> list[tuple[int, int, int, int]]:
+    """(sysid, compid, custom_mode, base_mode) of each HEARTBEAT in a MAVLink byte stream, found by
+    walking the frame headers (nothing else is decoded: the companion's own parser does that)."""
+    out = []
+    i, n = 0, len(data)
+    while i + 8 <= n:
+        stx = data[i]
+        if stx == 0xFD:  # MAVLink 2: len, incompat, compat, seq, sys, comp, msgid[3], payload, crc[2], sig[13]?
+            ln = data[i + 1]
+            end = i + 12 + ln + (13 if data[i + 2] & 0x01 else 0)
+            if data[i + 7] == 0 and data[i + 8] == 0 and data[i + 9] == 0:
+                p = bytes(data[i + 10:i + 10 + ln]).ljust(9, b"\0")  # trailing zeros are truncated on the wire
+                out.append((data[i + 5], data[i + 6], int.from_bytes(p[0:4], "little"), p[6]))
+        elif stx == 0xFE:  # MAVLink 1: len, seq, sys, comp, msgid, payload, crc[2]
+            ln = data[i + 1]
+            end = i + 8 + ln
+            if data[i + 5] == 0 and ln >= 9:
+                p = data[i + 6:i + 6 + ln]
+                out.append((data[i + 3], data[i + 4], int.from_bytes(p[0:4], "little"), p[6]))
+        else:
+            i += 1
+            continue
+        i = end
+    return out
 
 
 def drain_udp(sock: socket.socket, quiet_s: float = QUIET_S, max_s: float = DRAIN_MAX_S) -> bytes:
@@ -91,6 +118,10 @@ class Px4Lockstep:
 
     def mavlink_out(self, link_id: str = "companion") -> bytes:
         data = drain_udp(self.sock)
+        if data:  # PX4's flight mode for the world's commander view (the experiments' scoring reads it)
+            for sysid, compid, custom_mode, base_mode in heartbeats(data):
+                if (sysid, compid) == (PX4_SYSTEM_ID, PX4_COMPONENT_ID):
+                    self.world.autopilot.commander.report_heartbeat(custom_mode, base_mode)
         if self._age_parser is not None and data:
             t_ms = self.world.t_s * 1000.0
             for m in self._age_parser.parse_buffer(data) or ():
@@ -122,15 +153,20 @@ def px4_lockstep_run(sitl: Px4Sitl, mission: str, config: CompanionConfig,
 @contextmanager
 def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 0, walls=None,
                  start_pos_nwu_m=(0.0, 0.0, 0.0), px4_dir: str | None = None,
-                 run_dir: str | Path | None = None) -> Iterator[LockstepRun]:
+                 run_dir: str | Path | None = None, params=None, start_yaw_rad: float = 0.0,
+                 **world_kw) -> Iterator[LockstepRun]:
     """PX4 booted for one trial (its own instance and run folder), the run ready to fly:
 
         with open_px4_run("arq", "wall", cfg, seed=3, px4_dir=None) as run:   # $ARQ_PX4_DIR
             res = run.run(60.0, stop=...)
 
     run_dir: where PX4's console and ULog stay (run_dir_for(run_dir, tag) below it); None: a
-    temporary folder, removed afterwards (a 20 s trial logs ~8 MB).
+    temporary folder, removed afterwards (a 20 s trial logs ~8 MB). params: a RobotParams for the
+    world and for PX4's airframe parameters; start_yaw_rad: the initial heading. Other world
+    options (the emulated autopilot's) cannot apply to PX4: UserError.
     """
+    if world_kw:
+        raise UserError(f"{', '.join(sorted(world_kw))} cannot be used with --autopilot px4 (emulated autopilot only)")
     import shutil
     import tempfile
 
@@ -139,7 +175,8 @@ def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 
 
     build = locate_px4(px4_dir)
     cfg = Px4SitlConfig(robot=robot, walls=tuple(walls) if walls is not None else None, seed=seed,
-                        start_pos_nwu_m=tuple(float(v) for v in start_pos_nwu_m))
+                        start_pos_nwu_m=tuple(float(v) for v in start_pos_nwu_m), start_yaw_rad=float(start_yaw_rad),
+                        params=params)
     keep = run_dir is not None
     d = run_dir_for(run_dir, f"px4-{robot}-{mission}-{seed}") if keep else Path(tempfile.mkdtemp(prefix="arq-px4-"))
     try:

@@ -23,7 +23,8 @@ from arq_contracts.errors import UserError
 from arq_contracts.types import ImuSample
 
 from . import hil_codec as hc
-from .mocap import MocapSample, MocapStream
+from ..dynamics.state import OMEGA, POS, QUAT, VEL
+from .mocap import MocapStream
 from .process import Px4Error
 
 M = mavlink2
@@ -153,14 +154,14 @@ class Px4Bridge:
         """What PX4 gets at t_s: HIL_SENSOR (+ mag, baro on their rates), due mocap, ground truth."""
         c = self.cfg
         t_us = int(round(t_s * 1e6))
-        q = x[6:10].tolist()
+        q = x[QUAT].tolist()
         mag = baro = None
         if self._k % c.mag_every == 0:
             m = hc.mag_body_frd_gauss(q, c.site)
             n = self.rng.normal(0.0, c.mag_noise_gauss, 3).tolist()
             mag = (m[0] + n[0], m[1] + n[1], m[2] + n[2])
         if self._k % c.baro_every == 0:
-            b = hc.baro_at(float(x[2]), c.site)
+            b = hc.baro_at(float(x[POS][2]), c.site)
             baro = hc.Baro(b.abs_pressure_hPa + float(self.rng.normal(0.0, c.baro_noise_hPa)), b.pressure_alt_m,
                            b.temperature_degC)
         msgs = [hc.hil_sensor(t_us, imu.accel_flu_m_s2, imu.gyro_flu_rad_s, mag, baro)]
@@ -169,9 +170,9 @@ class Px4Bridge:
             msgs.append(hc.odometry(int(round(s.t_capture_s * 1e6)), s.pos_nwu_m, s.q_wxyz, s.vel_nwu_m_s,
                                     mc.pos_noise_m, mc.att_noise_rad, mc.vel_noise_m_s))
         if c.gps and self._k % max(1, round(0.1 / c.step_s)) == 0:
-            msgs.append(hc.hil_gps(t_us, x[0:3].tolist(), x[3:6].tolist(), c.site))
+            msgs.append(hc.hil_gps(t_us, x[POS].tolist(), x[VEL].tolist(), c.site))
         if c.ground_truth_every and self._k % c.ground_truth_every == 0:
-            msgs.append(hc.hil_state_quaternion(t_us, x[0:3].tolist(), x[3:6].tolist(), q, x[10:13].tolist(),
+            msgs.append(hc.hil_state_quaternion(t_us, x[POS].tolist(), x[VEL].tolist(), q, x[OMEGA].tolist(),
                                                 accel_nwu_m_s2, c.site))
         return msgs
 

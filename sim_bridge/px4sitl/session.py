@@ -35,6 +35,7 @@ class Px4SitlConfig:
     seed: int = 0
     physics_hz: int = 1000
     start_pos_nwu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start_yaw_rad: float = 0.0
     hall_idle_s: float = 0.01
     bridge: BridgeConfig = field(default_factory=BridgeConfig)
     mocap: MocapStreamConfig = field(default_factory=MocapStreamConfig)
@@ -88,7 +89,8 @@ class Px4Sitl:
                                     self._robot_params().max_thrust_per_motor_N, r_sens, self.process)
             walls = c.walls if c.walls is not None else tuple(default_walls())
             wcfg = WorldConfig(robot=c.robot, walls=tuple(walls), physics_hz=c.physics_hz, seed=c.seed,
-                               start_pos_nwu_m=c.start_pos_nwu_m, hall_idle_s=c.hall_idle_s, params=c.params)
+                               start_pos_nwu_m=c.start_pos_nwu_m, start_yaw_rad=c.start_yaw_rad,
+                               hall_idle_s=c.hall_idle_s, params=c.params)
             self.world = Px4World(wcfg, self.bridge)
             self.world.warm_up()  # compile before PX4 starts: PX4 waits for us once connected
             self.process.start()
