@@ -53,17 +53,6 @@ class HallFrame:
 
 
 @dataclass(frozen=True)
-class HallSample:
-    """A decoded Hall frame in physical units, stamped on arrival by the host clock."""
-
-    t_s: float
-    seq: int
-    volts: tuple[float, float, float, float]
-    arm_length_m: tuple[float, float, float, float]
-    fault: tuple[bool, bool, bool, bool] = (False, False, False, False)
-
-
-@dataclass(frozen=True)
 class ArmState:
     """Filtered state of the four arms: length l_j [m] and rate dl_j/dt [m/s], body frame along e_j."""
 

@@ -15,6 +15,7 @@ stable path, as socat's link= does.
 """
 from __future__ import annotations
 
+import logging
 import math
 import os
 import termios
@@ -28,6 +29,8 @@ from arq_contracts.hall_wire import ADC_MAX, ADC_REF_VOLTS, NOMINAL_RATE_HZ, SEQ
 from arq_contracts.types import N_ARMS, HallFrame
 from sim_bridge.hall_sensor import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, HallSensor, adc_counts, as_sensors,
                                     output_volts, sensor_volts)
+
+log = logging.getLogger(__name__)
 
 FAULT_LOW = "low"    # channel stuck at 0 V (broken wire, shorted output)
 FAULT_HIGH = "high"  # channel stuck at the 5 V rail (lost ground, short to Vcc)
@@ -309,5 +312,5 @@ class PtyHallPort:
     def __del__(self) -> None:
         try:
             self.close()
-        except Exception:
-            pass
+        except Exception as exc:  # interpreter shutdown: os may already be torn down
+            log.debug("pty close at exit: %s", exc)

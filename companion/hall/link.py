@@ -19,6 +19,7 @@ the caller's thread, stamped with `clock()`. Both implement companion.transport.
 from __future__ import annotations
 
 import collections
+import logging
 import threading
 import time
 from dataclasses import dataclass, field
@@ -28,6 +29,8 @@ from arq_contracts.errors import UserError
 from companion.hall.codec import BAUD, FrameDecoder
 from arq_contracts.types import StampedHallFrame
 
+
+log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class LinkGap:
@@ -98,7 +101,6 @@ class HallLink:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._port = None
-        self._lock = threading.Lock()
         self.stats = LinkStats()
         self._dec_totals = [0, 0, 0]  # frames_ok, bad_frames, bytes_skipped of finished decoders
 
@@ -136,8 +138,8 @@ class HallLink:
         if port is not None:
             try:
                 port.cancel_read()
-            except Exception:
-                pass
+            except Exception as exc:  # a port that is already gone: closing it below is what matters
+                log.debug("hall link %s: cancel_read: %s", self.url, exc)
         if self._thread is not None:
             self._thread.join(timeout_s)
             self._thread = None
@@ -154,8 +156,8 @@ class HallLink:
         port = self._opener(self.url, self.baud, self.read_timeout_s)
         try:
             port.reset_input_buffer()  # bytes queued while nobody listened are stale
-        except Exception:
-            pass
+        except Exception as exc:  # not every pyserial URL handler supports it (socket://, pty quirks)
+            log.debug("hall link %s: reset_input_buffer: %s", self.url, exc)
         self.stats.connects += 1
         self.stats.connected = True
         return port
@@ -166,8 +168,8 @@ class HallLink:
         if port is not None:
             try:
                 port.close()
-            except Exception:
-                pass
+            except Exception as exc:  # closing a vanished device (USB unplugged) cannot fail usefully
+                log.debug("hall link %s: close: %s", self.url, exc)
 
     def _run(self) -> None:
         decoder = FrameDecoder()

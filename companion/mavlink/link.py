@@ -12,15 +12,15 @@ moves bytes and writes the .tlog. `cli_link_check` is `arq-companion link-check`
 """
 from __future__ import annotations
 
+import logging
 import os
 import re
 import time
 from dataclasses import dataclass
 
-os.environ.setdefault("MAVLINK20", "1")  # PX4 speaks MAVLink 2 (signing needs it)
+from arq_contracts.errors import UserError
 
-from arq_contracts.errors import UserError  # noqa: E402
-
+log = logging.getLogger(__name__)
 _HOSTPORT = re.compile(r"^\[?([A-Za-z0-9_.:-]*?)\]?:(\d{1,5})$")
 
 
@@ -57,6 +57,17 @@ def parse_url(url: str, option: str = "--mavlink") -> LinkUrl:
                     "tcp://HOST:PORT or serial:/dev/ttyX:BAUD)")
 
 
+def _select_mavlink2() -> None:
+    """PX4 speaks MAVLink 2 (signing needs it). pymavlink's only switch is the MAVLINK20 environment
+    variable, read when a dialect is selected; select the common dialect in v2 here, when a link is
+    opened, instead of as a side effect of importing this module."""
+    from pymavlink import mavutil
+
+    if "MAVLINK20" not in os.environ or mavutil.current_dialect != "common" or mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":
+        os.environ["MAVLINK20"] = "1"
+        mavutil.set_dialect("common")
+
+
 class MavlinkTransport:
     """A pymavlink connection plus the .tlog of both directions (a companion.transport.MavlinkPort)."""
 
@@ -64,6 +75,7 @@ class MavlinkTransport:
                  signing_key: bytes | None = None):
         from pymavlink import mavutil
 
+        _select_mavlink2()
         self.url = parse_url(url)
         self.tlog = tlog
         try:
@@ -124,8 +136,8 @@ class MavlinkTransport:
     def close(self) -> None:
         try:
             self.conn.close()
-        except Exception:
-            pass
+        except Exception as exc:  # a socket or serial port already gone: nothing left to release
+            log.debug("mavlink %s: close: %s", self.url, exc)
 
     def __enter__(self) -> "MavlinkTransport":
         return self
