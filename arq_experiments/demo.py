@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+import errno
 import json
 import math
+import random
 import signal
 import socket
 import subprocess
@@ -27,11 +29,31 @@ from pathlib import Path
 SERVE_START_TIMEOUT_S = 120.0  # first run compiles the dynamics kernels (numba)
 
 
-def free_udp_port() -> int:
-    """A loopback UDP port nobody uses right now (bind to 0, read it back)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+#: Ports handed out by free_udp_port: below Linux's default ephemeral range (32768-60999), so another
+#: process's bind(0) or outgoing socket is never given one of them between our check and our bind.
+_PORT_LO, _PORT_HI = 20000, 32000
+
+
+def free_udp_port(rng: random.Random | None = None) -> int:
+    """A loopback UDP port that is free now, for a process we start to bind.
+
+    bind(0)-and-release (the old way) races: the kernel may hand the same ephemeral port to anyone
+    before our child binds it. Ports here come from outside the ephemeral range, spread by a random
+    draw so concurrent test runs rarely try the same one, and are checked by binding; a port found
+    in use is skipped (EADDRINUSE: try the next draw).
+    """
+    rng = rng or random.Random()
+    for _ in range(200):
+        port = rng.randrange(_PORT_LO, _PORT_HI)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError as exc:
+                if exc.errno == errno.EADDRINUSE:
+                    continue
+                raise
+            return port
+    raise RuntimeError(f"no free UDP port in {_PORT_LO}..{_PORT_HI} after 200 tries")
 
 
 def demo_config(path: Path, robot: str, speed: float) -> Path:
