@@ -164,17 +164,28 @@ class AutopilotStatus:
 
 
 @dataclass(frozen=True)
+class HallLinkCounts:
+    """Cumulative counters of the companion's Hall decoder (its HallPort's stats) at one step."""
+
+    frames_ok: int = 0
+    bad_frames: int = 0  # candidates that failed the CRC or reserved-bit check
+    bytes_skipped: int = 0  # bytes discarded while searching for frames
+
+
+@dataclass(frozen=True)
 class CoreInputs:
     """Everything CompanionCore.step sees in one cycle; each item carries its own timestamp.
 
     `hall` and `imu` hold every sample that arrived since the previous step (possibly none);
-    `vehicle` and `status` are the latest received (None until the first one arrives).
+    `vehicle` and `status` are the latest received (None until the first one arrives);
+    `hall_link` the Hall decoder's counters (None: the shell has no Hall port).
     """
 
     hall: tuple[StampedHallFrame, ...] = ()
     imu: tuple[ImuSample, ...] = ()
     vehicle: VehicleState | None = None
     status: AutopilotStatus | None = None
+    hall_link: HallLinkCounts | None = None
 
 
 class Request(str, Enum):
@@ -182,9 +193,10 @@ class Request(str, Enum):
 
     ARM = "arm"
     OFFBOARD = "offboard"
-    LAND = "land"
+    LAND = "land"  # DO_SET_MODE AUTO.LAND
+    NAV_LAND = "nav_land"  # MAV_CMD_NAV_LAND: land here (PX4 switches to AUTO.LAND too)
     HOLD = "hold"
-    DISARM = "disarm"
+    DISARM = "disarm"  # never forced: PX4 refuses it in the air
 
 
 def components(word: str, labels: tuple[str, ...]) -> dict[str, Any]:
@@ -222,7 +234,10 @@ class CoreSignals:
         default=None, metadata=components("arm_length", tuple(f"l{j}" for j in _ARMS)))
     deflection_m: tuple[float, float, float, float] | None = field(  # L - l_j, positive when compressed
         default=None, metadata=components("deflection", tuple(f"defl{j}" for j in _ARMS)))
-    hall_fallback: bool = False  # Hall data stale: impact detection from the IMU
+    hall_fallback: bool = False  # impact detection from the IMU alone (Hall data stale or bad)
+    detector_mode: str | None = None  # the arbiter's: hall | hall_confirmed | imu (None: no Hall detector)
+    hall_health: str | None = None  # the Hall link: good | degraded | bad (None: no Hall detector)
+    impacts_rejected: int = 0  # Hall events the arbiter rejected (contradicted by the pose, unconfirmed)
     impact_count: int = 0
 
 

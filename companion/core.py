@@ -3,8 +3,10 @@
 No I/O and no clock: the shell (companion/runtime.py in flight, arq_experiments/runner.py in
 lockstep) stamps the inputs and passes the time in. The core
 
-1. feeds every Hall frame to the Hall pipeline (ARQ) and every IMU sample to the IMU detector,
-   watches Hall staleness (fallback to IMU detection with a warning, and back when data resumes);
+1. feeds every Hall frame to the Hall pipeline (ARQ) and every IMU sample to the IMU detector;
+   judges the Hall link (estimation/hall_health.py: loss, damage, implausible values, with
+   hysteresis) and lets the arbiter (estimation/arbiter.py) choose the event: Hall, Hall confirmed
+   by the IMU, or the IMU alone when the stream is silent or bad; one warning per mode change;
 2. sequences the mission: wait for telemetry -> stream setpoints -> OFFBOARD + ARM -> take-off ->
    hover -> mission (hover | wall | step | circle) -> hover -> land -> done;
 3. overlays the recovery supervisor (NOMINAL -> IMPACT -> RECOVER -> HOVER, eq. 17) in flight;
@@ -27,6 +29,8 @@ from arq_contracts.errors import UserError
 from companion.control.recovery import Phase, RecoveryParams, RecoverySupervisor
 from companion.control.se3 import SE3Controller, gains_from_config
 from companion.control.trajectory import Circle, Hover, MinJerk, StepSetpoints, WallApproach
+from companion.estimation.arbiter import ArbiterConfig, DetectorMode, HallSilence, ImpactArbiter
+from companion.estimation.hall_health import HallCounters, HallHealthMonitor
 from companion.rotation import pitch_of, tilt_of, yaw_of
 from arq_contracts.types import (
     ArmState, AttitudeTarget, AutopilotStatus, CoreInputs, CoreOutputs, CoreSignals, FlatOutput, ImpactEvent,
@@ -138,7 +142,12 @@ class CompanionCore:
         self.status: AutopilotStatus | None = None
         self.arm_state: ArmState | None = None
         self.last_hall_t_s: float | None = None
-        self.hall_fallback = False
+        rc = config.recovery
+        self.hall_health = HallHealthMonitor()
+        self.arbiter = ImpactArbiter(ArbiterConfig(hall_timeout_s=rc.hall_timeout_s))
+        # a step of the companion itself can use up at most a quarter of the Hall timeout (arbiter.py)
+        self.hall_silence = HallSilence(max_step_s=rc.hall_timeout_s / 4)
+        self.impacts_rejected = 0  # Hall events the arbiter rejected (contradicted or unconfirmed)
         self._t_last_step: float | None = None
         self._t_request: dict[Request, float] = {}
         self._recovered_ok = False
@@ -179,20 +188,44 @@ class CompanionCore:
         for s in inputs.imu:
             ev = self.imu.update(s, q, thrust_per_mass, vel) if self.imu is not None else None
             imu_event = imu_event or ev
-        if self.detector_kind == "hall":
-            stale = self.last_hall_t_s is None or t_s - self.last_hall_t_s > self.cfg.recovery.hall_timeout_s
-            flying = self.m.stage not in ON_GROUND
-            if stale and flying and not self.hall_fallback:
-                self.hall_fallback = True
-                warnings.append("Hall data stopped: falling back to IMU impact detection")
-            elif not stale and self.hall_fallback:
-                self.hall_fallback = False
-                warnings.append("Hall data resumed: Hall impact detection again")
-            return imu_event if self.hall_fallback else hall_event
-        return imu_event
+        if self.detector_kind != "hall":
+            return imu_event
+        silent_s = self.hall_silence.update(t_s, inputs.hall[-1].t_s if inputs.hall else None)
+        health = self.hall_health.update(t_s, self._hall_counters(inputs))
+        res = self.arbiter.update(
+            t_s, flying=self.m.stage not in ON_GROUND, hall_silent_s=silent_s, health=health,
+            hall_event=hall_event, imu_event=imu_event, vel_nwu_m_s=vel,
+            imu_residual_flu_m_s2=getattr(self.imu, "last_residual_m_s2", None))
+        warnings.extend(res.warnings)
+        if res.rejected:
+            if self.impacts_rejected == 0:  # the first one in full; signals.csv counts them all
+                warnings.append(res.rejected[0])
+            self.impacts_rejected += len(res.rejected)
+        return res.event
+
+    def _hall_counters(self, inputs: CoreInputs) -> HallCounters:
+        """The decoder's counters (from the shell's Hall port) and the pipeline's, for the health monitor."""
+        st = getattr(self.hall, "stats", None)
+        missed = getattr(st, "missed_frames", 0)
+        implausible = getattr(st, "implausible_frames", 0)
+        link = inputs.hall_link
+        if link is None:  # no port counters (unit tests): the frames the pipeline saw
+            return HallCounters(getattr(st, "frames", 0), 0, 0, missed, implausible)
+        return HallCounters(link.frames_ok, link.bad_frames, link.bytes_skipped, missed, implausible)
+
+    @property
+    def detector_mode(self) -> DetectorMode | None:
+        """The arbiter's mode (None: no Hall detector, IMU detection by configuration)."""
+        return self.arbiter.mode if self.detector_kind == "hall" else None
+
+    @property
+    def hall_fallback(self) -> bool:
+        """Impact detection from the IMU alone because the Hall stream is silent or bad."""
+        return self.detector_mode is DetectorMode.IMU
 
     def _contact_active(self) -> bool | None:
-        if self.detector_kind != "hall" or self.hall_fallback or self.arm_state is None:
+        # only a good stream's deflections tell when the contact is over; otherwise the supervisor's timer does
+        if self.detector_mode is not DetectorMode.HALL or self.arm_state is None:
             return None
         return max(self.arm_state.deflection_m) > self.cfg.recovery.release_deflection_m
 
@@ -456,6 +489,7 @@ class CompanionCore:
 
     def _signals(self, t_s: float, phase: str, cyc: _Cycle) -> CoreSignals:
         v, ref, att, a = self.vehicle, cyc.reference, cyc.attitude, self.arm_state
+        mode = self.detector_mode
         return CoreSignals(
             t_s=t_s,
             phase=phase,
@@ -471,18 +505,11 @@ class CompanionCore:
             arm_length_m=tuple(map(float, a.length_m)) if a is not None else None,  # type: ignore[arg-type]
             deflection_m=tuple(map(float, a.deflection_m)) if a is not None else None,  # type: ignore[arg-type]
             hall_fallback=self.hall_fallback,
+            detector_mode=mode.value if mode is not None else None,
+            hall_health=self.hall_health.level.name.lower() if mode is not None else None,
+            impacts_rejected=self.impacts_rejected,
             impact_count=self.impact_count,
         )
-
-    @property
-    def signals(self) -> dict[str, object]:
-        """The last step's signals flattened as {signals.csv column: value}.
-
-        Kept for companion/runtime.py until it writes `CoreOutputs.signals` itself; read those instead.
-        """
-        from companion.logs import signal_values
-
-        return signal_values(self.last_signals) if self.last_signals is not None else {}
 
     # ---- results --------------------------------------------------------------------------------
     @property

@@ -6,7 +6,8 @@
 
 Each step, at the time t_s the caller's clock gives it (companion/clock.py):
  1. every MAVLink message waiting on the port is folded into the OffboardSession, stamped t_s;
- 2. the Hall frames that arrived are taken from the Hall port (stamped on arrival by the port);
+ 2. the Hall frames that arrived are taken from the Hall port (stamped on arrival by the port),
+    with its decoder's counters (the core judges the link's health from them);
  3. if the autopilot has been silent for link_loss_s the step stops here (`link_lost`): no setpoint
     goes out, so PX4's offboard-loss failsafe takes over;
  4. CompanionCore.step(t_s, inputs) decides; its setpoint, its requests and the session's due
@@ -20,7 +21,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from arq_contracts.types import CoreOutputs, Request
+from arq_contracts.types import CoreOutputs, HallLinkCounts, Request, StampedHallFrame
 from companion.core import CompanionCore
 from companion.mavlink.session import OffboardSession
 from companion.transport import HallPort, MavlinkPort
@@ -69,15 +70,22 @@ class CompanionCycle:
     def step(self, t_s: float) -> CycleResult:
         session = self.session
         self.receive(t_s)
-        frames = tuple(self.hall.poll()) if self.hall is not None else ()
+        frames, counts = self._hall_input()
         if session.link_lost(t_s):
             return CycleResult(t_s, None, link_silent_s=t_s - session.tel.t_last_s)
         t0 = time.perf_counter()
-        out = self.core.step(t_s, session.inputs(frames))
+        out = self.core.step(t_s, session.inputs(frames, counts))
         compute_s = time.perf_counter() - t0
         for m in session.apply(t_s, out) + session.due(t_s):
             self.mavlink.send(m)
         return CycleResult(t_s, out, compute_s)
+
+    def _hall_input(self) -> tuple[tuple[StampedHallFrame, ...], HallLinkCounts | None]:
+        if self.hall is None:
+            return (), None
+        frames = tuple(self.hall.poll())
+        st = self.hall.stats  # after the poll: they count at least the frames it returned
+        return frames, HallLinkCounts(st.frames_ok, st.bad_frames, st.bytes_skipped)
 
     def request(self, t_s: float, *requests: Request) -> None:
         """Send `requests` (e.g. HOLD when the shell ends a run) without a setpoint; tracked until ACKed."""

@@ -7,7 +7,13 @@ no serial line. The choice follows the Hall link's state:
 | --- | --- | --- |
 | frames fresh, stream GOOD | HALL | the pre-impact velocity does not contradict its direction |
 | frames fresh, stream DEGRADED | HALL_CONFIRMED | as above, and the IMU confirms it within `confirm_window_s` |
-| no frame for `hall_timeout_s`, or stream BAD | IMU | never (IMU events only) |
+| silent for `hall_timeout_s`, or stream BAD | IMU | never (IMU events only) |
+
+Silence is counted in time the companion was awake to see frames (`HallSilence`): each control
+step adds its length, but at most `max_step_s`. A real stop is seen after hall_timeout_s of a
+normally scheduled loop, as before; a scheduling gap of the companion itself (the process stalled
+190 ms under load, its serial reader with it: the Nano's bytes wait in the kernel and arrive as one
+late but complete burst) is not taken for a stopped Nano.
 
 Contradiction by the pose: walls do not move, so a contact lies on the side the robot was moving
 towards. If the fastest pre-impact velocity over `prior_window_s` has a component of at least
@@ -47,6 +53,26 @@ class ArbiterConfig:
     imu_confirm_m_s2: float = 9.81
 
 
+class HallSilence:
+    """silence.update(t_s, newest_frame_t_s) -> how long the Hall stream has been silent [s], or None
+    before the first frame: the time since the newest frame's arrival stamp, except that a control
+    step longer than `max_step_s` (the companion itself did not run) counts as `max_step_s`."""
+
+    def __init__(self, max_step_s: float) -> None:
+        self.max_step_s = max_step_s
+        self.silent_s: float | None = None
+        self._t_prev: float | None = None
+
+    def update(self, t_s: float, newest_frame_t_s: float | None) -> float | None:
+        dt = 0.0 if self._t_prev is None else max(t_s - self._t_prev, 0.0)
+        self._t_prev = t_s
+        if newest_frame_t_s is not None:
+            self.silent_s = max(t_s - newest_frame_t_s, 0.0)
+        elif self.silent_s is not None:
+            self.silent_s += min(dt, self.max_step_s)
+        return self.silent_s
+
+
 @dataclass(frozen=True)
 class ArbiterResult:
     event: ImpactEvent | None
@@ -60,7 +86,10 @@ def _dot(a: Vec3, b: Vec3) -> float:
 
 
 class ImpactArbiter:
-    """arbiter.update(t_s, ...) -> ArbiterResult: the accepted event (if any) and the current mode."""
+    """arbiter.update(t_s, ...) -> ArbiterResult: the accepted event (if any) and the current mode.
+
+    hall_silent_s: HallSilence's figure (None: no frame yet).
+    """
 
     def __init__(self, cfg: ArbiterConfig | None = None) -> None:
         self.cfg = cfg or ArbiterConfig()
@@ -69,9 +98,10 @@ class ImpactArbiter:
         self.rejections = 0
         self._vel_hist: collections.deque[tuple[float, Vec3]] = collections.deque(maxlen=512)
         self._pending: ImpactEvent | None = None
+        self._stopped = True  # no frame yet
 
-    def _mode_for(self, t_s: float, last_hall_t_s: float | None, health: HallHealth) -> tuple[DetectorMode, str]:
-        if last_hall_t_s is None or t_s - last_hall_t_s > self.cfg.hall_timeout_s:
+    def _mode_for(self, hall_silent_s: float | None, health: HallHealth) -> tuple[DetectorMode, str]:
+        if hall_silent_s is None or hall_silent_s > self.cfg.hall_timeout_s:
             return DetectorMode.IMU, "Hall data stopped"
         if health is HallHealth.BAD:
             return DetectorMode.IMU, "Hall stream bad (frames lost or damaged)"
@@ -90,7 +120,7 @@ class ImpactArbiter:
             return False
         return max(_dot(v, event.direction_nwu) for v in recent) < -cfg.max_away_m_s
 
-    def update(self, t_s: float, *, flying: bool, last_hall_t_s: float | None, health: HallHealth,
+    def update(self, t_s: float, *, flying: bool, hall_silent_s: float | None, health: HallHealth,
                hall_event: ImpactEvent | None, imu_event: ImpactEvent | None, vel_nwu_m_s: Vec3 | None,
                imu_residual_flu_m_s2: Vec3 | None) -> ArbiterResult:
         cfg = self.cfg
@@ -98,7 +128,11 @@ class ImpactArbiter:
             self._vel_hist.append((t_s, tuple(float(c) for c in vel_nwu_m_s)))
         warnings: list[str] = []
         rejected: list[str] = []
-        mode, why = self._mode_for(t_s, last_hall_t_s, health)
+        mode, why = self._mode_for(hall_silent_s, health)
+        stopped = hall_silent_s is None or hall_silent_s > cfg.hall_timeout_s
+        if self._stopped and not stopped:
+            why = "Hall data resumed" + ("" if mode is DetectorMode.HALL else f" ({why.lower()})")
+        self._stopped = stopped
         if mode is not self.mode:
             if flying:  # on the ground the mode follows silently (frames start arriving, warm-up)
                 self.mode_changes += 1

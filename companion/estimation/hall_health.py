@@ -6,8 +6,10 @@ stray sync words) leaves a sparse, irregular stream on which the arm filter's ra
 the detector either misses the contact or fires on a gap (issue 12). This module judges the stream
 from the decoder's and the pipeline's cumulative counters over fixed windows of host time:
 
-- loss: frames missing by sequence number / frames due in the window (seq-based, so a late but
-  complete burst after a scheduling gap is not counted as loss);
+- loss: frames missing by sequence number / (received + missing) (seq-based only, so a late but
+  complete burst after a scheduling gap is not loss, and neither is a window in which the frames
+  have not arrived yet: a window with no bytes at all says nothing, and a stream that stopped is
+  the staleness rule's to judge, arbiter.py);
 - damage: CRC/reserved-bit failures and skipped bytes per frame received;
 - implausible: frames the pipeline rejected as physically impossible (rail values, jumps).
 
@@ -32,8 +34,8 @@ class HallHealth(IntEnum):
 @dataclass(frozen=True)
 class HallHealthConfig:
     window_s: float = 0.1
-    nominal_rate_hz: float = 1000.0
-    #: fraction of due frames missing in a window above which the stream is DEGRADED / BAD
+    #: fraction of the frames sent in a window (received + missing by seq) that were missing, above
+    #: which the stream is DEGRADED / BAD
     degraded_loss: float = 0.05
     bad_loss: float = 0.4
     #: damaged candidates (CRC failures) per frame received above which DEGRADED / BAD
@@ -46,7 +48,6 @@ class HallHealthConfig:
 
     def __post_init__(self) -> None:
         require_positive("window_s", self.window_s)
-        require_positive("nominal_rate_hz", self.nominal_rate_hz)
         if self.recover_windows < 1:
             raise ValueError("recover_windows must be >= 1")
 
@@ -72,15 +73,21 @@ class HealthWindow:
     damage: float
     skip_bytes_per_frame: float
     implausible: int
-    level: HallHealth
+    level: HallHealth | None  # None: nothing arrived in the window
 
 
-def classify(cfg: HallHealthConfig, delta: HallCounters, window_s: float) -> tuple[HallHealth, float, float, float]:
-    """Level of one window from the counter increments over it: (level, loss, damage, skip per frame)."""
-    due = max(1.0, cfg.nominal_rate_hz * window_s)
+def classify(cfg: HallHealthConfig, delta: HallCounters) -> tuple[HallHealth | None, float, float, float]:
+    """Level of one window from the counter increments over it: (level, loss, damage, skip per frame).
+
+    The level is None when nothing at all arrived (no frame, no damaged candidate, no skipped byte):
+    such a window is a gap in the companion's reading or a stopped Nano, which staleness judges.
+    """
     frames = delta.frames_ok
-    # Missed frames are only known when a later frame arrives; frames never seen at all count as loss too.
-    loss = min(1.0, max(delta.missed_frames, due - frames - 0.1 * due) / due) if frames else 1.0
+    if frames == 0 and delta.bad_frames == 0 and delta.bytes_skipped == 0:
+        return None, 0.0, 0.0, 0.0
+    # Missed frames are known when a later frame arrives (seq numbers), so lateness is never loss.
+    sent = frames + delta.missed_frames
+    loss = delta.missed_frames / sent if sent else 1.0
     damage = delta.bad_frames / max(frames, 1)
     skip = delta.bytes_skipped / max(frames, 1)
     if loss > cfg.bad_loss or damage > cfg.bad_damage or skip > cfg.bad_skip_bytes:
@@ -114,9 +121,11 @@ class HallHealthMonitor:
             return self.level
         c0 = self._c0
         delta = HallCounters(*(getattr(counters, f) - getattr(c0, f) for f in HallCounters.__dataclass_fields__))
-        level, loss, damage, skip = classify(self.cfg, delta, span)
+        level, loss, damage, skip = classify(self.cfg, delta)
         self.last_window = HealthWindow(t_s, delta.frames_ok, loss, damage, skip, delta.implausible_frames, level)
         self._t0, self._c0 = t_s, counters
+        if level is None:  # nothing arrived: no evidence either way (a recovery run is not broken by it)
+            return self.level
         if level > self.level:
             self._set(level)
             self._better_run = 0

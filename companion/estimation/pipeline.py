@@ -11,7 +11,19 @@ Per frame:
    healthy A1302 stays within 0.2..4.7 V = 41..962 counts) is never used as a measurement; after
    `fault_frames` such frames in a row the arm is flagged faulty (excluded from detection and
    direction) until `recover_frames` good frames in a row clear it, when its filter restarts.
-3. Filter update with per-count length and variance tables (calibration slope), then detection.
+3. Implausible values: a count whose length differs from the arm's last used one by more than an
+   arm can move in the Nano-clock time between them (`max_arm_speed_m_s` * dt, plus 6 sigma of
+   both counts' length noise) is not used as a measurement and is counted
+   (`stats.implausible_frames`, an input of the Hall link health, hall_health.py). The bound:
+   - compression: the wall stops the cage while the body flies on, so an arm is pushed in at most
+     at the approach speed; [mission].wall_speed_m_s and Fig. 8 end at 6 m/s;
+   - extension: Table II's arm (k_l 5e3 N/m, b_l 90 N s/m, m_a 0.05 kg) is overdamped
+     (zeta = b_l / (2 sqrt(k_l m_a)) = 2.8), so the spring pushes it back out at no more than
+     k_l delta / b_l = 2.2 m/s from the deepest compression the calibration covers (0.04 m);
+   - x2 margin: 12 m/s, i.e. 12 mm per 1 ms frame. No clean run of the test suite comes near it
+     (the fastest arm rate in a 6 m/s contact is ~3 m/s); a glitch (a loose sensor wire, a frame
+     damaged in a way the CRC missed) typically jumps by hundreds of counts.
+4. Filter update with per-count length and variance tables (calibration slope), then detection.
 """
 from __future__ import annotations
 
@@ -43,11 +55,14 @@ class PipelineConfig:
     recover_frames: int = 50
     #: Frames after a (re)start before detection is enabled (the rate estimate settles).
     warmup_frames: int = 10
+    #: Fastest an arm can change length [m/s] (module docstring, item 3): faster jumps are implausible.
+    max_arm_speed_m_s: float = 12.0
 
     def __post_init__(self) -> None:
         require_positive("noise_volts", self.noise_volts)
         require_positive("stale_timeout_s", self.stale_timeout_s)
         require_positive("resync_gap_s", self.resync_gap_s)
+        require_positive("max_arm_speed_m_s", self.max_arm_speed_m_s)
 
 
 @dataclass
@@ -57,6 +72,7 @@ class PipelineStats:
     missed_frames: int = 0
     restarts: int = 0
     impacts: int = 0
+    implausible_frames: int = 0  # frames with at least one count no arm can reach in time (not used)
 
 
 class HallPipeline:
@@ -68,6 +84,7 @@ class HallPipeline:
         length, sigma = self.cal.adc_tables(self.cfg.noise_volts)
         self._len_lut = [list(map(float, length[j])) for j in range(N_ARMS)]
         self._var_lut = [list(map(float, sigma[j] ** 2)) for j in range(N_ARMS)]
+        self._sigma_lut = [list(map(float, sigma[j])) for j in range(N_ARMS)]
         self.L = self.cal.free_length_m
         self.filter = ArmFilter(self.L, self.cfg.filter)
         self.detector = HallImpactDetector(self.cfg.impact)
@@ -80,6 +97,8 @@ class HallPipeline:
         self._faulty = [False] * N_ARMS
         self._state: ArmState | None = None
         self._since_start = 0
+        self._nano_us = 0  # Nano clock since the first frame, unwrapped [us]
+        self._last_used: list[tuple[int, int] | None] = [None] * N_ARMS  # (count, _nano_us) last used per arm
 
     # --- queries ------------------------------------------------------------------------------
     @property
@@ -115,6 +134,7 @@ class HallPipeline:
             else:
                 self.stats.missed_frames += ds - 1
                 kf.predict(dt_us * 1e-6)
+                self._nano_us += dt_us
         self._last_seq = fr.seq
         self._last_t_us = fr.t_us
         self.stats.frames += 1
@@ -124,6 +144,7 @@ class HallPipeline:
         use = [True] * N_ARMS
         z = [0.0] * N_ARMS
         r = [0.0] * N_ARMS
+        implausible = False
         for j in range(N_ARMS):
             a = adc[j]
             if a <= lo or a >= hi:
@@ -132,6 +153,7 @@ class HallPipeline:
                 self._bad_run[j] += 1
                 if self._bad_run[j] >= cfg.fault_frames:
                     self._faulty[j] = True
+                    self._last_used[j] = None
                 continue
             self._bad_run[j] = 0
             if self._faulty[j]:
@@ -141,10 +163,18 @@ class HallPipeline:
                     continue
                 self._faulty[j] = False
                 kf.reset_arm(j, self._len_lut[j][a])
+            last = self._last_used[j]
+            if last is not None and not self._reachable(j, last, a):
+                use[j] = False
+                implausible = True
+                continue
+            self._last_used[j] = (a, self._nano_us)
             z[j] = self._len_lut[j][a]
             r[j] = self._var_lut[j][a]
             if self._since_start == 0:
                 kf.reset_arm(j, z[j])  # start at the first measurement, at rest
+        if implausible:
+            self.stats.implausible_frames += 1
         kf.update(z, r, use)
         self._since_start += 1
 
@@ -172,7 +202,17 @@ class HallPipeline:
             self.stats.impacts += 1
         return state, event
 
+    def _reachable(self, j: int, last: tuple[int, int], a: int) -> bool:
+        """Can arm j get from its last used count to count `a` in the Nano time between them?"""
+        a0, t0_us = last
+        if a == a0:
+            return True
+        lut, sig = self._len_lut[j], self._sigma_lut[j]
+        reach_m = self.cfg.max_arm_speed_m_s * (self._nano_us - t0_us) * 1e-6 + 6.0 * (sig[a] + sig[a0])
+        return abs(lut[a] - lut[a0]) <= reach_m
+
     def _restart(self) -> None:
+        self._last_used = [None] * N_ARMS
         self.stats.restarts += 1
         self._since_start = 0
         self.filter.reset_all(self.L)

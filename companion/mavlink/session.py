@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from arq_contracts.px4 import MavResult
 from companion.config import CompanionConfig
 from companion.mavlink import codec
-from arq_contracts.types import CoreInputs, CoreOutputs, ImuSample, Request, StampedHallFrame
+from arq_contracts.types import CoreInputs, CoreOutputs, HallLinkCounts, ImuSample, Request, StampedHallFrame
 
 MAV_RESULT = {int(r): r.name for r in MavResult}
 _REQUEST_MODE = {Request.OFFBOARD: "OFFBOARD", Request.LAND: "LAND", Request.HOLD: "HOLD"}
@@ -87,10 +87,11 @@ class OffboardSession:
         if self.tel.t_status_s is not None:
             self.tel.t_status_s = t_s
 
-    def inputs(self, hall: tuple[StampedHallFrame, ...] = ()) -> CoreInputs:
+    def inputs(self, hall: tuple[StampedHallFrame, ...] = (), hall_link: HallLinkCounts | None = None) -> CoreInputs:
         """CoreInputs from everything received since the previous call (IMU samples drained)."""
         imu, self._imu = tuple(self._imu), []
-        return CoreInputs(hall=tuple(hall), imu=imu, vehicle=self.tel.vehicle(), status=self.tel.status())
+        return CoreInputs(hall=tuple(hall), imu=imu, vehicle=self.tel.vehicle(), status=self.tel.status(),
+                          hall_link=hall_link)
 
     def link_lost(self, t_s: float) -> bool:
         """True once the autopilot has been silent for link_loss_s (False before it was ever heard)."""

@@ -226,7 +226,7 @@ def test_signals_report_what_the_core_saw_and_sent():
         else:  # no setpoint tracked: no reference, no attitude in the signals
             seen["position"] += out.position is not None
             assert s.q_des_wxyz is None and s.thrust_N is None and s.ref_pos_nwu_m is None
-        assert core.signals == signal_values(s)  # the flat view companion/runtime.py writes
+        assert s.detector_mode == "hall" and s.hall_health == "good" and not s.hall_fallback
         plant.apply(t, out)
         t += DT
     assert core.done and core.completed and seen["attitude"] > 1000 and seen["position"] > 10
@@ -237,4 +237,7 @@ def test_signals_before_any_pose_are_unknown_not_zero():
     core = CompanionCore(default_config("arq"), "hover", hall_pipeline=FakeHall(None), imu_detector=FakeImu())
     s = core.step(0.0, CoreInputs()).signals
     assert s.phase == "wait" and s.pos_nwu_m is None and s.pitch_deg is None and s.adc_counts is None
-    assert signal_values(s) == {"t_s": 0.0, "phase": "wait", "hall_fallback": 0, "impact_count": 0}
+    # no Hall frame yet: the IMU is the detector (said only in the signals: no warning on the ground)
+    assert signal_values(s) == {"t_s": 0.0, "phase": "wait", "hall_fallback": 1, "detector_mode": "imu",
+                                "hall_health": "good", "impacts_rejected": 0, "impact_count": 0}
+    assert core.step(0.004, CoreInputs()).warnings == ()

@@ -1,4 +1,6 @@
 """The detector arbiter: modes from the Hall link, pose contradiction, IMU confirmation, no flapping."""
+import pytest
+
 from arq_contracts.types import ImpactEvent, ImpactSource
 from companion.estimation.arbiter import ArbiterConfig, DetectorMode, ImpactArbiter
 from companion.estimation.hall_health import HallHealth
@@ -12,8 +14,8 @@ def _event(t_s, d=WALL_AHEAD, source=ImpactSource.HALL):
 
 
 def _step(arb, t, health=HallHealth.GOOD, hall=None, imu=None, vel=(2.0, 0.0, 0.0), resid=(0.0, 0.0, 0.0),
-          last_hall=None, flying=True):
-    return arb.update(t, flying=flying, last_hall_t_s=t if last_hall is None else last_hall, health=health,
+          silent=0.0, flying=True):
+    return arb.update(t, flying=flying, hall_silent_s=silent, health=health,
                       hall_event=hall, imu_event=imu, vel_nwu_m_s=vel, imu_residual_flu_m_s2=resid)
 
 
@@ -74,7 +76,7 @@ def test_bad_or_stale_stream_uses_the_imu_only_and_reports_each_change_once():
     assert len(warnings) == 2 and "bad" in warnings[0] and "again" in warnings[1]
     # stale frames: IMU mode although the health counters look fine
     arb = ImpactArbiter(ArbiterConfig(hall_timeout_s=0.1))
-    res = _step(arb, 1.0, last_hall=0.85)
+    res = _step(arb, 1.0, silent=0.15)
     assert res.mode is DetectorMode.IMU and "stopped" in res.warnings[0]
 
 
@@ -83,3 +85,19 @@ def test_no_warning_before_take_off():
     res = _step(arb, 0.0, health=HallHealth.DEGRADED, flying=False)
     assert res.warnings == () and arb.mode is DetectorMode.HALL_CONFIRMED
     assert _step(arb, 0.004, health=HallHealth.DEGRADED).warnings == ()  # taking off in that mode: no change
+
+
+def test_hall_silence_counts_awake_time_only():
+    from companion.estimation.arbiter import HallSilence
+
+    sil = HallSilence(max_step_s=0.025)
+    assert sil.update(0.0, None) is None  # no frame yet
+    assert sil.update(0.004, 0.003) == pytest.approx(0.001)
+    for k in range(2, 27):  # a real stop on a loop on schedule: silence grows with the clock
+        s = sil.update(0.004 * k, None)
+    assert s == pytest.approx(0.104 - 0.003)
+    sil = HallSilence(max_step_s=0.025)
+    sil.update(1.0, 1.0)
+    assert sil.update(1.19, None) == pytest.approx(0.025)  # a 190 ms stall of the companion itself
+    assert sil.update(1.194, None) == pytest.approx(0.029)
+    assert sil.update(1.198, 1.197) == pytest.approx(0.001)  # the late burst arrives
