@@ -67,7 +67,7 @@ class ControlConfig:
     max_thrust_fraction: float = _num(0.95, 0.1, 1.0, "1", "highest collective thrust, fraction of max_total_thrust_N")
     xy_margin_fraction: float = _num(0.3, 0.0, 0.9, "1", "thrust kept for horizontal control when the vertical "
                                      "demand saturates, fraction of the max (PX4's MPC_THR_XY_MARG)")
-    telemetry_timeout_s: float = _num(0.5, 0.02, 10.0, "s", "pose older than this in flight (link alive) -> HOLD, "
+    telemetry_timeout_s: float = _num(0.5, 0.02, 10.0, "s", "pose older than this in flight (link alive) -> LAND, "
                                       "mission aborted")
     arming_timeout_s: float = _num(10.0, 1.0, 120.0, "s", "OFFBOARD + armed must be confirmed within this")
     land_timeout_s: float = _num(20.0, 1.0, 300.0, "s", "landed/disarmed must be reported within this after LAND")

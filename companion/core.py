@@ -156,6 +156,7 @@ class CompanionCore:
         self.last_adc: tuple[int, int, int, int] | None = None
         self._last_thrust_N = 0.0
         self.pose_stale = False  # the run ended because the pose stopped arriving in flight
+        self.took_off = False  # this core armed the vehicle and flew it (so a run ending in the air is ours to land)
         # one handler per stage: advance it (maybe into another) and return the nominal reference
         # (None: no attitude setpoint this cycle)
         self._stage_handlers: dict[Stage, Callable[[float, _Cycle], FlatOutput | None]] = {
@@ -341,6 +342,7 @@ class CompanionCore:
                 o = m.origin_nwu_m
                 top = o + np.array([0.0, 0.0, mc.takeoff_alt_m])
                 self.ctrl.reset_integral()
+                self.took_off = True
                 self._enter(Stage.TAKEOFF, t_s,
                             MinJerk.at_speed(t_s, tuple(o), tuple(top), mc.takeoff_speed_m_s, m.yaw0_rad))
         if elapsed > cc.arming_timeout_s + self.cfg.link.offboard_prestream_s and m.stage is Stage.PRESTREAM:
@@ -430,11 +432,12 @@ class CompanionCore:
 
         stale = t_s - self.vehicle.t_s > self.cfg.control.telemetry_timeout_s
         if stale and self.m.stage in IN_AIR:
-            # Without a pose we cannot fly this controller: ask PX4 to hold on its own estimate and stop.
+            # Without a pose we cannot fly this controller: hand the vehicle to PX4's LAND (on its own
+            # estimate; without one PX4 descends blind) and stop. The shell then sees it down (safe_landing.py).
             self.pose_stale = True
-            self.m.failure = f"vehicle pose older than {self.cfg.control.telemetry_timeout_s:g} s in flight: HOLD requested"
+            self.m.failure = f"vehicle pose older than {self.cfg.control.telemetry_timeout_s:g} s in flight: LAND requested"
             cyc.warnings.append(self.m.failure)
-            cyc.requests.append(Request.HOLD)
+            cyc.requests.append(Request.LAND)
             self._enter(Stage.DONE, t_s)
             return self._finish(t_s, cyc)
 

@@ -92,6 +92,12 @@ class CompanionCycle:
         for m in self.session.apply(t_s, CoreOutputs(requests=requests), stream=False):
             self.mavlink.send(m)
 
+    def tend(self, t_s: float, *requests: Request) -> None:
+        """Outside the control loop (the safe landing): `requests`, the heartbeat and command retries, no setpoint."""
+        session = self.session
+        for m in session.apply(t_s, CoreOutputs(requests=requests), stream=False) + session.due(t_s):
+            self.mavlink.send(m)
+
     @property
     def commands_pending(self) -> bool:
         return bool(self.session.pending)

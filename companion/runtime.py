@@ -9,12 +9,17 @@ schedule (no drift), and everything is logged:
 Faults: a refused or unacknowledged command -> stop, one line naming it, exit 3; the autopilot
 silent for link_loss_s -> stop streaming (PX4's COM_OF_LOSS_T failsafe takes over), report, exit 4;
 SIGINT/SIGTERM -> ask PX4 for HOLD (leave OFFBOARD for its own position hold), close the logs, print
-the summary, exit 130/143. Hall data stopping is handled inside the core (IMU fallback + warning).
+the summary, exit 130/143. Hall faults are handled inside the core (health, arbiter, IMU fallback).
+Whatever else ends a run with the vehicle in the air (a failure, the time limit, a refused command
+while telemetry still arrives, an exception in the loop) is handed to the terminal-failure policy,
+companion/safe_landing.py: LAND, wait for the disarm (bounded), escalate, never disarm in the air;
+if the vehicle is still armed in the air at the end the last line says so, exit 6.
 The exit code is decided from what was observed by companion/outcome.py.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import signal
 import sys
@@ -30,13 +35,14 @@ from companion.config import CompanionConfig
 from companion.core import CompanionCore
 from companion.cycle import CompanionCycle, CycleResult
 from companion.logs import SignalCsv, TlogWriter, make_log_dir
-from companion.outcome import RunFacts, run_ending
+from companion.outcome import RunFacts, landing_text, left_armed_in_air, run_ending, vehicle_text
+from companion.safe_landing import SafeLanding, SafeLandingConfig, VehicleAtExit, airborne
 
 HOLD_ACK_WAIT_S = 1.0  # on SIGINT/SIGTERM: how long to wait for the autopilot to acknowledge HOLD
 POLL_S = 0.01  # input polling period while waiting outside the control loop
 
 
-class _Stop(Exception):
+class _Stop(BaseException):  # as KeyboardInterrupt: no `except Exception` on the way may swallow it
     def __init__(self, signum: int):
         self.signum = signum
 
@@ -81,17 +87,35 @@ def run_mission(mavlink_url: str, hall_url: str, config: CompanionConfig, missio
                 if verbose:
                     print(f"arq-companion: autopilot {hb.get_srcSystem()}/{hb.get_srcComponent()} on {mavlink_url}; "
                           f"mission {mission}; logs in {run_dir}", file=sys.stderr, flush=True)
-                facts = fly(cycle, clock, max_duration_s, _cycle_logger(csv, verbose))
+                facts = run_flight(cycle, clock, max_duration_s, _cycle_logger(csv, verbose))
             except _Stop as stop:
                 if cycle is not None:
                     _leave_offboard(cycle, clock)
-                facts = RunFacts(mission, core.completed, core.failure, stopped_by=signal.Signals(stop.signum))
+                facts = RunFacts(mission, core.completed, core.failure, stopped_by=signal.Signals(stop.signum),
+                                 at_exit=_at_exit(cycle), took_off=core.took_off)
     ending = run_ending(facts)
     summary = core.summary()
     summary["log_dir"] = str(run_dir)
+    summary["armed_in_air"] = left_armed_in_air(facts)
+    summary["vehicle"] = facts.at_exit.to_json()
+    summary["safe_landing"] = _landing_json(facts)
     if ending.reason:
         summary["reason"] = ending.reason
     return int(ending.code), summary
+
+
+def _at_exit(cycle: CompanionCycle | None) -> VehicleAtExit:
+    if cycle is None:
+        return VehicleAtExit()
+    tel = cycle.session.tel
+    return VehicleAtExit.of(tel.status(), tel.vehicle())
+
+
+def _landing_json(facts: RunFacts) -> dict | None:
+    r = facts.landing
+    if r is None:
+        return None
+    return {"outcome": r.outcome.value, "duration_s": round(r.duration_s, 3), "actions": list(r.actions)}
 
 
 def _new_run_dir(log_dir: str | Path, mission: str) -> Path:
@@ -131,12 +155,25 @@ def _connect(links: ExitStack, core: CompanionCore, cfg: CompanionConfig, mavlin
     return cycle, hb
 
 
+def run_flight(cycle: CompanionCycle, clock: Clock, max_duration_s: float,
+               on_cycle: Callable[[CycleResult], None] = lambda res: None) -> RunFacts:
+    """`fly`, then the terminal-failure policy: `land_if_airborne`, also after an exception in the
+    loop (landed first if we flew it, then re-raised: exit 1)."""
+    try:
+        facts = fly(cycle, clock, max_duration_s, on_cycle)
+    except Exception:
+        _land_after_crash(cycle, clock)
+        raise
+    return land_if_airborne(cycle, clock, facts)
+
+
 def fly(cycle: CompanionCycle, clock: Clock, max_duration_s: float,
         on_cycle: Callable[[CycleResult], None] = lambda res: None) -> RunFacts:
     """Step `cycle` at the control rate on `clock` until the run ends; what ended it, as RunFacts.
 
     The schedule is absolute (t_start + k * period, no drift); an overrun restarts it from now
-    instead of catching up with a burst. `on_cycle` sees every cycle that stepped the core.
+    instead of catching up with a burst. `on_cycle` sees every cycle that stepped the core. A run
+    that ends in the air is not landed here: `land_if_airborne` does that.
     """
     core, session = cycle.core, cycle.session
     cfg = session.cfg
@@ -161,7 +198,6 @@ def fly(cycle: CompanionCycle, clock: Clock, max_duration_s: float,
             break
         if res.t_s - t_start > max_duration_s:
             timed_out_after_s = max_duration_s
-            cycle.request(res.t_s, Request.HOLD)
             break
         t_next += period_s
         delay = t_next - clock.now_s()
@@ -170,7 +206,54 @@ def fly(cycle: CompanionCycle, clock: Clock, max_duration_s: float,
         else:
             t_next = clock.now_s()  # overran: do not try to catch up with a burst
     return RunFacts(core.mission_name, core.completed, core.failure, tuple(session.failures), link_silent_s,
-                    timed_out_after_s)
+                    timed_out_after_s, at_exit=_at_exit(cycle), took_off=core.took_off)
+
+
+def land_if_airborne(cycle: CompanionCycle, clock: Clock, facts: RunFacts,
+                     cfg: SafeLandingConfig | None = None) -> RunFacts:
+    """The terminal-failure policy (companion/safe_landing.py) for a run that ended in the air.
+
+    Runs only for a vehicle this companion flew, whose link still works (a lost link leaves it to
+    PX4's failsafe) and that an operator did not stop; returns the facts with the landing's report
+    and the vehicle's state after it.
+    """
+    st = cycle.session.tel.status()
+    if facts.stopped_by is not None or facts.link_silent_s is not None or not cycle.core.took_off or not airborne(st):
+        return facts
+    if cycle.core.m.failure is None and facts.timed_out_after_s is None and not facts.command_failures:
+        _warn("run ended in the air: landing")  # the reasons above are warned by their own messages
+    report = safe_land(cycle, clock, cfg)
+    _warn(landing_text(report))
+    return dataclasses.replace(facts, at_exit=_at_exit(cycle), landing=report)
+
+
+def safe_land(cycle: CompanionCycle, clock: Clock, cfg: SafeLandingConfig | None = None):
+    """Drive SafeLanding on `clock` until it is over (bounded by its max_wait_s); its LandingReport."""
+    session = cycle.session
+    landing = SafeLanding(clock.now_s(), cfg)
+    while not landing.done:
+        t = clock.now_s()
+        cycle.receive(t)
+        if session.link_lost(t):
+            landing.link_lost(t)
+            break
+        cycle.tend(t, *landing.update(t, session.tel.status(), session.tel.vehicle()))
+        if not landing.done:
+            clock.sleep_s(POLL_S)
+    return landing.report()
+
+
+def _land_after_crash(cycle: CompanionCycle, clock: Clock) -> None:
+    """After an exception in the loop: the safe landing if we flew it (a second error is not hidden by it)."""
+    try:
+        if cycle.core.took_off and airborne(cycle.session.tel.status()):
+            _warn("exception in the control loop: landing")
+            _warn(landing_text(safe_land(cycle, clock)))
+        line = vehicle_text(_at_exit(cycle)) if cycle.core.took_off else ""
+        if line:
+            _warn(line)
+    except Exception as exc:  # the original exception is the one to report
+        _warn(f"safe landing after the crash failed too: {exc!r}")
 
 
 def _cycle_logger(csv: SignalCsv, verbose: bool) -> Callable[[CycleResult], None]:
@@ -192,7 +275,7 @@ def _cycle_logger(csv: SignalCsv, verbose: bool) -> Callable[[CycleResult], None
 def _link_alive(cycle: CompanionCycle, clock: Clock, wait_s: float) -> bool:
     """After the pose went stale: does anything still arrive within wait_s (streams run at 10-100 Hz)?
 
-    Nothing is streamed meanwhile (the core has stopped and asked for HOLD). wait_s <= 0: the link
+    Nothing is streamed meanwhile (the core has stopped and asked for LAND). wait_s <= 0: the link
     has been silent for link_loss_s already, so no.
     """
     deadline = clock.now_s() + wait_s
@@ -228,6 +311,9 @@ def cli_run(args: argparse.Namespace) -> int:
     reason = summary.pop("reason", "")
     if reason:  # only a run that did not complete has one
         print(f"arq-companion: {reason}", file=sys.stderr, flush=True)
+    line = vehicle_text(VehicleAtExit(**summary["vehicle"])) if summary["armed_in_air"] else ""
+    if line:  # never exit leaving the vehicle armed in the air without saying so, last
+        print(f"arq-companion: {line}", file=sys.stderr, flush=True)
     if args.json:
         print_json(_finite(summary))
     else:

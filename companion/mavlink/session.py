@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from arq_contracts.px4 import MavResult
+from arq_contracts.px4 import MavCmd, MavResult
 from companion.config import CompanionConfig
 from companion.mavlink import codec
 from arq_contracts.types import CoreInputs, CoreOutputs, HallLinkCounts, ImuSample, Request, StampedHallFrame
@@ -126,6 +126,11 @@ class OffboardSession:
         if req in _REQUEST_MODE:
             mode = _REQUEST_MODE[req]
             return self.command(t_s, f"mode {mode}", codec.encode_set_mode(self.mav, mode, self.ts, self.tc))
+        if req is Request.NAV_LAND:
+            # land where it is: NaN yaw/position = PX4's (and MAVSDK action.land()'s) "current"
+            nan = float("nan")
+            return self.command(t_s, "nav_land", self.mav.command_long_encode(
+                self.ts, self.tc, MavCmd.NAV_LAND, 0, 0.0, 0.0, 0.0, nan, nan, nan, nan))
         arm = req is Request.ARM
         return self.command(t_s, "arm" if arm else "disarm", codec.encode_arm(self.mav, arm, self.ts, self.tc))
 

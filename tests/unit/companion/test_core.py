@@ -146,7 +146,7 @@ def test_refused_offboard_times_out_with_failure():
     assert 1 < reqs.count(Request.OFFBOARD) <= 3
 
 
-def test_stale_pose_in_flight_requests_hold_and_aborts():
+def test_stale_pose_in_flight_requests_land_and_aborts():
     cfg = default_config("arq")
     plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N)
     core = CompanionCore(cfg, "hover", hall_pipeline=FakeHall(plant), imu_detector=FakeImu())
@@ -161,7 +161,7 @@ def test_stale_pose_in_flight_requests_hold_and_aborts():
         plant.apply(t, last)
         t += DT
     assert core.done and not core.completed
-    assert Request.HOLD in last.requests and "pose" in core.failure
+    assert Request.LAND in last.requests and "pose" in core.failure and core.took_off
 
 
 def test_hall_silence_falls_back_to_imu_and_warns():

@@ -17,8 +17,9 @@ from companion.core import CompanionCore
 from companion.cycle import CompanionCycle
 from companion.hall.link import HallBytesPort, HallLink
 from companion.mavlink.session import OffboardSession
-from companion.outcome import EndKind, run_ending
-from companion.runtime import fly
+from companion.outcome import EndKind, left_armed_in_air, run_ending, vehicle_text
+from companion.runtime import fly, run_flight
+from companion.safe_landing import LandingOutcome, SafeLandingConfig
 from companion.transport import HallPort, MavlinkPort
 
 
@@ -112,30 +113,88 @@ def test_silent_autopilot_on_the_ground_is_link_lost_after_link_loss_s():
     assert t_last_setpoint < clock.now_s()  # the loss cycle streams nothing
 
 
-def test_silent_autopilot_in_flight_holds_on_the_stale_pose_then_is_link_lost():
+def test_silent_autopilot_in_flight_lands_on_the_stale_pose_then_is_link_lost_after_link_loss_s():
     clock = ManualClock()
     cycle, px4 = _cycle(clock, silent_from_s=2.0)  # taking off by then
-    end = run_ending(fly(cycle, clock, max_duration_s=60.0))
+    end = run_ending(run_flight(cycle, clock, max_duration_s=60.0))
     cfg = cycle.session.cfg
     assert (end.kind, end.code) == (EndKind.LINK_LOST, 4) and cycle.core.pose_stale
-    # the core saw the pose go stale after telemetry_timeout_s and asked for HOLD ...
-    holds = [t for t, m in px4.sent_of("COMMAND_LONG") if m.command == M.MAV_CMD_DO_SET_MODE and int(m.param3) == 3]
-    assert len(holds) == 1 and holds[0] == pytest.approx(2.0 + cfg.control.telemetry_timeout_s, abs=0.01)
-    # ... and the shell then listened for anything at all until the autopilot had been silent for
-    # link_loss_s (1 s, as documented) before calling it the link
-    assert clock.now_s() == pytest.approx(2.0 + cfg.link.link_loss_s, abs=0.02)
+    # the core saw the pose go stale after telemetry_timeout_s and asked for LAND (terminal-failure policy) ...
+    lands = [t for t, m in px4.sent_of("COMMAND_LONG") if m.command == M.MAV_CMD_DO_SET_MODE and int(m.param3) == 6]
+    assert len(lands) == 1 and lands[0] == pytest.approx(2.0 + cfg.control.telemetry_timeout_s, abs=0.01)
+    # ... and the shell called it the link once the autopilot had been silent for link_loss_s, as on the
+    # ground (not link_loss_s after the stale pose: the message and the docs say 1 s, and so it is)
+    last_heard = cycle.session.tel.t_last_s
+    assert cfg.link.link_loss_s < clock.now_s() - last_heard <= cfg.link.link_loss_s + 0.011
     assert end.reason.startswith("MAVLink link lost: nothing from the autopilot for 1.0 s")
 
 
-def test_time_limit_asks_for_hold_and_is_exit_5():
+def test_time_limit_in_the_air_lands_and_is_exit_5():
     clock = ManualClock()
-    cycle, px4 = _cycle(clock)
-    end = run_ending(fly(cycle, clock, max_duration_s=2.5))
+    cycle, px4 = _cycle(clock, flies=True)
+    facts = run_flight(cycle, clock, max_duration_s=2.5)
+    end = run_ending(facts)
     assert (end.kind, end.code, end.reason) == (EndKind.TIMED_OUT, 5, "mission exceeded 2.5 s")
-    assert px4.armed and px4.mode == "HOLD"  # it got to fly (the fake does not move), then HOLD
-    t, last = px4.sent[-1]
-    assert last.get_type() == "COMMAND_LONG" and (int(last.param2), int(last.param3)) == (4, 3)  # HOLD
-    assert 2.5 < t <= 2.5 + 2 / 250
+    assert not px4.armed and px4.landed and px4.mode == "LAND"  # landed by PX4's LAND, auto-disarmed
+    t_land, = [t for t, m in px4.sent_of("COMMAND_LONG") if m.command == M.MAV_CMD_DO_SET_MODE and int(m.param3) == 6]
+    assert 2.5 < t_land <= 2.5 + 2 / 250
+    assert facts.landing.outcome is LandingOutcome.DISARMED and facts.landing.actions == ("land",)
+    assert not facts.at_exit.armed_in_air and vehicle_text(facts.at_exit) == ""
+    assert not [m for _, m in px4.sent_of("COMMAND_LONG") if m.command == M.MAV_CMD_COMPONENT_ARM_DISARM
+                and m.param1 == 0]  # PX4 disarmed it: the companion never asked
+
+
+def test_vehicle_that_does_not_come_down_is_escalated_never_disarmed_and_reported_exit_6():
+    clock = ManualClock()
+    cycle, px4 = _cycle(clock, flies=True, stuck_at_m=0.24)  # pressed against a wall at 0.24 m
+    facts = run_flight(cycle, clock, max_duration_s=2.5)
+    end = run_ending(facts)
+    assert (end.kind, end.code) == (EndKind.AIRBORNE, 6) and px4.armed and not px4.landed
+    assert end.reason.startswith("mission exceeded 2.5 s; safe landing: airborne after 60")
+    r, cfg = facts.landing, SafeLandingConfig()
+    assert r.duration_s == pytest.approx(cfg.max_wait_s, abs=0.02)
+    # the ladder: LAND, then MAV_CMD_NAV_LAND when it did not come down, then HOLD, then LAND again
+    cmds = [(t, m) for t, m in px4.sent_of("COMMAND_LONG") if t > 2.5]
+    kinds = []
+    for t, m in cmds:
+        k = {M.MAV_CMD_NAV_LAND: "nav_land", M.MAV_CMD_COMPONENT_ARM_DISARM: "arm/disarm"}.get(
+            m.command, {6: "LAND", 3: "HOLD"}.get(int(m.param3), "?") if m.command == M.MAV_CMD_DO_SET_MODE else "?")
+        if not kinds or kinds[-1][1] != k:
+            kinds.append((t, k))
+    names = [k for _, k in kinds]
+    assert names[:4] == ["LAND", "nav_land", "HOLD", "LAND"] and "arm/disarm" not in names and "?" not in names
+    t_nav, t_hold, t_land2 = kinds[1][0], kinds[2][0], kinds[3][0]
+    # stuck_s without descent from when LAND took it down to 0.24 m (1.1 s at 0.7 m/s)
+    assert t_nav - 2.5 == pytest.approx((1.0 - 0.24) / 0.7 + cfg.stuck_s, abs=0.05)
+    assert t_hold - t_nav == pytest.approx(cfg.stuck_s, abs=0.05)
+    assert t_land2 - t_hold == pytest.approx(cfg.hold_s, abs=0.05)
+    assert left_armed_in_air(facts) and facts.at_exit.height_m == pytest.approx(0.24)
+    assert vehicle_text(facts.at_exit).startswith("WARNING: the vehicle is still ARMED and in the air (LAND, z 0.24 m)")
+
+
+def test_exception_in_the_loop_lands_the_vehicle_then_raises():
+    clock = ManualClock()
+    cycle, px4 = _cycle(clock, flies=True)
+    step = cycle.core.step
+
+    def broken(t_s, inputs):
+        if t_s > 2.0:
+            raise RuntimeError("a bug in the core")
+        return step(t_s, inputs)
+
+    cycle.core.step = broken
+    with pytest.raises(RuntimeError, match="a bug in the core"):
+        run_flight(cycle, clock, max_duration_s=60.0)
+    assert px4.mode == "LAND" and px4.landed and not px4.armed
+
+
+def test_operator_or_link_endings_and_a_vehicle_we_did_not_fly_are_not_landed():
+    clock = ManualClock()
+    cycle, px4 = _cycle(clock, flies=True)
+    px4.armed, px4.mode = True, "HOLD"  # someone else's flight: the core refuses to take over ...
+    facts = run_flight(cycle, clock, max_duration_s=60.0)
+    assert "already armed" in facts.mission_failure and facts.landing is None  # ... and does not land it
+    assert facts.at_exit.armed_in_air and not left_armed_in_air(facts) and run_ending(facts).code == 5
 
 
 def test_schedule_is_absolute_and_a_gap_is_not_caught_up_with_a_burst():

@@ -9,7 +9,8 @@ import pytest
 
 from arq_contracts.cli import run_cli
 from arq_contracts.errors import UserError
-from companion.outcome import EndKind, ExitCode, RunFacts, run_ending
+from companion.outcome import EndKind, ExitCode, RunFacts, left_armed_in_air, run_ending, vehicle_text
+from companion.safe_landing import LandingOutcome, LandingReport, VehicleAtExit
 
 DOCS = Path(__file__).resolve().parents[3] / "docs" / "companion.md"
 
@@ -59,16 +60,36 @@ def test_only_sigint_and_sigterm_stop_a_run():
         run_ending(RunFacts("hover", stopped_by=signal.SIGHUP))
 
 
-def test_order_signal_link_command_timeout_mission():
+def test_order_signal_link_airborne_command_timeout_mission():
     everything = dict(mission_failure="pose stale", timed_out_after_s=10.0, command_failures=("refused",),
-                      link_silent_s=2.0, stopped_by=signal.SIGTERM)
-    order = ["stopped_by", "link_silent_s", "command_failures", "timed_out_after_s", "mission_failure"]
+                      at_exit=IN_AIR, link_silent_s=2.0, stopped_by=signal.SIGTERM)
+    order = ["stopped_by", "link_silent_s", "at_exit", "command_failures", "timed_out_after_s", "mission_failure"]
     codes = []
     for k in order:
-        codes.append(run_ending(RunFacts("hover", **everything)).kind)
+        codes.append(run_ending(RunFacts("hover", took_off=True, **everything)).kind)
         everything.pop(k)
-    assert codes == [EndKind.INTERRUPTED, EndKind.LINK_LOST, EndKind.COMMAND_FAILED, EndKind.TIMED_OUT,
-                     EndKind.MISSION_FAILED]
+    assert codes == [EndKind.INTERRUPTED, EndKind.LINK_LOST, EndKind.AIRBORNE, EndKind.COMMAND_FAILED,
+                     EndKind.TIMED_OUT, EndKind.MISSION_FAILED]
+
+
+IN_AIR = VehicleAtExit(armed=True, in_air=True, mode="LAND", height_m=0.24)
+
+
+def test_still_armed_in_the_air_is_6_and_keeps_the_cause_and_the_landing():
+    r = LandingReport(LandingOutcome.AIRBORNE, 60.0, ("land", "nav_land", "hold", "land"), 0.24)
+    e = run_ending(RunFacts("wall", mission_failure="autopilot did not report landed within 20 s after LAND",
+                            at_exit=IN_AIR, landing=r, took_off=True))
+    assert (e.kind, e.code) == (EndKind.AIRBORNE, 6)
+    assert e.reason == ("autopilot did not report landed within 20 s after LAND; safe landing: airborne after "
+                        "60.0 s (asked for LAND, NAV_LAND, HOLD)")
+    assert vehicle_text(IN_AIR) == "WARNING: the vehicle is still ARMED and in the air (LAND, z 0.24 m): take over"
+    # a vehicle this companion did not fly (it refused to take over an armed one) is not its landing
+    f = RunFacts("hover", mission_failure="vehicle is already armed", at_exit=IN_AIR)
+    assert run_ending(f).code == 5 and not left_armed_in_air(f)
+    # an operator's stop and a lost link keep their codes; the final line still says where the vehicle is
+    assert run_ending(RunFacts("hover", stopped_by=signal.SIGINT, at_exit=IN_AIR, took_off=True)).code == 130
+    assert run_ending(RunFacts("hover", link_silent_s=1.0, at_exit=IN_AIR, took_off=True)).code == 4
+    assert vehicle_text(VehicleAtExit(armed=False, in_air=False)) == ""
 
 
 def test_bad_input_code_is_what_the_cli_shell_returns_for_a_user_error():
