@@ -12,7 +12,7 @@ MAVPROXY ?= mavproxy>=1.8.70,<2
 EXAMPLES ?=
 AUTOPILOT ?= serve
 
-.PHONY: demo test bench validate examples extra-venvs firmware clean
+.PHONY: demo test faults bench validate examples extra-venvs firmware clean
 
 $(STAMP): pyproject.toml
 	@echo "== make: creating $(VENV): the simulator, the companion and the test tools ($(PY) -m pip install -e '.[test]')."
@@ -41,6 +41,11 @@ test: $(STAMP) extra-venvs
 examples: $(STAMP)
 	$(VPY) tests/extra_venvs.py mavsdk3
 	$(VPY) tests/examples/mavsdk_examples.py --autopilot $(AUTOPILOT) $(EXAMPLES)
+
+# The long fault suite (issue 12): 10 wall missions per corruption rate through a corrupting Hall line,
+# the stuck-on-the-wall landing, with the figures printed (~5 min).
+faults: $(STAMP)
+	ARQ_FAULTS=1 $(VPY) -m pytest -q -s tests/integration/test_hall_faults.py
 
 bench: $(STAMP)
 	@for b in benchmarks/*.py; do echo "== $$b"; $(VPY) $$b || exit 1; done

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -26,6 +27,8 @@ from companion.hall.link import HallBytesPort
 from companion.mavlink.session import OffboardSession
 from companion.outcome import link_lost_reason
 from sim_bridge.dynamics.state import ARM_LEN, POS, QUAT, VEL
+from companion.safe_landing import LandingReport, airborne
+from arq_contracts.types import CoreOutputs
 
 
 class _Wire:
@@ -97,6 +100,7 @@ class RunResult:
     first_contact_t_s: float | None
     max_body_accel_after_contact_m_s2: float
     failures: list
+    landing: LandingReport | None = None  # the terminal-failure policy's, with land_if_airborne
 
 
 class LockstepRun:
@@ -104,6 +108,8 @@ class LockstepRun:
 
     def __init__(self, robot: str, mission: str, config: CompanionConfig, seed: int = 0, walls=None,
                  start_pos_nwu_m=(0.0, 0.0, 0.0), physics_hz: int = 1000, hall_cut_at_s: float | None = None,
+                 hall_relay: Callable[[bytes], bytes] | None = None,
+                 hall_fault_s: tuple[float, float] = (0.0, math.inf), land_if_airborne: bool = False,
                  lockstep=None, **world_kw):
         """world_kw: passed to Lockstep/WorldConfig (e.g. autopilot=AutopilotConfig(...) for sensitivity runs).
 
@@ -111,9 +117,15 @@ class LockstepRun:
         one (arq_experiments.px4_lockstep: real PX4 SITL); robot, seed, walls, physics_hz,
         start_pos_nwu_m and world_kw are then the caller's business.
 
-        hall_cut_at_s: from this simulated time on (s), the emulated Nano's serial bytes are read and
-        discarded instead of reaching the companion -- a cut Hall cable in flight (fault-injection tests).
-        None (default): every byte is delivered.
+        Fault injection (issue 12's fault suite) on the emulated Nano's serial bytes:
+        hall_cut_at_s: from this simulated time on (s), the bytes are read and discarded instead of
+        reaching the companion -- a cut Hall cable in flight. None (default): every byte is delivered.
+        hall_relay: what a bad line does to them (e.g. arq_experiments.faults.CorruptingRelay), applied
+        while hall_fault_s[0] <= t < hall_fault_s[1] of simulated time; clean bytes outside.
+        land_if_airborne: a run that ends (the core done, or a command failure) with the vehicle in the
+        air gets the companion's terminal-failure policy, as `arq-companion run` does
+        (companion/safe_landing.py), stepping the world meanwhile; off by default, so that the seeded
+        experiments' traces end where they always did.
         """
         from sim_bridge.lockstep import Lockstep
 
@@ -124,6 +136,10 @@ class LockstepRun:
             raise ValueError(f"physics_hz={physics_hz} is not a multiple of the control rate {rate:g} Hz")
         self.dt_s = round(self.steps_per_cycle) / physics_hz
         self.hall_cut_at_s = hall_cut_at_s
+        self.hall_relay = hall_relay
+        self.hall_fault_s = hall_fault_s
+        self.land_if_airborne = land_if_airborne
+        self.warnings: list[tuple[float, str]] = []  # (t_s, text): every warning the core emitted
         self.ls = lockstep if lockstep is not None else Lockstep(
             robot=robot, walls=walls, seed=seed, physics_hz=physics_hz, start_pos_nwu_m=start_pos_nwu_m, **world_kw)
         self.mavlink = LockstepMavlink(self.ls, config.link.system_id, config.link.component_id)
@@ -146,8 +162,11 @@ class LockstepRun:
 
     def _hall_bytes(self) -> bytes:
         data = self.ls.hall_out()
-        if self.hall_cut_at_s is not None and self.ls.t_s >= self.hall_cut_at_s:
+        t = self.ls.t_s
+        if self.hall_cut_at_s is not None and t >= self.hall_cut_at_s:
             return b""  # drained all the same: the Nano keeps sending into a cut cable
+        if self.hall_relay is not None and self.hall_fault_s[0] <= t < self.hall_fault_s[1]:
+            return self.hall_relay(data)
         return data
 
     def cycle(self) -> CycleResult:
@@ -161,7 +180,10 @@ class LockstepRun:
             self.link_lost = link_lost_reason(res.link_silent_s)
             return res
         self.ls.mavlink_in(data)
-        self._record(res.outputs)
+        out = res.outputs
+        if out.warnings:
+            self.warnings.extend((res.t_s, w) for w in out.warnings)
+        self._record(out)
         self.ls.advance(self.dt_s)
         return res
 
@@ -195,7 +217,34 @@ class LockstepRun:
                 break
             if stop is not None and stop(self):
                 break
+        ended = self.core.done or bool(self.session.failures)
+        landing = None
+        if self.land_if_airborne and ended and self.link_lost is None and self.core.took_off \
+                and airborne(self.session.tel.status()):
+            landing = self.companion.safe_land(_LockstepClock(self), poll_s=self.dt_s)
         truth = self.ls.truth
         failures = list(self.session.failures) + ([self.link_lost] if self.link_lost else [])
         return RunResult(self.trace.arrays(), self.core, self.core.summary(), truth.first_contact_t_s,
-                         truth.max_body_accel_after_contact_m_s2, failures)
+                         truth.max_body_accel_after_contact_m_s2, failures, landing)
+
+
+class _LockstepClock:
+    """A companion.clock.Clock on simulated time for the terminal-failure policy: sleeping hands the
+    companion's bytes to the world and advances it by whole control cycles (Hall bytes drained)."""
+
+    def __init__(self, run: LockstepRun) -> None:
+        self._run = run
+
+    def now_s(self) -> float:
+        return self._run.ls.t_s
+
+    def sleep_s(self, dt_s: float) -> None:
+        run = self._run
+        for _ in range(max(1, round(dt_s / run.dt_s))):
+            run.ls.mavlink_in(run.mavlink.take_sent())
+            run._hall_bytes()
+            run._record(_LANDING_OUT)
+            run.ls.advance(run.dt_s)
+
+
+_LANDING_OUT = CoreOutputs(phase="safe_landing")

@@ -14,7 +14,8 @@ Each step, at the time t_s the caller's clock gives it (companion/clock.py):
     heartbeat and command retries are sent.
 The real-time shell (companion/runtime.py) calls `step` on the monotonic clock at the control rate;
 the lockstep runners (arq_experiments/runner.py) call it on simulated time between world steps.
-What ends a run and with which exit code is decided from the result by companion/outcome.py.
+What ends a run and with which exit code is decided from the result by companion/outcome.py;
+`safe_land` is the cycle's terminal mode when a run ended in the air (companion/safe_landing.py).
 """
 from __future__ import annotations
 
@@ -22,8 +23,10 @@ import time
 from dataclasses import dataclass
 
 from arq_contracts.types import CoreOutputs, HallLinkCounts, Request, StampedHallFrame
+from companion.clock import Clock
 from companion.core import CompanionCore
 from companion.mavlink.session import OffboardSession
+from companion.safe_landing import LandingReport, SafeLanding, SafeLandingConfig
 from companion.transport import HallPort, MavlinkPort
 
 
@@ -97,6 +100,22 @@ class CompanionCycle:
         session = self.session
         for m in session.apply(t_s, CoreOutputs(requests=requests), stream=False) + session.due(t_s):
             self.mavlink.send(m)
+
+    def safe_land(self, clock: Clock, cfg: SafeLandingConfig | None = None, poll_s: float = 0.01) -> LandingReport:
+        """The terminal-failure policy (companion/safe_landing.py) on `clock`, polling every `poll_s`,
+        until the vehicle is disarmed, the link is lost or the landing's max_wait_s is over."""
+        session = self.session
+        landing = SafeLanding(clock.now_s(), cfg)
+        while not landing.done:
+            t = clock.now_s()
+            self.receive(t)
+            if session.link_lost(t):
+                landing.link_lost(t)
+                break
+            self.tend(t, *landing.update(t, session.tel.status(), session.tel.vehicle()))
+            if not landing.done:
+                clock.sleep_s(poll_s)
+        return landing.report()
 
     @property
     def commands_pending(self) -> bool:

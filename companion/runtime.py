@@ -36,7 +36,7 @@ from companion.core import CompanionCore
 from companion.cycle import CompanionCycle, CycleResult
 from companion.logs import SignalCsv, TlogWriter, make_log_dir
 from companion.outcome import RunFacts, landing_text, left_armed_in_air, run_ending, vehicle_text
-from companion.safe_landing import SafeLanding, SafeLandingConfig, VehicleAtExit, airborne
+from companion.safe_landing import SafeLandingConfig, VehicleAtExit, airborne
 
 HOLD_ACK_WAIT_S = 1.0  # on SIGINT/SIGTERM: how long to wait for the autopilot to acknowledge HOLD
 POLL_S = 0.01  # input polling period while waiting outside the control loop
@@ -222,25 +222,9 @@ def land_if_airborne(cycle: CompanionCycle, clock: Clock, facts: RunFacts,
         return facts
     if cycle.core.m.failure is None and facts.timed_out_after_s is None and not facts.command_failures:
         _warn("run ended in the air: landing")  # the reasons above are warned by their own messages
-    report = safe_land(cycle, clock, cfg)
+    report = cycle.safe_land(clock, cfg)
     _warn(landing_text(report))
     return dataclasses.replace(facts, at_exit=_at_exit(cycle), landing=report)
-
-
-def safe_land(cycle: CompanionCycle, clock: Clock, cfg: SafeLandingConfig | None = None):
-    """Drive SafeLanding on `clock` until it is over (bounded by its max_wait_s); its LandingReport."""
-    session = cycle.session
-    landing = SafeLanding(clock.now_s(), cfg)
-    while not landing.done:
-        t = clock.now_s()
-        cycle.receive(t)
-        if session.link_lost(t):
-            landing.link_lost(t)
-            break
-        cycle.tend(t, *landing.update(t, session.tel.status(), session.tel.vehicle()))
-        if not landing.done:
-            clock.sleep_s(POLL_S)
-    return landing.report()
 
 
 def _land_after_crash(cycle: CompanionCycle, clock: Clock) -> None:
@@ -248,7 +232,7 @@ def _land_after_crash(cycle: CompanionCycle, clock: Clock) -> None:
     try:
         if cycle.core.took_off and airborne(cycle.session.tel.status()):
             _warn("exception in the control loop: landing")
-            _warn(landing_text(safe_land(cycle, clock)))
+            _warn(landing_text(cycle.safe_land(clock)))
         line = vehicle_text(_at_exit(cycle)) if cycle.core.took_off else ""
         if line:
             _warn(line)

@@ -20,7 +20,10 @@ towards. If the fastest pre-impact velocity over `prior_window_s` has a componen
 `min_check_speed_m_s` and the direction points away from it (v . d < -`max_away_m_s`), the event is
 rejected. Confirmation by the IMU: the contact pushes the robot away from the obstacle, so the
 accelerometer residual has a component along -d of at least `imu_confirm_m_s2` (or the IMU detector
-fires). Mode changes are reported once each, as warnings naming the reason. Pure: time is passed in.
+fires). Mode changes are reported once each, as warnings naming the reason: a stop and a recovery
+(both already settled: 100 ms of silence, 1 s of a clean stream) at once, a change for the worse by
+the stream's health once it has held `announce_s`, so a fault gives one warning when it starts and
+one when it has cleared. The mode itself always changes at once. Pure: time is passed in.
 """
 from __future__ import annotations
 
@@ -39,6 +42,9 @@ class DetectorMode(str, Enum):
     IMU = "imu"
 
 
+_RANK = {DetectorMode.HALL: 0, DetectorMode.HALL_CONFIRMED: 1, DetectorMode.IMU: 2}
+
+
 @dataclass(frozen=True)
 class ArbiterConfig:
     hall_timeout_s: float = 0.1
@@ -51,6 +57,14 @@ class ArbiterConfig:
     #: accelerometer residual along -d that confirms a contact [m/s^2] (1 g: above hover noise, far
     #: below the 70-800 m/s^2 of the wall impacts in docs/results.md)
     imu_confirm_m_s2: float = 9.81
+    #: a mode made worse by the link's health is announced once it has held this long [s] (more than
+    #: one health window: a fault that starts inside a window reads DEGRADED there and BAD in the
+    #: next, which is one change for the operator, not two); the mode itself changes at once
+    announce_s: float = 0.15
+    #: on leaving HALL for a worse mode, an IMU event of the last this long [s] that no accepted event
+    #: matched is taken then: the stream was already failing while it still counted as good (a fault is
+    #: judged on the trailing 100 ms), and the IMU's contact fell in that blind spot
+    imu_lookback_s: float = 0.15
 
 
 class HallSilence:
@@ -99,6 +113,10 @@ class ImpactArbiter:
         self._vel_hist: collections.deque[tuple[float, Vec3]] = collections.deque(maxlen=512)
         self._pending: ImpactEvent | None = None
         self._stopped = True  # no frame yet
+        self._announced = DetectorMode.HALL  # the mode the last warning told the operator about
+        self._to_announce: tuple[float, DetectorMode, str] | None = None  # a worse mode, waiting to settle
+        self._last_imu: ImpactEvent | None = None
+        self._t_accepted = -math.inf  # time of the last event this arbiter passed on
 
     def _mode_for(self, hall_silent_s: float | None, health: HallHealth) -> tuple[DetectorMode, str]:
         if hall_silent_s is None or hall_silent_s > self.cfg.hall_timeout_s:
@@ -108,6 +126,16 @@ class ImpactArbiter:
         if health is HallHealth.DEGRADED:
             return DetectorMode.HALL_CONFIRMED, "Hall stream degraded"
         return DetectorMode.HALL, "Hall stream good"
+
+    def _announce(self, mode: DetectorMode, why: str, warnings: list[str]) -> None:
+        self._to_announce = None
+        if mode is self._announced:
+            return
+        self._announced = mode
+        action = {DetectorMode.IMU: "falling back to IMU impact detection",
+                  DetectorMode.HALL_CONFIRMED: "Hall impacts need IMU confirmation",
+                  DetectorMode.HALL: "Hall impact detection again"}[mode]
+        warnings.append(f"{why}: {action}")
 
     def contradicted_by_pose(self, t_s: float, event: ImpactEvent) -> bool:
         """True when the pre-impact velocity points clearly away from the event's direction."""
@@ -133,18 +161,31 @@ class ImpactArbiter:
         if self._stopped and not stopped:
             why = "Hall data resumed" + ("" if mode is DetectorMode.HALL else f" ({why.lower()})")
         self._stopped = stopped
+        if imu_event is not None:
+            self._last_imu = imu_event
+        late = None
         if mode is not self.mode:
-            if flying:  # on the ground the mode follows silently (frames start arriving, warm-up)
-                self.mode_changes += 1
-                action = {DetectorMode.IMU: "falling back to IMU impact detection",
-                          DetectorMode.HALL_CONFIRMED: "Hall impacts need IMU confirmation",
-                          DetectorMode.HALL: "Hall impact detection again"}[mode]
-                warnings.append(f"{why}: {action}")
+            if self.mode is DetectorMode.HALL and flying:
+                late = self._late_imu(t_s)
             self.mode = mode
+            if flying:
+                self.mode_changes += 1
+                if stopped or _RANK[mode] < _RANK[self._announced]:
+                    self._announce(mode, why, warnings)  # a stop (already 100 ms old), or a recovery (1 s settled)
+                else:
+                    self._to_announce = (t_s, mode, why)  # worse by health: said once it has settled
+        if not flying:  # on the ground the mode follows silently (frames start arriving, warm-up)
+            self._announced, self._to_announce = mode, None
+        elif self._to_announce is not None:
+            t_c, m, w = self._to_announce
+            if m is not mode:
+                self._to_announce = None  # superseded (a stop, a recovery) or back where it was
+            elif t_s - t_c >= cfg.announce_s:
+                self._announce(m, w, warnings)
 
         if mode is DetectorMode.IMU:
             self._pending = None
-            return ArbiterResult(imu_event, mode, tuple(warnings))
+            return self._result(t_s, imu_event or late, mode, warnings, rejected)
 
         event = None
         if hall_event is not None:
@@ -165,7 +206,19 @@ class ImpactArbiter:
                 self._pending = None
         elif mode is DetectorMode.HALL:
             self._pending = None
-        if event is None and imu_event is not None and mode is DetectorMode.HALL_CONFIRMED and self._pending is None:
-            event = imu_event  # the IMU saw a contact the degraded Hall stream did not report
+        if event is None and mode is DetectorMode.HALL_CONFIRMED and self._pending is None:
+            event = imu_event or late  # the IMU saw a contact the degraded Hall stream did not report
+        return self._result(t_s, event, mode, warnings, rejected)
+
+    def _late_imu(self, t_s: float) -> ImpactEvent | None:
+        e = self._last_imu
+        if e is None or t_s - e.t_s > self.cfg.imu_lookback_s or self._t_accepted >= e.t_s - self.cfg.imu_lookback_s:
+            return None
+        return e
+
+    def _result(self, t_s: float, event: ImpactEvent | None, mode: DetectorMode, warnings: list[str],
+                rejected: list[str]) -> ArbiterResult:
+        if event is not None:
+            self._t_accepted = t_s
         self.rejections += len(rejected)
         return ArbiterResult(event, mode, tuple(warnings), tuple(rejected))

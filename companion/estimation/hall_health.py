@@ -4,7 +4,7 @@ Staleness (no frame for `hall_timeout_s`) catches a cut cable; it does not catch
 delivers frames but too few, or with damage around them: a noisy line (bit flips, inserted bytes,
 stray sync words) leaves a sparse, irregular stream on which the arm filter's rates are wrong and
 the detector either misses the contact or fires on a gap (issue 12). This module judges the stream
-from the decoder's and the pipeline's cumulative counters over fixed windows of host time:
+from the decoder's and the pipeline's cumulative counters over a trailing window of host time:
 
 - loss: frames missing by sequence number / (received + missing) (seq-based only, so a late but
   complete burst after a scheduling gap is not loss, and neither is a window in which the frames
@@ -13,12 +13,18 @@ from the decoder's and the pipeline's cumulative counters over fixed windows of 
 - damage: CRC/reserved-bit failures and skipped bytes per frame received;
 - implausible: frames the pipeline rejected as physically impossible (rail values, jumps).
 
-Levels GOOD < DEGRADED < BAD. A worse window takes effect at once; a better level needs
-`recover_windows` consecutive windows at that level or better (hysteresis: one warning when the
-fault starts, one when it has cleared, no flapping in between). Pure: time is passed in.
+Levels GOOD < DEGRADED < BAD. A worse window takes effect at once (judged every step, on the
+last `window_s`); a better level needs `recover_windows` * window_s of windows that are clearly better: below `clear_fraction` of the
+thresholds they were entered by (hysteresis in time and in value: a noisy line whose loss hovers
+around a threshold stays at the worse level instead of flapping; one change when the fault starts,
+one when it has cleared). Loss and damage come together (a damaged frame is a lost one plus one or
+two failed candidates), so their thresholds are alike; loss decides BAD. Measured on the
+corrupting relay (tests/integration/test_hall_faults.py): 0.1 % of bytes flipped + 0.5 % inserted
+loses 7-17 % of the frames per window (DEGRADED), 5 % + 20 % loses 98 % (BAD). Pure: time is passed in.
 """
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -39,17 +45,22 @@ class HallHealthConfig:
     degraded_loss: float = 0.05
     bad_loss: float = 0.4
     #: damaged candidates (CRC failures) per frame received above which DEGRADED / BAD
-    degraded_damage: float = 0.02
-    bad_damage: float = 0.2
-    #: skipped bytes per frame received (a clean stream skips none once synchronised)
-    degraded_skip_bytes: float = 0.5
-    bad_skip_bytes: float = 4.0
+    degraded_damage: float = 0.05
+    bad_damage: float = 0.5
+    #: skipped bytes per frame received (a clean stream skips none once synchronised; a damaged
+    #: frame costs its 16 bytes)
+    degraded_skip_bytes: float = 1.0
+    bad_skip_bytes: float = 8.0
     recover_windows: int = 10
+    #: a level is left only for windows below this fraction of the thresholds that led to it
+    clear_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         require_positive("window_s", self.window_s)
         if self.recover_windows < 1:
             raise ValueError("recover_windows must be >= 1")
+        if not 0.0 < self.clear_fraction <= 1.0:
+            raise ValueError("clear_fraction must be in (0, 1]")
 
 
 @dataclass(frozen=True)
@@ -76,11 +87,12 @@ class HealthWindow:
     level: HallHealth | None  # None: nothing arrived in the window
 
 
-def classify(cfg: HallHealthConfig, delta: HallCounters) -> tuple[HallHealth | None, float, float, float]:
+def classify(cfg: HallHealthConfig, delta: HallCounters, scale: float = 1.0) -> tuple[HallHealth | None, float, float, float]:
     """Level of one window from the counter increments over it: (level, loss, damage, skip per frame).
 
     The level is None when nothing at all arrived (no frame, no damaged candidate, no skipped byte):
     such a window is a gap in the companion's reading or a stopped Nano, which staleness judges.
+    `scale` multiplies every threshold (clear_fraction: is the window clearly below them?).
     """
     frames = delta.frames_ok
     if frames == 0 and delta.bad_frames == 0 and delta.bytes_skipped == 0:
@@ -90,16 +102,23 @@ def classify(cfg: HallHealthConfig, delta: HallCounters) -> tuple[HallHealth | N
     loss = delta.missed_frames / sent if sent else 1.0
     damage = delta.bad_frames / max(frames, 1)
     skip = delta.bytes_skipped / max(frames, 1)
-    if loss > cfg.bad_loss or damage > cfg.bad_damage or skip > cfg.bad_skip_bytes:
+    if loss > scale * cfg.bad_loss or damage > scale * cfg.bad_damage or skip > scale * cfg.bad_skip_bytes:
         return HallHealth.BAD, loss, damage, skip
-    if (loss > cfg.degraded_loss or damage > cfg.degraded_damage or skip > cfg.degraded_skip_bytes
-            or delta.implausible_frames > 0):
+    if (loss > scale * cfg.degraded_loss or damage > scale * cfg.degraded_damage
+            or skip > scale * cfg.degraded_skip_bytes or delta.implausible_frames > 0):
         return HallHealth.DEGRADED, loss, damage, skip
     return HallHealth.GOOD, loss, damage, skip
 
 
 class HallHealthMonitor:
-    """monitor.update(t_s, counters) -> the current level (with hysteresis); `changed` says if it moved."""
+    """monitor.update(t_s, counters) -> the current level (with hysteresis); `changed` says if it moved.
+
+    Called every control step; each call judges the trailing `window_s` (the counters' increments
+    since the newest snapshot at least window_s old), so a fault is seen as soon as the last
+    window_s of the stream is bad, not at the next boundary of a fixed window. Worse: at once.
+    Better: once every trailing window over recover_windows * window_s was clearly better (below
+    clear_fraction of the thresholds), then the worst of those clear levels.
+    """
 
     def __init__(self, cfg: HallHealthConfig | None = None) -> None:
         self.cfg = cfg or HallHealthConfig()
@@ -107,35 +126,42 @@ class HallHealthMonitor:
         self.changed = False
         self.last_window: HealthWindow | None = None
         self.transitions = 0
-        self._t0: float | None = None
-        self._c0 = HallCounters()
-        self._better_run = 0
+        self._snaps: collections.deque[tuple[float, HallCounters]] = collections.deque()
+        self._clear_since: float | None = None  # start of the current run of clearly better windows
+        self._clear_level = HallHealth.GOOD  # the worst clear level of that run
 
     def update(self, t_s: float, counters: HallCounters) -> HallHealth:
+        cfg = self.cfg
         self.changed = False
-        if self._t0 is None:
-            self._t0, self._c0 = t_s, counters
+        snaps = self._snaps
+        snaps.append((t_s, counters))
+        horizon = t_s - cfg.window_s + 1e-9  # float sums of control periods
+        while len(snaps) > 1 and snaps[1][0] <= horizon:
+            snaps.popleft()
+        t0, c0 = snaps[0]
+        if t0 > horizon:  # less than one window of history yet
             return self.level
-        span = t_s - self._t0
-        if span < self.cfg.window_s - 1e-9:  # float sums of control periods
-            return self.level
-        c0 = self._c0
         delta = HallCounters(*(getattr(counters, f) - getattr(c0, f) for f in HallCounters.__dataclass_fields__))
-        level, loss, damage, skip = classify(self.cfg, delta)
+        level, loss, damage, skip = classify(cfg, delta)
         self.last_window = HealthWindow(t_s, delta.frames_ok, loss, damage, skip, delta.implausible_frames, level)
-        self._t0, self._c0 = t_s, counters
-        if level is None:  # nothing arrived: no evidence either way (a recovery run is not broken by it)
+        if level is None:  # nothing arrived: no evidence either way (nor towards a recovery: its run restarts)
+            self._clear_since = None
             return self.level
         if level > self.level:
             self._set(level)
-            self._better_run = 0
-        elif level < self.level:
-            self._better_run += 1
-            if self._better_run >= self.cfg.recover_windows:
-                self._set(level)
-                self._better_run = 0
+            self._clear_since = None
+            return self.level
+        clear = classify(cfg, delta, cfg.clear_fraction)[0]
+        if clear < self.level:
+            if self._clear_since is None:
+                self._clear_since, self._clear_level = t0, clear  # the run starts where this window does
+            else:
+                self._clear_level = max(clear, self._clear_level)
+            if t_s - self._clear_since >= cfg.recover_windows * cfg.window_s - 1e-9:
+                self._set(self._clear_level)
+                self._clear_since = None
         else:
-            self._better_run = 0
+            self._clear_since = None
         return self.level
 
     def _set(self, level: HallHealth) -> None:

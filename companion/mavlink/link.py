@@ -8,7 +8,8 @@ URLs (the `--mavlink` option):
   serial:/dev/ttyS1:921600 serial port and baud (a TELEM port of the Pixhawk); serial:///dev/x:B too
 Bad URLs, ports that cannot be opened and an autopilot that never answers raise UserError naming
 the cause. The protocol logic (streams, commands, heartbeat) is in session.py; this module only
-moves bytes and writes the .tlog. `cli_link_check` is `arq-companion link-check`.
+moves bytes and writes the .tlog. `cli_link_check` is `arq-companion link-check`, which also reads
+the autopilot parameters that decide what happens when the companion stops (`param_warnings`).
 """
 from __future__ import annotations
 
@@ -147,8 +148,65 @@ class MavlinkTransport:
 
 
 # ---- arq-companion link-check --------------------------------------------------------------------
+#: PX4 parameters that decide what the vehicle does when the companion stops (read by link-check).
+#: COM_OBL_RC_ACT is PX4 main's offboard-loss action; COM_OBL_ACT the one of PX4 <= 1.13.
+SAFETY_PARAMS = ("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "COM_OBL_ACT", "COM_DISARM_LAND")
+#: the longest COM_OF_LOSS_T link-check accepts [s]: PX4's default is 1 s, as the companion's own
+#: link_loss_s; beyond 2 s a dead companion's last setpoint is flown for metres (2 m/s at the wall)
+MAX_OF_LOSS_T_S = 2.0
+_OBL_RC_ACT = {0: "Position", 1: "Altitude", 2: "Manual", 3: "Return", 4: "Land", 5: "Hold", 6: "Terminate",
+               7: "Disarm"}
+_OBL_ACT = {0: "Land", 1: "Hold", 2: "Return"}  # PX4 <= 1.13
+
+
+def decode_param_value(msg) -> float:
+    """PARAM_VALUE's value: PX4 sends integer parameters byte-wise in the float field
+    (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), others (the emulator) as a C cast; a C-cast
+    integer is integral, a byte-wise small one a denormal, so the two are told apart by the value."""
+    import math
+    import struct
+
+    from pymavlink.dialects.v20 import common as M
+
+    v = float(msg.param_value)
+    ints = {M.MAV_PARAM_TYPE_INT32: "<i", M.MAV_PARAM_TYPE_UINT32: "<I", M.MAV_PARAM_TYPE_INT16: "<i",
+            M.MAV_PARAM_TYPE_UINT16: "<I", M.MAV_PARAM_TYPE_INT8: "<i", M.MAV_PARAM_TYPE_UINT8: "<I"}
+    fmt = ints.get(msg.param_type)
+    if fmt is not None and math.isfinite(v) and v != round(v):
+        return float(struct.unpack(fmt, struct.pack("<f", v))[0])
+    return v
+
+
+def param_warnings(params: dict[str, float | None]) -> list[str]:
+    """Warnings about autopilot parameters that make a companion failure unsafe (None: not reported)."""
+    import math
+
+    out = []
+    t = params.get("COM_OF_LOSS_T")
+    if t is not None and not (math.isfinite(t) and t <= MAX_OF_LOSS_T_S):
+        out.append(f"COM_OF_LOSS_T = {t:g} s: after the companion stops, PX4 flies its last setpoint this long "
+                   f"before the offboard-loss failsafe (PX4's default 1 s; set <= {MAX_OF_LOSS_T_S:g} s)")
+    act = params.get("COM_OBL_RC_ACT")
+    if act is not None and act not in (4, 5):
+        name = _OBL_RC_ACT.get(int(act), "unknown") if math.isfinite(act) else "unknown"
+        out.append(f"COM_OBL_RC_ACT = {act:g} ({name}): offboard loss should give Land (4) or Hold (5)")
+    old = params.get("COM_OBL_ACT")
+    if act is None and old is not None and old not in (0, 1):
+        name = _OBL_ACT.get(int(old), "unknown") if math.isfinite(old) else "unknown"
+        out.append(f"COM_OBL_ACT = {old:g} ({name}): offboard loss should give Land (0) or Hold (1) "
+                   "(PX4 <= 1.13; PX4 main names it COM_OBL_RC_ACT, 4 Land, 5 Hold)")
+    if act is None and old is None and t is not None:
+        out.append("neither COM_OBL_RC_ACT nor COM_OBL_ACT reported: the offboard-loss action is unknown")
+    d = params.get("COM_DISARM_LAND")
+    if d is not None and not (math.isfinite(d) and d > 0):
+        out.append(f"COM_DISARM_LAND = {d:g}: PX4 does not disarm after landing (the companion then asks "
+                   "for DISARM itself, on the ground only)")
+    return out
+
+
 def cli_link_check(args) -> int:
-    """Heartbeat, mode, armed state, health bits and measured stream rates; exit 0 if the link is usable."""
+    """Heartbeat, mode, armed state, health bits, measured stream rates and the autopilot's failsafe
+    parameters; exit 0 if the link is usable (parameter warnings are printed, not an error)."""
     from arq_contracts.cli import print_json
     from companion.config import default_config
     from companion.mavlink import codec
@@ -164,14 +222,20 @@ def cli_link_check(args) -> int:
         sess.ts, sess.tc = hb.get_srcSystem(), hb.get_srcComponent()
         for m in sess.stream_requests():
             tr.send(m)
+        params: dict[str, float | None] = dict.fromkeys(SAFETY_PARAMS)
         counts: dict[str, int] = {}
         sys_status = None
         t0 = time.monotonic()
         window = min(2.0, args.timeout)
+        t_ask = -1.0
         while time.monotonic() - t0 < window:
             now = time.monotonic()
             for m in sess.due(now):
                 tr.send(m)
+            if now - t_ask >= window / 3:  # asked up to three times (UDP may drop one)
+                t_ask = now
+                for name in (n for n, v in params.items() if v is None):
+                    tr.send(tr.mav.param_request_read_encode(sess.ts, sess.tc, name.encode(), -1))
             for msg in tr.recv():
                 if msg.get_srcSystem() != sess.ts:
                     continue
@@ -179,6 +243,11 @@ def cli_link_check(args) -> int:
                 sess.receive(now, msg)
                 if msg.get_type() == "SYS_STATUS":
                     sys_status = msg
+                elif msg.get_type() == "PARAM_VALUE":
+                    pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+                    pid = pid.rstrip("\x00")
+                    if pid in params:
+                        params[pid] = decode_param_value(msg)
             time.sleep(0.005)
         rates = {k: round(counts.get(k, 0) / window, 1) for k in ("HEARTBEAT", *codec.STREAM_IDS, "SYS_STATUS")}
         st = sess.tel.status()
@@ -187,6 +256,7 @@ def cli_link_check(args) -> int:
             need = 0x1 | 0x2  # gyro, accel
             health_ok = bool((sys_status.onboard_control_sensors_health & need) == need)
         ok = all(rates[k] > 0 for k in codec.STREAM_IDS)
+        warnings = param_warnings(params)
         report = {
             "url": args.mavlink,
             "autopilot": {"system_id": hb.get_srcSystem(), "component_id": hb.get_srcComponent(),
@@ -195,6 +265,8 @@ def cli_link_check(args) -> int:
                           "armed": bool(st.armed) if st else False},
             "rates_hz": rates,
             "sensors_healthy": health_ok,
+            "params": params,
+            "param_warnings": warnings,
             "ok": ok,
         }
     finally:
@@ -208,5 +280,9 @@ def cli_link_check(args) -> int:
         for k, v in rates.items():
             print(f"  {k:22s} {v:7.1f} Hz")
         print(f"  sensors healthy: {health_ok}")
+        for name, v in params.items():
+            print(f"  {name:22s} {'not reported' if v is None else format(v, 'g')}")
+        for w in warnings:
+            print(f"  warning: {w}")
         print("link OK" if ok else "link NOT OK: pose/attitude/IMU streams missing")
     return 0 if ok else 1

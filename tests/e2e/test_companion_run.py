@@ -91,7 +91,8 @@ def test_sigterm_in_flight_leaves_offboard_and_closes_logs(tmp_path):
         assert comp.returncode == 143, err
         summary = json.loads(out)
         assert summary["completed"] is False and summary["final_pos_nwu_m"][2] > 0.5
-        assert "stopped by SIGTERM" in err
+        assert "stopped by SIGTERM" in err and summary["armed_in_air"] is True  # left in HOLD, as documented
+        assert err.strip().splitlines()[-1].startswith("arq-companion: WARNING: the vehicle is still ARMED")
         log_dir = Path(summary["log_dir"])
         rows = (log_dir / "signals.csv").read_text().splitlines()
         assert rows[-1].count(",") == rows[0].count(",")  # closed cleanly: no torn last row
@@ -111,8 +112,12 @@ def test_link_loss_stops_streaming_and_reports(tmp_path):
     finally:
         demo.stop(serve)
     assert comp.returncode == 4, err
-    assert "MAVLink link lost" in err and err.strip().splitlines()[-1].startswith("arq-companion: MAVLink link lost")
-    assert json.loads(out)["completed"] is False
+    # the reason, then, last, where the vehicle was when last heard (armed in the air: said so, never silent)
+    *_, reason, last = err.strip().splitlines()
+    assert reason.startswith("arq-companion: MAVLink link lost: nothing from the autopilot for"), err
+    assert last.startswith("arq-companion: WARNING: the vehicle is still ARMED and in the air"), err
+    summary = json.loads(out)
+    assert summary["completed"] is False and summary["armed_in_air"] is True and summary["safe_landing"] is None
     # declared after link_loss_s (1 s, as documented), not after the pose timeout plus another second
     silent_s = float(re.search(r"nothing from the autopilot for ([0-9.]+) s", err).group(1))
     assert 0.9 <= silent_s <= 1.2, err
@@ -130,3 +135,6 @@ def test_link_check_against_serve(tmp_path):
     rep = json.loads(r.stdout)
     assert rep["ok"] and rep["autopilot"]["autopilot"] == 12 and rep["autopilot"]["mode"] == "POSCTL"
     assert rep["rates_hz"]["LOCAL_POSITION_NED"] > 50  # asked for 100 Hz with SET_MESSAGE_INTERVAL
+    # the failsafe parameters were read; the emulator's defaults are safe
+    assert rep["params"]["COM_OF_LOSS_T"] == 1.0 and rep["params"]["COM_DISARM_LAND"] == 2.0
+    assert rep["param_warnings"] == []

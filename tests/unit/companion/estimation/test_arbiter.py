@@ -44,10 +44,12 @@ def test_degraded_stream_needs_imu_confirmation():
     arb = ImpactArbiter()
     t = 0.0
     res = _step(arb, t, health=HallHealth.DEGRADED)
-    assert res.mode is DetectorMode.HALL_CONFIRMED and "degraded" in res.warnings[0]
+    assert res.mode is DetectorMode.HALL_CONFIRMED and res.warnings == ()  # said once it has settled
     assert _step(arb, 0.004, health=HallHealth.DEGRADED, hall=_event(0.004)).event is None  # pending
     res = _step(arb, 0.008, health=HallHealth.DEGRADED, resid=(-30.0, 0.0, 0.0))  # pushed back: -d
     assert res.event is not None and res.event.source is ImpactSource.HALL
+    warnings = [w for k in range(3, 60) for w in _step(arb, 0.004 * k, health=HallHealth.DEGRADED).warnings]
+    assert len(warnings) == 1 and "degraded" in warnings[0]
     # unconfirmed: rejected after the window
     arb = ImpactArbiter()
     _step(arb, 0.0, health=HallHealth.DEGRADED, hall=_event(0.0))
@@ -101,3 +103,41 @@ def test_hall_silence_counts_awake_time_only():
     assert sil.update(1.19, None) == pytest.approx(0.025)  # a 190 ms stall of the companion itself
     assert sil.update(1.194, None) == pytest.approx(0.029)
     assert sil.update(1.198, 1.197) == pytest.approx(0.001)  # the late burst arrives
+
+
+def test_a_fault_starting_inside_a_health_window_is_one_warning():
+    """DEGRADED for one window, then BAD: the mode follows at once, the operator hears of it once."""
+    arb = ImpactArbiter()
+    warnings, modes = [], []
+    for k in range(200):
+        t = 0.004 * k
+        health = HallHealth.GOOD if k < 50 else HallHealth.DEGRADED if k < 75 else HallHealth.BAD
+        res = _step(arb, t, health=health)
+        warnings += res.warnings
+        modes.append(res.mode)
+    assert modes[50] is DetectorMode.HALL_CONFIRMED and modes[75] is DetectorMode.IMU
+    assert len(warnings) == 1 and warnings[0].startswith("Hall stream bad")
+
+
+def test_an_imu_contact_in_the_blind_spot_before_the_fault_is_judged_is_taken_late():
+    """The stream fails just before a contact: the Hall misses it while the mode is still HALL, the IMU fires;
+    when the health verdict comes (on the trailing window) the IMU's event is passed on then, once."""
+    arb = ImpactArbiter()
+    for k in range(20):
+        _step(arb, k * 0.004)
+    imu = _event(0.08, source=ImpactSource.IMU)
+    assert _step(arb, 0.08, imu=imu).event is None  # HALL mode: the IMU alone is not believed
+    assert _step(arb, 0.084).event is None
+    res = _step(arb, 0.1, health=HallHealth.BAD)
+    assert res.mode is DetectorMode.IMU and res.event is imu
+    assert _step(arb, 0.104, health=HallHealth.BAD).event is None  # once
+    # ... but not when the Hall event of the same contact was accepted, nor when it is too old
+    arb = ImpactArbiter()
+    for k in range(20):
+        _step(arb, k * 0.004)
+    assert _step(arb, 0.08, hall=_event(0.08)).event is not None
+    _step(arb, 0.088, imu=_event(0.088, source=ImpactSource.IMU))
+    assert _step(arb, 0.1, health=HallHealth.BAD).event is None
+    arb = ImpactArbiter()
+    _step(arb, 0.0, imu=_event(0.0, source=ImpactSource.IMU))
+    assert _step(arb, 0.2, health=HallHealth.BAD).event is None  # 200 ms > imu_lookback_s

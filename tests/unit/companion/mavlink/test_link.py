@@ -102,3 +102,36 @@ def test_signed_messages_are_accepted_only_with_the_same_key():
     finally:
         tx.close()
         other.close()
+
+
+def test_param_warnings_name_the_unsafe_autopilot_parameters():
+    from companion.mavlink.link import param_warnings
+
+    safe = {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 4.0, "COM_OBL_ACT": None, "COM_DISARM_LAND": 2.0}
+    assert param_warnings(safe) == []
+    assert param_warnings({**safe, "COM_OBL_RC_ACT": 5.0}) == []
+    w = param_warnings({**safe, "COM_OF_LOSS_T": 1e38})
+    assert len(w) == 1 and w[0].startswith("COM_OF_LOSS_T = 1e+38 s")
+    w = param_warnings({**safe, "COM_OBL_RC_ACT": 3.0})
+    assert len(w) == 1 and "(Return)" in w[0] and "Land (4) or Hold (5)" in w[0]
+    assert "(Terminate)" in param_warnings({**safe, "COM_OBL_RC_ACT": 6.0})[0]
+    # PX4 <= 1.13: COM_OBL_ACT 0 Land, 1 Hold, 2 Return
+    old = {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": None, "COM_OBL_ACT": 1.0, "COM_DISARM_LAND": 2.0}
+    assert param_warnings(old) == [] and "(Return)" in param_warnings({**old, "COM_OBL_ACT": 2.0})[0]
+    assert "unknown" in param_warnings({**old, "COM_OBL_ACT": None})[0]
+    assert "does not disarm" in param_warnings({**safe, "COM_DISARM_LAND": -1.0})[0]
+    assert param_warnings(dict.fromkeys(safe)) == []  # nothing reported: nothing to say
+
+
+def test_integer_parameters_decode_from_px4_bytewise_and_from_a_c_cast():
+    import struct
+
+    from pymavlink.dialects.v20 import common as M
+
+    from companion.mavlink.link import decode_param_value
+
+    mav = M.MAVLink(None)
+    bytewise = struct.unpack("<f", struct.pack("<i", 4))[0]  # what PX4 puts in the float field for int 4
+    assert decode_param_value(mav.param_value_encode(b"COM_OBL_RC_ACT", bytewise, M.MAV_PARAM_TYPE_INT32, 1, 0)) == 4.0
+    assert decode_param_value(mav.param_value_encode(b"COM_OBL_ACT", 1.0, M.MAV_PARAM_TYPE_INT32, 1, 0)) == 1.0
+    assert decode_param_value(mav.param_value_encode(b"COM_OF_LOSS_T", 0.5, M.MAV_PARAM_TYPE_REAL32, 1, 0)) == 0.5
