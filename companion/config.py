@@ -86,7 +86,7 @@ class RecoveryConfig:
     settle_dwell_s: float = _num(0.3, 0.0, 10.0, "s", "... for this long")
     recover_timeout_s: float = _num(5.0, 0.5, 60.0, "s", "RECOVER gives up (warns) and hovers after this")
     rearm_s: float = _num(0.3, 0.0, 10.0, "s", "ignore new detections this long after one (contact chatter)")
-    hall_timeout_s: float = _num(0.1, 0.005, 10.0, "s", "Hall data older than this -> IMU fallback + warning")
+    hall_timeout_s: float = _num(0.1, 0.005, 10.0, "s", "Hall stream silent this long (awake time) -> IMU fallback + warning")
     release_deflection_m: float = _num(0.004, 0.0, 0.1, "m", "contact over when every arm is compressed less than this")
     calibration: str = _text("", "Hall calibration file; empty: physical model")
 
