@@ -73,7 +73,7 @@ def main() -> int:
     t_hover = np.array([float(r["t_s"]) for r in hover])
     gaps_ms = np.diff(t) * 1e3
     gaps_hover_ms = np.diff(t_hover) * 1e3 if len(t_hover) > 1 else np.array([0.0])
-    modes = [r["detector_mode"] for r in hover]
+    modes = [r.get("detector_mode", r["hall_fallback"]) for r in hover]  # older logs: hall_fallback only
     mode_changes = sum(a != b for a, b in zip(modes, modes[1:]))
     print(f"hover {args.seconds:g} s with {args.hogs} CPU hogs; load average (1 min) during the run: "
           f"median {np.median(loads):.1f}, max {max(loads):.1f}; companion exit {comp.returncode}, "
