@@ -6,9 +6,14 @@ Px4Endpoint). Like PX4 SITL, each link binds a local UDP port (default 14580 for
 until a client speaks: then it answers the sender of the first valid MAVLink message (its partner;
 PartnerLatch says who may change it), never the sender of garbage.
 
-Pacing: the sim clock follows time.monotonic(); physics steps are run as their wall time comes
-(catching up if the process was late), UDP input is read between steps and handled at the current
-sim time. `pacing_stats` records how far behind wall time each step ran (benchmarks/serve_timing.py).
+Pacing (`Pacer`): the sim clock follows time.monotonic(); physics steps are run as their wall time
+comes, catching up if the process was late, by at most MAX_CATCH_UP_S (beyond that the sim clock
+slips: it is logged and counted). UDP input is read between steps, at most `RxBudget` per link and
+step (the rest waits in the socket buffer, which drops what does not fit, as PX4's receiver thread
+leaves it), handled at the current sim time and stamped with the sim time due when it was read, on
+which setpoint freshness is judged: a catch-up burst cannot invent a gap in the client's stream.
+`PacingStats` records how far behind wall time each step ran (benchmarks/serve_timing.py,
+benchmarks/serve_flood.py); falling behind is logged as a warning, at most every BEHIND_WARN_PERIOD_S.
 """
 from __future__ import annotations
 
@@ -19,6 +24,7 @@ import logging
 import os
 import select
 import socket
+import sys
 import time
 from dataclasses import dataclass, field
 from urllib.parse import urlparse
@@ -115,9 +121,99 @@ def load_signing_key(path: str) -> bytes:
     return key
 
 
+#: Input per link and physics step (1 ms). PX4 reads its socket in a thread of its own, one datagram
+#: of at most 8000 bytes per loop, and what it does not read waits in the kernel's buffer, which drops
+#: what does not fit. The emulator runs in one thread, so it gives input a bounded share of every step
+#: instead: 10 datagrams and 1 KiB per ms (10k datagrams/s, 1 MB/s: ten times a 921600-baud serial
+#: link; at ~35 us per parsed setpoint at most ~0.4 ms of a step's 1 ms) so a flood cannot stop the clock.
+RX_DATAGRAMS_PER_STEP = 10
+RX_BYTES_PER_STEP = 1024
+#: PX4 (POSIX) reads into `uint8_t buf[1600 * 5]`: the rest of a longer datagram is cut off.
+RX_DATAGRAM_MAX_BYTES = 8000
+#: The simulation catches up at most this far behind the wall clock; beyond, its clock slips (the
+#: excess is dropped: logged and counted). It also bounds how far ahead of the simulation an arrival
+#: stamp can be (Pacer.arrival_s), so the offboard-loss failsafe fires at most this late in sim time.
+MAX_CATCH_UP_S = 1.0
+#: Behind the wall clock by more than this [s], serve warns, at most once every BEHIND_WARN_PERIOD_S.
+BEHIND_WARN_S = 0.1
+BEHIND_WARN_PERIOD_S = 5.0
+#: Linux SO_RXQ_OVFL (<asm-generic/socket.h>, not in Python's socket module): each datagram read
+#: then carries the socket's count of datagrams the kernel dropped because its buffer was full.
+_SO_RXQ_OVFL = 40
+
+
+@dataclass
+class RxBudget:
+    """How much input one link may hand the endpoint before the next physics step (socket-free).
+
+    Refilled every step to `datagrams_per_step` datagrams and `bytes_per_step` bytes. A datagram
+    longer than the bytes left is still read whole (UDP cannot be read in parts); its excess is a
+    debt the next steps repay, so a flood of long datagrams is bounded to bytes_per_step on average.
+    """
+
+    datagrams_per_step: int = RX_DATAGRAMS_PER_STEP
+    bytes_per_step: int = RX_BYTES_PER_STEP
+    datagrams_left: int = RX_DATAGRAMS_PER_STEP
+    bytes_left: int = RX_BYTES_PER_STEP
+    used_up: int = 0  # steps whose allowance ran out (input throttled; the rest waited)
+
+    def allows(self) -> bool:
+        return self.datagrams_left > 0 and self.bytes_left > 0
+
+    def spend(self, n_bytes: int) -> None:
+        self.datagrams_left -= 1
+        self.bytes_left -= n_bytes
+        if not self.allows():
+            self.used_up += 1
+
+    def refill(self) -> None:
+        self.datagrams_left = self.datagrams_per_step
+        self.bytes_left = min(self.bytes_left + self.bytes_per_step, self.bytes_per_step)
+
+
+@dataclass
+class Pacer:
+    """serve's clock policy (socket-free, wall time passed in): the sim time due at a wall time, how
+    far the simulation is behind, when it stops catching up, and the sim time input arrived at.
+
+    `origin_s`: the wall time at which sim time 0 was due; a slip moves it later.
+    """
+
+    origin_s: float
+    max_catch_up_s: float = MAX_CATCH_UP_S
+    slipped_s: float = 0.0
+    slips: int = 0
+
+    def due_s(self, wall_s: float) -> float:
+        """The sim time due at wall time `wall_s`."""
+        return wall_s - self.origin_s
+
+    def lag_s(self, wall_s: float, sim_s: float) -> float:
+        """How far the simulation at `sim_s` is behind the wall clock [s] (negative: ahead)."""
+        return self.due_s(wall_s) - sim_s
+
+    def slip(self, wall_s: float, sim_s: float) -> float:
+        """More than max_catch_up_s behind: move the origin so the simulation is exactly that far
+        behind, and return by how much [s] (0.0: no slip)."""
+        excess = self.lag_s(wall_s, sim_s) - self.max_catch_up_s
+        if excess <= 0.0:
+            return 0.0
+        self.origin_s += excess
+        self.slipped_s += excess
+        self.slips += 1
+        return excess
+
+    def arrival_s(self, wall_s: float, sim_s: float) -> float:
+        """The sim time a datagram read at wall time `wall_s` arrived at, while the simulation is at
+        `sim_s`: the sim time due then. Behind the wall clock, that is ahead of `sim_s`: input read
+        during a catch-up burst keeps the spacing it had on the wall clock. Never before `sim_s` (the
+        bytes are handled now), never more than max_catch_up_s after it."""
+        return min(max(sim_s, self.due_s(wall_s)), sim_s + self.max_catch_up_s)
+
+
 @dataclass
 class PacingStats:
-    """Lag of each physics step behind wall time [s] and how many steps ran."""
+    """Lag of each physics step behind wall time [s], how many steps ran, input and slip counts."""
 
     lags_s: list[float] = field(default_factory=list)
     steps: int = 0
@@ -125,6 +221,19 @@ class PacingStats:
     rx_datagrams: int = 0
     busy_s: float = 0.0  # wall time spent computing steps (World.step + I/O around it)
     wall_s: float = 0.0
+    sim_s: float = 0.0  # sim time advanced during run()
+    min_rtf: float = math.inf  # lowest real-time factor over a 1 s wall-clock window
+    slipped_s: float = 0.0  # lag beyond MAX_CATCH_UP_S dropped (the sim clock slipped)
+    slips: int = 0
+    behind_warnings: int = 0
+    rx_throttled_steps: int = 0  # steps whose input allowance ran out (RxBudget.used_up, all links)
+    rx_kernel_dropped: int = 0  # datagrams the kernel dropped, socket buffer full (Linux SO_RXQ_OVFL)
+    rx_truncated: int = 0  # datagrams longer than RX_DATAGRAM_MAX_BYTES, cut as PX4 cuts them
+
+    @property
+    def rtf(self) -> float:
+        """Real-time factor over the whole run: sim time advanced / wall time."""
+        return self.sim_s / self.wall_s if self.wall_s > 0 else 0.0
 
     def percentiles_ms(self, qs=(50, 90, 99, 99.9)) -> dict[float, float]:
         lags = sorted(self.lags_s)
@@ -139,7 +248,11 @@ class PacingStats:
         return (f"{self.steps} steps, lag behind wall clock p50 {p[50]:.2f} p90 {p[90]:.2f} p99 {p[99]:.2f} "
                 f"p99.9 {p[99.9]:.2f} max {self.max_lag_s * 1e3:.2f} ms, {late} steps > 2 ms late, "
                 f"{self.rx_datagrams} datagrams in, busy {100 * self.busy_s / max(self.wall_s, 1e-9):.0f} % of wall time "
-                f"({1e6 * self.busy_s / max(self.steps, 1):.0f} us per step)")
+                f"({1e6 * self.busy_s / max(self.steps, 1):.0f} us per step), real-time factor {self.rtf:.2f} "
+                f"(lowest over 1 s {self.min_rtf if math.isfinite(self.min_rtf) else self.rtf:.2f}), "
+                f"clock slipped {self.slipped_s:.2f} s in {self.slips} slips, input throttled in "
+                f"{self.rx_throttled_steps} steps, {self.rx_kernel_dropped} datagrams dropped by the kernel, "
+                f"{self.rx_truncated} truncated")
 
     def record(self, lag_s: float) -> None:
         self.steps += 1
@@ -248,6 +361,15 @@ class UdpLink:
         self.sock.setblocking(False)
         self.latch = PartnerLatch(remote, signing=signing)
         self.local = self.sock.getsockname()
+        self.kernel_dropped = 0  # the kernel's count of datagrams it dropped (buffer full), as last seen
+        self.truncated = 0
+        self._ancbufsize = 0
+        if sys.platform.startswith("linux"):
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+                self._ancbufsize = socket.CMSG_SPACE(4)
+            except OSError:
+                pass
 
     @property
     def remote(self) -> Addr:
@@ -259,17 +381,26 @@ class UdpLink:
         except OSError:
             pass  # nobody listening (ICMP port unreachable) or buffer full: PX4 drops too
 
-    def recv_all(self) -> list[tuple[bytes, Addr]]:
-        """Every datagram waiting, with its sender. Reading never re-targets the link (see PartnerLatch)."""
+    def recv_batch(self, budget: RxBudget) -> list[tuple[bytes, Addr]]:
+        """The datagrams waiting, with their senders, as far as `budget` allows (the rest stays in the
+        socket buffer). Reading never re-targets the link (see PartnerLatch)."""
         out = []
-        while True:
+        while budget.allows():
             try:
-                data, addr = self.sock.recvfrom(65535)
+                data, anc, flags, addr = self.sock.recvmsg(RX_DATAGRAM_MAX_BYTES, self._ancbufsize)
             except (BlockingIOError, InterruptedError):
                 return out
-            except OSError:  # e.g. ECONNREFUSED surfaced from an earlier send
+            except OSError:  # e.g. ECONNREFUSED surfaced from an earlier send; costs a datagram of budget
+                budget.spend(0)
                 continue
+            for level, kind, cdata in anc:
+                if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(cdata) >= 4:
+                    self.kernel_dropped = int.from_bytes(cdata[:4], sys.byteorder)
+            if flags & socket.MSG_TRUNC:
+                self.truncated += 1
+            budget.spend(len(data))
             out.append((data, addr[:2]))
+        return out
 
     def close(self) -> None:
         self.sock.close()
@@ -285,6 +416,11 @@ class Server:
         self.hall_port = hall_port
         self.clock = clock
         self.stats = PacingStats()
+        self.pacer = Pacer(clock() - world.t_s)
+        self.budgets = {lid: RxBudget() for lid in links}
+        self._behind_warned_wall_s = -math.inf
+        self._behind = False
+        self._rtf_anchor: tuple[float, float] | None = None  # (wall, sim) at the start of the 1 s window
         self._log_seen = 0
         self._ev_seen = 0
         self._truth_file = None
@@ -303,15 +439,58 @@ class Server:
         self._stop = True
 
     def _pump_in(self) -> None:
+        """Read and handle the input waiting, within each link's budget for this step."""
         now_s = self.clock()
+        arrival_s = self.pacer.arrival_s(now_s, self.world.t_s)
         for lid, link in self.links.items():
-            for data, addr in link.recv_all():
+            for data, addr in link.recv_batch(self.budgets[lid]):
                 self.stats.rx_datagrams += 1
                 if not link.latch.admit(addr, now_s):
                     self._note(lid, link.latch.dropped_note(addr))
                     continue
-                n_valid = self.world.mavlink_in(data, lid)
+                n_valid = self.world.mavlink_in(data, lid, arrival_s)
                 self._note(lid, link.latch.handled(addr, n_valid, now_s))
+
+    def _wait(self, timeout_s: float) -> None:
+        """Until input on a link that may still read this step, or `timeout_s` [s] (the next step)."""
+        socks = [link.sock for lid, link in self.links.items() if self.budgets[lid].allows()]
+        if not socks:
+            time.sleep(timeout_s)
+            return
+        r, _, _ = select.select(socks, [], [], timeout_s)
+        if r:
+            self._pump_in()
+
+    def _watch_pace(self, wall_s: float) -> None:
+        """Warn (rate-limited) while behind the wall clock; the lowest real-time factor over 1 s windows."""
+        w, p, st = self.world, self.pacer, self.stats
+        if self._rtf_anchor is None:
+            self._rtf_anchor = (wall_s, w.t_s)
+        elif wall_s - self._rtf_anchor[0] >= 1.0:
+            rtf = (w.t_s - self._rtf_anchor[1]) / (wall_s - self._rtf_anchor[0])
+            st.min_rtf = min(st.min_rtf, rtf)
+            self._rtf_anchor = (wall_s, w.t_s)
+        lag = p.lag_s(wall_s, w.t_s)
+        if lag > BEHIND_WARN_S and wall_s - self._behind_warned_wall_s >= BEHIND_WARN_PERIOD_S:
+            self._behind_warned_wall_s = wall_s
+            self._behind = True
+            st.behind_warnings += 1
+            self._sync_rx_stats()
+            log.warning("[%9.3f] serve: %.2f s behind real time (lowest real-time factor over 1 s so far %.2f); "
+                        "clock slipped %.2f s in all (catch-up limit %.1f s); input throttled in %d steps, "
+                        "%d datagrams dropped by the kernel", w.t_s, lag,
+                        st.min_rtf if math.isfinite(st.min_rtf) else 0.0, p.slipped_s, p.max_catch_up_s,
+                        st.rx_throttled_steps, st.rx_kernel_dropped)
+        elif self._behind and lag < 0.5 * BEHIND_WARN_S:
+            self._behind = False
+            log.info("[%9.3f] serve: back in real time (clock slipped %.2f s in all)", w.t_s, p.slipped_s)
+
+    def _sync_rx_stats(self) -> None:
+        st = self.stats
+        st.rx_throttled_steps = sum(b.used_up for b in self.budgets.values())
+        st.rx_kernel_dropped = sum(getattr(l, "kernel_dropped", 0) for l in self.links.values())
+        st.rx_truncated = sum(getattr(l, "truncated", 0) for l in self.links.values())
+        st.slipped_s, st.slips = self.pacer.slipped_s, self.pacer.slips
 
     def _note(self, link_id: str, text: str | None) -> None:
         if text:
@@ -345,28 +524,31 @@ class Server:
     def run(self, duration_s: float | None = None) -> None:
         w = self.world
         dt = w.dt_s
-        t0 = self.clock() - w.t_s
-        socks = [l.sock for l in self.links.values()]
+        wall0, sim0 = self.clock(), w.t_s
+        p = self.pacer
+        p.origin_s = wall0 - sim0
         last_print = 0.0
         # try/finally: SIGINT (KeyboardInterrupt) must not lose the last log lines or the stats
         try:
             while not self._stop and (duration_s is None or w.t_s < duration_s - 1e-9):
-                now = self.clock() - t0
-                next_step = w.t_s + dt  # wall time at which the state at w.t_s + dt is due
+                wall = self.clock()
+                now = p.due_s(wall)
+                next_step = w.t_s + dt  # the sim time whose state is due next
                 if now < next_step:
-                    # wait for input or the next step, whichever comes first
-                    r, _, _ = select.select(socks, [], [], max(0.0, next_step - now))
-                    if r:
-                        self._pump_in()
+                    self._wait(max(0.0, next_step - now))  # input or the next step, whichever comes first
                     continue
+                self._watch_pace(wall)
                 # run every step whose time has come (catch up), reading input in between
                 n = 0
-                while w.t_s + dt <= (self.clock() - t0) + 1e-9 and n < 50:
+                while w.t_s + dt <= p.due_s(self.clock()) + 1e-9 and n < 50:
                     c0 = self.clock()
+                    p.slip(c0, w.t_s)  # every step: a run of slow steps cannot fall further behind
                     self._pump_in()
                     w.step()
+                    for b in self.budgets.values():
+                        b.refill()
                     c1 = self.clock()
-                    self.stats.record(c1 - t0 - w.t_s)
+                    self.stats.record(p.lag_s(c1, w.t_s))
                     if self._truth_writer is not None and w.k % self._truth_every == 0:
                         self._truth_writer.writerow([f"{v:.6g}" for v in w.truth_row()])
                     self._pump_out()
@@ -378,7 +560,9 @@ class Server:
                     self._print_logs()
                     last_print = now
         finally:
-            self.stats.wall_s = self.clock() - t0
+            self.stats.wall_s += self.clock() - wall0
+            self.stats.sim_s += w.t_s - sim0
+            self._sync_rx_stats()
             self._print_logs()
 
     def close(self) -> None:

@@ -280,16 +280,19 @@ class World:
         return min(ts) if ts else None
 
     # --- I/O buffers (the shells move these bytes) -------------------------------------------
-    def mavlink_in(self, data: bytes, link_id: str = "companion") -> int:
-        """Handle one datagram of a client's bytes; returns how many valid messages it held (with
-        signing: authenticated ones), which is what may latch a UDP link's partner (serve.PartnerLatch).
+    def mavlink_in(self, data: bytes, link_id: str = "companion", arrival_t_s: float | None = None) -> int:
+        """Handle one datagram of a client's bytes now (at `t_s`); returns how many valid messages it
+        held (with signing: authenticated ones), which is what may latch a UDP link's partner
+        (serve.PartnerLatch).
 
+        `arrival_t_s`: the sim time the datagram arrived at, if later than `t_s` (a real-time shell
+        that runs behind the wall clock; serve.Pacer.arrival_s). Setpoint freshness is judged on it.
         A datagram holds whole packets: a partial packet at its end is dropped, never completed by the
         next datagram (else a truncated datagram whose length byte says 255 swallows the next ~6 commands).
         """
         link = self.endpoint.links[link_id]
         n0 = link.stats.rx_messages
-        self.endpoint.receive(self.t_s, data, link_id)
+        self.endpoint.receive(self.t_s, data, link_id, arrival_t_s)
         if _drop_partial_packet(link.mav):
             link.stats.rx_bad += 1
         return link.stats.rx_messages - n0

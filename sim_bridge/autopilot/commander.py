@@ -28,6 +28,17 @@ def custom_mode_of(mode: str) -> int:
     return CUSTOM_MODES[Px4Mode(mode)].word
 
 
+def offboard_fresh(now_s: float, last_arrival_s: float, timeout_s: float) -> bool:
+    """PX4's offboard freshness (offboardCheck.cpp: now < setpoint timestamp + COM_OF_LOSS_T): true while
+    the newest setpoint *arrived* within `timeout_s` of `now_s`, both in simulated time.
+
+    The stamp is the arrival time, not the time a late simulation got round to handling it: serve maps
+    the wall time a datagram was read to the sim time due then (sim_bridge.serve.Pacer.arrival_s), which
+    may be ahead of the simulation while it catches up, so a catch-up burst cannot invent a gap.
+    """
+    return now_s - last_arrival_s <= timeout_s
+
+
 def mode_from_main_sub(main: int, sub: int) -> Px4Mode | None:
     """The known mode DO_SET_MODE's (main, sub) names, None if none (the sub mode counts only under AUTO)."""
     mode = mode_of(main, sub)
@@ -91,17 +102,19 @@ class Commander:
             del self.events[:500]
 
     # --- offboard signal ---------------------------------------------------------------------
-    def offboard_setpoint_received(self, t_s: float) -> None:
-        self._last_sp_s = t_s
+    def offboard_setpoint_received(self, arrival_t_s: float) -> None:
+        """A valid setpoint arrived at sim time `arrival_t_s` (never moves the stamp back)."""
+        if arrival_t_s > self._last_sp_s:
+            self._last_sp_s = arrival_t_s
 
     def offboard_signal_ok(self, t_s: float) -> bool:
         """A setpoint arrived within COM_OF_LOSS_T.
 
         PX4's docs ask for a stream above 2 Hz before switching; what Commander enforces is this
         freshness (MAVSDK's offboard.start() relies on it: one setpoint, then the mode change).
-        Losing the stream is detected by the same timeout.
+        Losing the stream is detected by the same timeout, judged on arrival (offboard_fresh).
         """
-        return t_s - self._last_sp_s <= self.cfg.offboard_loss_timeout_s
+        return offboard_fresh(t_s, self._last_sp_s, self.cfg.offboard_loss_timeout_s)
 
     # --- commands ----------------------------------------------------------------------------
     def _set_mode(self, t_s: float, mode: Px4Mode, why: str) -> None:

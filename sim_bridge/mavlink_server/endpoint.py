@@ -6,6 +6,7 @@ whatever each link's stream schedule says is due.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Callable, ClassVar
@@ -69,6 +70,7 @@ class Px4Endpoint:
         self._thrust_clip_logged_s = -math.inf
         self._not_offboard_logged_s = -math.inf
         self._next_any_due_s = 0.0  # earliest scheduled output over all links: poll() is cheap before it
+        self._arrival_s = 0.0  # arrival sim time of the bytes receive() is handling
         self._handlers: dict[int, Handler] = {
             M.MAVLINK_MSG_ID_COMMAND_LONG: self.commands.on_command_long,
             M.MAVLINK_MSG_ID_COMMAND_INT: self.commands.on_command_int,
@@ -97,12 +99,18 @@ class Px4Endpoint:
     def _wake(self, t_s: float) -> None:
         self._next_any_due_s = t_s
 
-    def receive(self, t_s: float, data: bytes, link_id: str) -> None:
-        """Parse and handle bytes a client sent on `link_id`. Never raises on bad input
-        (in strict mode a handler's exception, i.e. an emulator bug, is re-raised)."""
+    def receive(self, t_s: float, data: bytes, link_id: str, arrival_t_s: float | None = None) -> None:
+        """Parse and handle bytes a client sent on `link_id`, at sim time `t_s`. Never raises on bad input
+        (in strict mode a handler's exception, i.e. an emulator bug, is re-raised).
+
+        `arrival_t_s` (default `t_s`): the sim time the bytes arrived at, >= t_s when a late simulation
+        handles them (serve catching up). Freshness is judged on it, as PX4 stamps its setpoints and
+        link activity on arrival: the offboard-signal stamp and the link's last-received time.
+        """
         link = self.links.get(link_id)
         if link is None:
             raise KeyError(f"unknown link {link_id!r} (have {sorted(self.links)})")
+        self._arrival_s = t_s if arrival_t_s is None else max(t_s, arrival_t_s)
         try:
             msgs = link.mav.parse_buffer(bytes(data)) or []
         except Exception as exc:  # pymavlink raises on some malformed input even when robust
@@ -121,7 +129,7 @@ class Px4Endpoint:
                 link.stats.rx_unknown += 1
             return
         link.stats.rx_messages += 1
-        link.last_rx_s = t_s
+        link.last_rx_s = self._arrival_s
         if link.lost_reported:
             link.lost_reported = False
             self._log(t_s, link.id, "link regained")
@@ -150,6 +158,8 @@ class Px4Endpoint:
         return True
 
     def _accepted(self, t_s: float, link: Link, sp: OffboardSetpoint) -> None:
+        if sp.t_s != self._arrival_s:  # the setpoint's stamp is its arrival (PX4: hrt at the receiver)
+            sp = dataclasses.replace(sp, t_s=self._arrival_s)
         self.ap.set_offboard(sp)
         link.stats.setpoints_accepted += 1
         mode = self.ap.commander.mode
