@@ -26,6 +26,7 @@ import select
 import socket
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from urllib.parse import urlparse
 
@@ -121,13 +122,20 @@ def load_signing_key(path: str) -> bytes:
     return key
 
 
-#: Input per link and physics step (1 ms). PX4 reads its socket in a thread of its own, one datagram
-#: of at most 8000 bytes per loop, and what it does not read waits in the kernel's buffer, which drops
-#: what does not fit. The emulator runs in one thread, so it gives input a bounded share of every step
-#: instead: 10 datagrams and 1 KiB per ms (10k datagrams/s, 1 MB/s: ten times a 921600-baud serial
-#: link; at ~35 us per parsed setpoint at most ~0.4 ms of a step's 1 ms) so a flood cannot stop the clock.
-RX_DATAGRAMS_PER_STEP = 10
-RX_BYTES_PER_STEP = 1024
+#: Input handled per link and physics step (1 ms). PX4 reads its socket in a thread of its own, one
+#: datagram of at most 8000 bytes per loop, and what it does not read waits in the kernel's buffer,
+#: which drops what does not fit. The emulator runs in one thread, so it gives input a bounded share
+#: of every step instead: 4 datagrams and 512 bytes per ms (4k datagrams/s, 512 kB/s: five times a
+#: 921600-baud serial link; at ~35 us per parsed setpoint ~0.15 ms of a step) so a flood cannot stop
+#: the clock.
+RX_DATAGRAMS_PER_STEP = 4
+RX_BYTES_PER_STEP = 512
+#: Once that allowance is used up, up to this many more datagrams per step are read (~2.5 us each,
+#: not parsed): the partner's are kept for the next steps (at most RX_BACKLOG_MAX: 16 ms of
+#: allowance), a stranger's are dropped and counted. So a stranger's flood cannot crowd the partner's
+#: setpoints out of the kernel's buffer (a flood from the partner's own address still can, as in PX4).
+RX_DRAIN_PER_STEP = 64
+RX_BACKLOG_MAX = 64
 #: PX4 (POSIX) reads into `uint8_t buf[1600 * 5]`: the rest of a longer datagram is cut off.
 RX_DATAGRAM_MAX_BYTES = 8000
 #: The simulation catches up at most this far behind the wall clock; beyond, its clock slips (the
@@ -153,8 +161,10 @@ class RxBudget:
 
     datagrams_per_step: int = RX_DATAGRAMS_PER_STEP
     bytes_per_step: int = RX_BYTES_PER_STEP
+    drain_per_step: int = RX_DRAIN_PER_STEP
     datagrams_left: int = RX_DATAGRAMS_PER_STEP
     bytes_left: int = RX_BYTES_PER_STEP
+    drain_left: int = RX_DRAIN_PER_STEP  # datagrams that may still be read past the allowance (UdpLink)
     used_up: int = 0  # steps whose allowance ran out (input throttled; the rest waited)
 
     def allows(self) -> bool:
@@ -168,6 +178,7 @@ class RxBudget:
 
     def refill(self) -> None:
         self.datagrams_left = self.datagrams_per_step
+        self.drain_left = self.drain_per_step
         self.bytes_left = min(self.bytes_left + self.bytes_per_step, self.bytes_per_step)
 
 
@@ -221,6 +232,7 @@ class PacingStats:
     rx_datagrams: int = 0
     busy_s: float = 0.0  # wall time spent computing steps (World.step + I/O around it)
     wall_s: float = 0.0
+    cpu_s: float = 0.0  # CPU time of the process during run() (what the pace costs, whatever the load)
     sim_s: float = 0.0  # sim time advanced during run()
     min_rtf: float = math.inf  # lowest real-time factor over a 1 s wall-clock window
     slipped_s: float = 0.0  # lag beyond MAX_CATCH_UP_S dropped (the sim clock slipped)
@@ -229,6 +241,7 @@ class PacingStats:
     rx_throttled_steps: int = 0  # steps whose input allowance ran out (RxBudget.used_up, all links)
     rx_kernel_dropped: int = 0  # datagrams the kernel dropped, socket buffer full (Linux SO_RXQ_OVFL)
     rx_truncated: int = 0  # datagrams longer than RX_DATAGRAM_MAX_BYTES, cut as PX4 cuts them
+    rx_overload_dropped: int = 0  # read past the allowance and dropped (UdpLink.recv_batch)
 
     @property
     def rtf(self) -> float:
@@ -248,11 +261,12 @@ class PacingStats:
         return (f"{self.steps} steps, lag behind wall clock p50 {p[50]:.2f} p90 {p[90]:.2f} p99 {p[99]:.2f} "
                 f"p99.9 {p[99.9]:.2f} max {self.max_lag_s * 1e3:.2f} ms, {late} steps > 2 ms late, "
                 f"{self.rx_datagrams} datagrams in, busy {100 * self.busy_s / max(self.wall_s, 1e-9):.0f} % of wall time "
-                f"({1e6 * self.busy_s / max(self.steps, 1):.0f} us per step), real-time factor {self.rtf:.2f} "
+                f"({1e6 * self.busy_s / max(self.steps, 1):.0f} us per step), CPU {self.cpu_s / max(self.sim_s, 1e-9):.2f} s "
+                f"per simulated s, real-time factor {self.rtf:.2f} "
                 f"(lowest over 1 s {self.min_rtf if math.isfinite(self.min_rtf) else self.rtf:.2f}), "
                 f"clock slipped {self.slipped_s:.2f} s in {self.slips} slips, input throttled in "
-                f"{self.rx_throttled_steps} steps, {self.rx_kernel_dropped} datagrams dropped by the kernel, "
-                f"{self.rx_truncated} truncated")
+                f"{self.rx_throttled_steps} steps, datagrams dropped: {self.rx_kernel_dropped} by the kernel, "
+                f"{self.rx_overload_dropped} past the allowance; {self.rx_truncated} truncated")
 
     def record(self, lag_s: float) -> None:
         self.steps += 1
@@ -363,6 +377,8 @@ class UdpLink:
         self.local = self.sock.getsockname()
         self.kernel_dropped = 0  # the kernel's count of datagrams it dropped (buffer full), as last seen
         self.truncated = 0
+        self.backlog: deque[tuple[bytes, Addr]] = deque()  # the partner's datagrams read past the allowance
+        self.overload_dropped = 0  # read past the allowance and dropped: strangers', or a full backlog
         self._ancbufsize = 0
         if sys.platform.startswith("linux"):
             try:
@@ -381,25 +397,50 @@ class UdpLink:
         except OSError:
             pass  # nobody listening (ICMP port unreachable) or buffer full: PX4 drops too
 
+    def _recv_one(self) -> tuple[bytes, Addr] | None:
+        """One datagram and its sender; None if none is waiting. b"" for a socket error."""
+        try:
+            data, anc, flags, addr = self.sock.recvmsg(RX_DATAGRAM_MAX_BYTES, self._ancbufsize)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:  # e.g. ECONNREFUSED surfaced from an earlier send
+            return b"", ("", 0)
+        for level, kind, cdata in anc:
+            if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(cdata) >= 4:
+                self.kernel_dropped = int.from_bytes(cdata[:4], sys.byteorder)
+        if flags & socket.MSG_TRUNC:
+            self.truncated += 1
+        return data, addr[:2]
+
     def recv_batch(self, budget: RxBudget) -> list[tuple[bytes, Addr]]:
-        """The datagrams waiting, with their senders, as far as `budget` allows (the rest stays in the
-        socket buffer). Reading never re-targets the link (see PartnerLatch)."""
+        """The datagrams to handle now, with their senders, as far as `budget` allows: the partner's
+        backlog first, then the socket's. Past the allowance, up to budget.drain_left more are read:
+        the partner's join the backlog, a stranger's are dropped (before any partner latched, nothing
+        is read past the allowance). Reading never re-targets the link (see PartnerLatch)."""
         out = []
+        backlog = self.backlog
+        while backlog and budget.allows():
+            d = backlog.popleft()
+            budget.spend(len(d[0]))
+            out.append(d)
         while budget.allows():
-            try:
-                data, anc, flags, addr = self.sock.recvmsg(RX_DATAGRAM_MAX_BYTES, self._ancbufsize)
-            except (BlockingIOError, InterruptedError):
+            d = self._recv_one()
+            if d is None:
                 return out
-            except OSError:  # e.g. ECONNREFUSED surfaced from an earlier send; costs a datagram of budget
-                budget.spend(0)
-                continue
-            for level, kind, cdata in anc:
-                if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(cdata) >= 4:
-                    self.kernel_dropped = int.from_bytes(cdata[:4], sys.byteorder)
-            if flags & socket.MSG_TRUNC:
-                self.truncated += 1
-            budget.spend(len(data))
-            out.append((data, addr[:2]))
+            budget.spend(len(d[0]))  # a socket error costs a datagram of budget too
+            if d[0]:
+                out.append(d)
+        partner = self.latch.partner
+        # a full backlog means the partner itself floods: reading on would only move the drops here
+        while partner is not None and budget.drain_left > 0 and len(backlog) < RX_BACKLOG_MAX:
+            d = self._recv_one()
+            if d is None:
+                break
+            budget.drain_left -= 1
+            if d[1] == partner:
+                backlog.append(d)
+            elif d[0]:
+                self.overload_dropped += 1
         return out
 
     def close(self) -> None:
@@ -453,7 +494,11 @@ class Server:
 
     def _wait(self, timeout_s: float) -> None:
         """Until input on a link that may still read this step, or `timeout_s` [s] (the next step)."""
-        socks = [link.sock for lid, link in self.links.items() if self.budgets[lid].allows()]
+        ready = [lid for lid, link in self.links.items() if self.budgets[lid].allows()]
+        if any(getattr(self.links[lid], "backlog", None) for lid in ready):
+            self._pump_in()  # input already read (UdpLink.backlog) waits for no socket
+            return
+        socks = [self.links[lid].sock for lid in ready]
         if not socks:
             time.sleep(timeout_s)
             return
@@ -478,9 +523,9 @@ class Server:
             self._sync_rx_stats()
             log.warning("[%9.3f] serve: %.2f s behind real time (lowest real-time factor over 1 s so far %.2f); "
                         "clock slipped %.2f s in all (catch-up limit %.1f s); input throttled in %d steps, "
-                        "%d datagrams dropped by the kernel", w.t_s, lag,
+                        "datagrams dropped: %d by the kernel, %d past the allowance", w.t_s, lag,
                         st.min_rtf if math.isfinite(st.min_rtf) else 0.0, p.slipped_s, p.max_catch_up_s,
-                        st.rx_throttled_steps, st.rx_kernel_dropped)
+                        st.rx_throttled_steps, st.rx_kernel_dropped, st.rx_overload_dropped)
         elif self._behind and lag < 0.5 * BEHIND_WARN_S:
             self._behind = False
             log.info("[%9.3f] serve: back in real time (clock slipped %.2f s in all)", w.t_s, p.slipped_s)
@@ -490,6 +535,7 @@ class Server:
         st.rx_throttled_steps = sum(b.used_up for b in self.budgets.values())
         st.rx_kernel_dropped = sum(getattr(l, "kernel_dropped", 0) for l in self.links.values())
         st.rx_truncated = sum(getattr(l, "truncated", 0) for l in self.links.values())
+        st.rx_overload_dropped = sum(getattr(l, "overload_dropped", 0) for l in self.links.values())
         st.slipped_s, st.slips = self.pacer.slipped_s, self.pacer.slips
 
     def _note(self, link_id: str, text: str | None) -> None:
@@ -524,7 +570,7 @@ class Server:
     def run(self, duration_s: float | None = None) -> None:
         w = self.world
         dt = w.dt_s
-        wall0, sim0 = self.clock(), w.t_s
+        wall0, sim0, cpu0 = self.clock(), w.t_s, time.process_time()
         p = self.pacer
         p.origin_s = wall0 - sim0
         last_print = 0.0
@@ -562,6 +608,7 @@ class Server:
         finally:
             self.stats.wall_s += self.clock() - wall0
             self.stats.sim_s += w.t_s - sim0
+            self.stats.cpu_s += time.process_time() - cpu0
             self._sync_rx_stats()
             self._print_logs()
 
