@@ -378,7 +378,7 @@ class UdpLink:
         self.kernel_dropped = 0  # the kernel's count of datagrams it dropped (buffer full), as last seen
         self.truncated = 0
         self.backlog: deque[tuple[bytes, Addr]] = deque()  # the partner's datagrams read past the allowance
-        self.overload_dropped = 0  # read past the allowance and dropped: strangers', or a full backlog
+        self.overload_dropped = 0  # strangers' datagrams read past the allowance and dropped
         self._ancbufsize = 0
         if sys.platform.startswith("linux"):
             try:

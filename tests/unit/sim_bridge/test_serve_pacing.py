@@ -246,3 +246,72 @@ def test_the_endpoint_stamps_setpoints_and_link_activity_on_arrival():
     world.mavlink_in(sp, "companion")  # no arrival given: the sim time that handles it (lockstep)
     assert world.autopilot.offboard.t_s == pytest.approx(0.1)
     assert world.autopilot.commander.offboard_signal_ok(1.6)  # the newer stamp stands
+
+
+# --- UdpLink on loopback sockets (delivery on loopback is synchronous: deterministic) -------------------
+@pytest.fixture
+def udp_link():
+    import socket
+
+    from sim_bridge.serve import UdpLink
+
+    link = UdpLink("companion", ("127.0.0.1", 0), ("127.0.0.1", 9), "--mavlink-bind")
+    peers = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2)]
+    for p in peers:
+        p.bind(("127.0.0.1", 0))
+    yield link, peers[0], peers[1]
+    link.close()
+    for p in peers:
+        p.close()
+
+
+def test_past_the_allowance_the_partners_datagrams_are_kept_and_a_strangers_dropped(udp_link):
+    from sim_bridge.serve import RX_DATAGRAMS_PER_STEP
+
+    link, partner, stranger = udp_link
+    link.latch.handled(partner.getsockname(), 1, 0.0)
+    for i in range(10):
+        stranger.sendto(b"s%d" % i, link.local)
+    for i in range(3):
+        partner.sendto(b"p%d" % i, link.local)
+    for i in range(10):
+        stranger.sendto(b"t%d" % i, link.local)
+    budget = RxBudget()
+    first = link.recv_batch(budget)
+    assert [d for d, _ in first] == [b"s%d" % i for i in range(RX_DATAGRAMS_PER_STEP)]  # FIFO, as PX4
+    assert [d for d, _ in link.backlog] == [b"p0", b"p1", b"p2"]
+    assert link.overload_dropped == 20 - RX_DATAGRAMS_PER_STEP
+    assert link.recv_batch(budget) == []  # this step's allowance is used up
+    budget.refill()
+    assert [d for d, _ in link.recv_batch(budget)] == [b"p0", b"p1", b"p2"]  # the next step: the partner's
+    assert not link.backlog
+
+
+def test_before_a_partner_latched_nothing_is_read_past_the_allowance(udp_link):
+    link, a, _ = udp_link
+    for i in range(10):
+        a.sendto(b"x%d" % i, link.local)
+    budget = RxBudget()
+    assert len(link.recv_batch(budget)) == RxBudget().datagrams_per_step
+    assert link.overload_dropped == 0 and not link.backlog
+    budget.refill()
+    assert len(link.recv_batch(budget)) == RxBudget().datagrams_per_step  # the rest waited in the socket
+
+
+def test_kernel_drops_and_truncation_are_counted(udp_link):
+    import sys
+
+    from sim_bridge.serve import RX_DATAGRAM_MAX_BYTES
+
+    link, a, _ = udp_link
+    a.sendto(b"\xfd" * 9000, link.local)
+    (data, _), = link.recv_batch(RxBudget(bytes_per_step=100_000, bytes_left=100_000))
+    assert len(data) == RX_DATAGRAM_MAX_BYTES and link.truncated == 1  # cut where PX4's buffer ends
+    for _ in range(3000):  # far more than the default socket buffer holds
+        a.sendto(b"y" * 20, link.local)
+    budget = RxBudget(datagrams_per_step=5000, datagrams_left=5000, bytes_per_step=10**6, bytes_left=10**6)
+    got = link.recv_batch(budget)
+    a.sendto(b"z", link.local)  # the count rides on the next datagram queued after the drops
+    assert link.recv_batch(budget) == [(b"z", a.getsockname())]
+    if sys.platform.startswith("linux"):
+        assert link.kernel_dropped == 3000 - len(got) > 0
