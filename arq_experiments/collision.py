@@ -181,7 +181,7 @@ def trial_walls(friction: str = "coulomb", wall_mu: float | None = None, world: 
         raise UserError(f"--wall-mu must be in [0, {WALL_MU_MAX:g}], got {wall_mu}")
     walls = list(world) if world is not None else default_walls(WALL_X_M)
     for i, w in enumerate(walls):
-        if w.name == "floor":
+        if w.floor:
             continue
         if wall_mu is not None:
             w = w.with_(mu=float(wall_mu))

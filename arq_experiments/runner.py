@@ -149,8 +149,7 @@ class LockstepRun:
         self.trace = Trace()
         self.companion_s: list[float] | None = None  # set to [] to time the companion side of each cycle
         self.link_lost: str | None = None  # why the run stopped on link loss (never with the emulated PX4)
-        names = [w.name for w in self.ls.world.walls]
-        self._floor_idx = {i for i, n in enumerate(names) if n == "floor"}
+        self._floor_idx = {i for i, w in enumerate(self.ls.world.walls) if w.floor}
 
     @property
     def core(self) -> CompanionCore:

@@ -20,7 +20,7 @@ _HERE = Path(__file__).resolve().parent
 #: Every source file whose functions are compiled into the simulator's cached kernels.
 _KERNEL_FILES = (
     _HERE / "_jit.py", _HERE / "_jit_quat.py", _HERE.parent / "arq_contracts" / "quat.py",
-    *(_HERE / "dynamics" / f for f in ("contact.py", "loads.py", "rigid.py", "compliant.py", "integrate.py")),
+    *(_HERE / "dynamics" / f for f in ("contact.py", "shape_contact.py", "loads.py", "rigid.py", "compliant.py", "integrate.py")),
     _HERE / "autopilot" / "_kernels.py",
 )
 

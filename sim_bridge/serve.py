@@ -30,15 +30,15 @@ from collections import deque
 from dataclasses import dataclass, field
 from urllib.parse import urlparse
 
-from arq_contracts.cli_checks import parse_toml_bytes, read_regular_file
+from arq_contracts.cli_checks import read_regular_file
 from arq_contracts.errors import UserError
 
 from .world import TRUTH_COLUMNS, World, WorldConfig
+from .world_option import load_walls  # noqa: F401  (the walls file loader; kept importable from here)
 
 log = logging.getLogger(__name__)
 
 TRUTH_LOG_HZ = 100.0
-_WALL_KEYS = {"normal_nwu", "offset_m", "k_c_N_m", "c_a", "mu", "exponent", "name"}
 
 
 def parse_udp_url(url: str, what: str, allow_port_0: bool = False) -> tuple[str, int]:
@@ -60,49 +60,6 @@ def parse_udp_url(url: str, what: str, allow_port_0: bool = False) -> tuple[str,
     except (OSError, UnicodeError) as exc:
         raise UserError(f"{what}: cannot resolve host {u.hostname!r} ({exc})")
     return host, int(port)
-
-
-def load_walls(path: str):
-    """Walls from a TOML file: optional `floor = true|false` and [[wall]] tables (docs/mavlink.md)."""
-    from .dynamics import Wall, floor
-
-    what = f"--walls file {path!r}"
-    try:
-        doc = parse_toml_bytes(read_regular_file(path, what), what)
-    except FileNotFoundError:
-        raise UserError(f"{what} not found")
-    except OSError as exc:
-        raise UserError(f"{what}: {exc.strerror or exc}")
-    unknown = set(doc) - {"floor", "wall"}
-    if unknown:
-        raise UserError(f"--walls file {path!r}: unknown key(s) {sorted(unknown)} (expected 'floor', [[wall]])")
-    walls = []
-    if doc.get("floor", True) is True:
-        walls.append(floor())
-    elif doc.get("floor") is not False:
-        raise UserError(f"--walls file {path!r}: 'floor' must be true or false")
-    entries = doc.get("wall", [])
-    if not isinstance(entries, list):
-        raise UserError(f"--walls file {path!r}: 'wall' must be an array of tables ([[wall]])")
-    for i, w in enumerate(entries):
-        if not isinstance(w, dict):
-            raise UserError(f"--walls file {path!r}: wall[{i}] must be a table ([[wall]]), got {w!r}")
-        bad = set(w) - _WALL_KEYS
-        if bad:
-            raise UserError(f"--walls file {path!r}: wall[{i}] has unknown key(s) {sorted(bad)}")
-        for key in ("normal_nwu", "offset_m"):
-            if key not in w:
-                raise UserError(f"--walls file {path!r}: wall[{i}] needs '{key}'")
-        kw = dict(w)
-        kw.setdefault("name", f"wall{i}")
-        try:
-            kw["normal_nwu"] = tuple(float(x) for x in kw["normal_nwu"])
-            walls.append(Wall(**kw))
-        except UserError as exc:
-            raise UserError(f"--walls file {path!r}: wall[{i}]: {exc}")
-        except (TypeError, ValueError) as exc:
-            raise UserError(f"--walls file {path!r}: wall[{i}]: {exc}")
-    return walls
 
 
 def load_signing_key(path: str) -> bytes:
@@ -685,7 +642,7 @@ def cli_serve(args: argparse.Namespace) -> int:
     server = build_server(args)
     w = server.world
     lines = [f"arq-sim serve: robot {args.robot}, physics {w.cfg.physics_hz} Hz, walls: "
-             + ", ".join(f"{x.name} n={tuple(round(c, 3) for c in x.normal_nwu)} d={x.offset_m:g} m" for x in w.walls)]
+             + ", ".join(x.describe() for x in w.walls)]
     for lid, link in server.links.items():
         lines.append(f"  MAVLink {lid}: local udp://{link.local[0]}:{link.local[1]} -> udp://{link.remote[0]}:{link.remote[1]}")
     if server.hall_port is not None:

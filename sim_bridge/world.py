@@ -49,6 +49,26 @@ def _drop_partial_packet(mav) -> bool:
     return True
 
 
+def _reach_geometry(w) -> tuple[bool, float, float, float, float]:
+    """(True, normal, offset) of a plane or (False, centre, radius) of the sphere that holds a finite shape."""
+    from .dynamics import Wall
+
+    if isinstance(w, Wall):
+        n = w.normal_nwu
+        return True, float(n[0]), float(n[1]), float(n[2]), float(w.offset_m)
+    (cx, cy, cz), radius = w.bounding_sphere()
+    return False, float(cx), float(cy), float(cz), float(radius)
+
+
+def _out_of_reach(g, px: float, py: float, pz: float, reach_m: float) -> bool:
+    """True if no cage of a robot with its body origin at p (cages within reach_m of it) can touch g."""
+    plane, a, b, c, d = g
+    if plane:
+        return a * px + b * py + c * pz - d < -reach_m
+    ex, ey, ez = px - a, py - b, pz - c
+    return ex * ex + ey * ey + ez * ez > (d + reach_m) ** 2
+
+
 def default_walls(wall_x_m: float | None = DEFAULT_WALL_X_M):
     """The floor (z = 0) and, unless wall_x_m is None, the paper's wall normal to +x at wall_x_m."""
     from .dynamics import Wall, floor
@@ -94,8 +114,8 @@ class Truth:
     arm_length_m: tuple[float, float, float, float]
     rotor_thrusts_N: tuple[float, float, float, float]
     contacts: list  # sim_bridge.dynamics.Contact, at t_s
-    first_contact_t_s: float | None  # first touch of any non-floor wall
-    first_contact_by_wall_t_s: dict[str, float]
+    first_contact_t_s: float | None  # first touch of any wall not marked `floor`
+    first_contact_by_wall_t_s: dict[str, float]  # by wall name
     max_body_accel_m_s2: float  # max |a| of the main body so far (mean over each physics step)
     max_body_accel_after_contact_m_s2: float
     imu_saturated_count: int
@@ -151,10 +171,11 @@ class World:
         self._mav_out: dict[str, bytearray] = {lid: bytearray() for lid in self.endpoint.links}
         self._max_acc = 0.0
         self._max_acc_after = 0.0
-        self._first_contact: dict[str, float] = {}
+        self._first_contact: dict[int, float] = {}  # wall index -> first touch [s]
         self._first_wall_contact_t_s: float | None = None  # _first_contact_any(), kept up to date
         self._imu_sat = 0
-        self._wall_geom = [(tuple(float(c) for c in w.normal_nwu), float(w.offset_m), w.name) for w in walls]
+        self._wall_geom = [_reach_geometry(w) for w in walls]
+        self._floor_idx = frozenset(i for i, w in enumerate(walls) if w.floor)
         self._reach_m = float(params.arm_length_m) * 1.2 + float(params.cage_radius_m)
 
     @property
@@ -169,8 +190,12 @@ class World:
 
     def _initial_state(self, cfg: WorldConfig):
         """At rest; a start on (or below) a floor becomes the static equilibrium on it, not a drop."""
+        from .dynamics import Wall
+
         x0, y0, z0 = (float(v) for v in cfg.start_pos_nwu_m)
         for i, w in enumerate(self.walls):
+            if not isinstance(w, Wall):
+                continue  # a box top is no resting place to start from (Robot.resting_state needs a plane)
             n = w.normal_nwu
             if abs(n[0]) < 1e-9 and abs(n[1]) < 1e-9 and n[2] < 0 and z0 <= -w.offset_m + 1e-3:
                 return self.robot.resting_state(i, pos_xy_m=(x0, y0), yaw_rad=cfg.start_yaw_rad)
@@ -262,22 +287,29 @@ class World:
         if len(self._first_contact) == len(self._wall_geom):
             return
         px, py, pz = xl[POS] if xl is not None else s.x[POS].tolist()
-        for n, off, name in self._wall_geom:
-            if name in self._first_contact:
+        reach = self._reach_m
+        for i, g in enumerate(self._wall_geom):
+            if i in self._first_contact:
                 continue
             # cheap bound first: the robot's reach is arm + cage radius around the body origin
-            if n[0] * px + n[1] * py + n[2] * pz - off < -self._reach_m:
+            if _out_of_reach(g, px, py, pz, reach):
                 continue
             for c in self.robot.contacts(s):
-                wname = self.walls[c.wall_index].name
-                if wname not in self._first_contact:
-                    self._first_contact[wname] = self.t_s
+                if c.wall_index not in self._first_contact:
+                    self._first_contact[c.wall_index] = self.t_s
             break
         self._first_wall_contact_t_s = self._first_contact_any()
 
     def _first_contact_any(self) -> float | None:
-        ts = [t for name, t in self._first_contact.items() if name != "floor"]
+        ts = [t for i, t in self._first_contact.items() if i not in self._floor_idx]
         return min(ts) if ts else None
+
+    def _first_contact_by_name(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for i, t in sorted(self._first_contact.items()):
+            name = self.walls[i].name
+            out[name] = min(t, out.get(name, t))
+        return out
 
     # --- I/O buffers (the shells move these bytes) -------------------------------------------
     def mavlink_in(self, data: bytes, link_id: str = "companion", arrival_t_s: float | None = None) -> int:
@@ -312,7 +344,7 @@ class World:
     def contacts(self) -> list:
         """Ground-truth contacts now (sim_bridge.dynamics.Contact); cheap while no wall is within reach."""
         px, py, pz = self.state.x[POS].tolist()
-        if all(n[0] * px + n[1] * py + n[2] * pz - off < -self._reach_m for n, off, _ in self._wall_geom):
+        if all(_out_of_reach(g, px, py, pz, self._reach_m) for g in self._wall_geom):
             return []
         return self.robot.contacts(self.state)
 
@@ -331,7 +363,7 @@ class World:
             rotor_thrusts_N=tuple(float(f) for f in self._thrust_N),
             contacts=self.contacts(),
             first_contact_t_s=self._first_contact_any(),
-            first_contact_by_wall_t_s=dict(self._first_contact),
+            first_contact_by_wall_t_s=self._first_contact_by_name(),
             max_body_accel_m_s2=self._max_acc,
             max_body_accel_after_contact_m_s2=self._max_acc_after,
             imu_saturated_count=self._imu_sat,

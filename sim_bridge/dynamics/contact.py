@@ -24,6 +24,9 @@ velocity of the cage's material point at p_c; f_n = max(0, k_c d^n (1 + 1.5 c_a 
 b_c = 1.5 c_a k_c, never pulling. Friction: Coulomb mu f_n against the tangential velocity,
 regularized as -mu f_n v_t / sqrt(|v_t|^2 + v_eps^2) (smooth, no stick state).
 
+Walls that are not planes (boxes, finite walls, poles: shape_contact.py) go through
+`cage_contact_any`, which leaves planes to `cage_contact_scalar`.
+
 All functions here are pure and jitted; the force on the robot is -f_n n + friction.
 """
 from __future__ import annotations
@@ -35,6 +38,7 @@ import numpy as np
 from arq_contracts.types import ARM_DIRS_FLU
 from sim_bridge._jit import kernel
 from sim_bridge._jit_quat import quat_to_matrix
+from sim_bridge.dynamics.shape_contact import KIND_PLANE, W_KIND, shape_contact_scalar
 
 # Indices into the packed parameter vector (params.pack_params).
 P_MB, P_MA, P_I0, P_L, P_R0, P_CTAU, P_KL, P_BL, P_G, P_EPS, P_VEPS = 0, 1, 2, 11, 12, 13, 14, 15, 16, 17, 18
@@ -124,11 +128,19 @@ def cage_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, w
     return d, fn, -fn * n0 - kf * t0, -fn * n1 - kf * t1, -fn * n2 - kf * t2, q0, q1, q2, r0b, r1b, r2b
 
 
+@kernel(inline="always")
+def cage_contact_any(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
+    """cage_contact_scalar for any wall row: planes there, other shapes in shape_contact (same 11 floats)."""
+    if wall[W_KIND] == KIND_PLANE:
+        return cage_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall)
+    return shape_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall)
+
+
 @kernel
 def cage_contact(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
-    """cage_contact_scalar with arrays: (d, f_n, force (3,), point (3,), lever_b (3,)); for ground truth."""
-    d, fn, f0, f1, f2, q0, q1, q2, r0b, r1b, r2b = cage_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j,
-                                                                       r0, eps, veps, wall)
+    """cage_contact_any with arrays: (d, f_n, force (3,), point (3,), lever_b (3,)); for ground truth."""
+    d, fn, f0, f1, f2, q0, q1, q2, r0b, r1b, r2b = cage_contact_any(pos, vel, R, omega_b, l_j, ldot_j, e_j,
+                                                                    r0, eps, veps, wall)
     return d, fn, np.array([f0, f1, f2]), np.array([q0, q1, q2]), np.array([r0b, r1b, r2b])
 
 
@@ -147,8 +159,8 @@ def max_penetration(x, P, W):
     best = -1e300
     for j in range(4):
         for w in range(W.shape[0]):
-            d = cage_contact_scalar(x[0:3], x[3:6], R, x[10:13], x[13 + j], x[17 + j], ARM_DIRS[j],
-                                    P[P_R0], P[P_EPS], P[P_VEPS], W[w])[0]
+            d = cage_contact_any(x[0:3], x[3:6], R, x[10:13], x[13 + j], x[17 + j], ARM_DIRS[j],
+                                 P[P_R0], P[P_EPS], P[P_VEPS], W[w])[0]
             if d > best:
                 best = d
     return best

@@ -186,6 +186,8 @@ class Wall:
     #: None: Coulomb friction against the full tangential velocity. A unit vector in the plane:
     #: friction only along it, as the paper's eq. (14) does with e_Z (`paper_friction`).
     friction_axis_nwu: tuple[float, float, float] | None = None
+    #: True: contacts with this surface are floor contacts (the ground), not wall contacts.
+    floor: bool = False
 
     def __post_init__(self) -> None:
         n = np.asarray(self.normal_nwu, dtype=float)
@@ -197,6 +199,8 @@ class Wall:
             raise UserError(f"{self.name}.normal_nwu must be non-zero, got {self.normal_nwu!r}")
         object.__setattr__(self, "normal_nwu", tuple(float(c) for c in n / norm))
         require_finite(f"{self.name}.offset_m", self.offset_m)
+        if not isinstance(self.floor, bool):
+            raise UserError(f"{self.name}.floor must be true or false, got {self.floor!r}")
         require_positive(f"{self.name}.k_c_N_m", self.k_c_N_m)
         require_positive(f"{self.name}.exponent", self.exponent)
         for key in ("c_a", "mu"):
@@ -216,6 +220,9 @@ class Wall:
     def with_(self, **changes) -> "Wall":
         return replace(self, **changes)
 
+    def describe(self) -> str:
+        return f"{self.name} n={tuple(round(c, 3) for c in self.normal_nwu)} d={self.offset_m:g} m"
+
 
 def paper_friction(wall: Wall) -> Wall:
     """The wall with the paper's friction (eq. 14): along world z only (for vertical walls)."""
@@ -229,7 +236,7 @@ def floor(k_c_N_m: float = K_C_WALL_N_M, c_a: float = C_A_WALL_DEFAULT, mu: floa
     a few seconds (ring-down of the ~23 Hz contact mode, damping ratio ~2 %); start a robot that is
     meant to sit on the ground with Robot.resting_state.
     """
-    return Wall((0.0, 0.0, -1.0), -float(z_m), k_c_N_m=k_c_N_m, c_a=c_a, mu=mu, name="floor")
+    return Wall((0.0, 0.0, -1.0), -float(z_m), k_c_N_m=k_c_N_m, c_a=c_a, mu=mu, name="floor", floor=True)
 
 
 def _flying(name: str, compliant: bool) -> RobotParams:
@@ -302,11 +309,18 @@ def pack_params(p: RobotParams) -> np.ndarray:
 
 
 def pack_walls(walls) -> np.ndarray:
-    """(n_walls, 11) float64: normal xyz, offset, k_c, c_a, mu, exponent, friction axis (0: full)."""
-    arr = np.zeros((len(walls), 11))
+    """(n_walls, N_WALL_COLS) float64: normal xyz, offset, k_c, c_a, mu, exponent, friction axis (0: full),
+    then the kind (0 for planes) and a finite shape's geometry (sim_bridge/dynamics/shape_contact.py)."""
+    from sim_bridge.dynamics.shape_contact import N_WALL_COLS
+    from sim_bridge.dynamics.shapes import SHAPES
+
+    arr = np.zeros((len(walls), N_WALL_COLS))
     for i, w in enumerate(walls):
+        if isinstance(w, SHAPES):
+            w.pack_into(arr[i])
+            continue
         if not isinstance(w, Wall):
-            raise UserError(f"walls[{i}] must be a Wall, got {type(w).__name__}")
+            raise UserError(f"walls[{i}] must be a Wall, Box, FiniteWall or Pole, got {type(w).__name__}")
         arr[i, 0:3] = w.normal_nwu
         arr[i, 3] = w.offset_m
         arr[i, 4] = w.k_c_N_m
