@@ -49,24 +49,24 @@ def _drop_partial_packet(mav) -> bool:
     return True
 
 
-def _reach_geometry(w) -> tuple[bool, float, float, float, float]:
-    """(True, normal, offset) of a plane or (False, centre, radius) of the sphere that holds a finite shape."""
+def _reach_geometry(w, row):
+    """(normal, offset) of a plane, or the packed row (dynamics.pack_walls) of a finite shape."""
     from .dynamics import Wall
 
     if isinstance(w, Wall):
         n = w.normal_nwu
-        return True, float(n[0]), float(n[1]), float(n[2]), float(w.offset_m)
-    (cx, cy, cz), radius = w.bounding_sphere()
-    return False, float(cx), float(cy), float(cz), float(radius)
+        return float(n[0]), float(n[1]), float(n[2]), float(w.offset_m)
+    return row
 
 
 def _out_of_reach(g, px: float, py: float, pz: float, reach_m: float) -> bool:
     """True if no cage of a robot with its body origin at p (cages within reach_m of it) can touch g."""
-    plane, a, b, c, d = g
-    if plane:
+    if type(g) is tuple:
+        a, b, c, d = g
         return a * px + b * py + c * pz - d < -reach_m
-    ex, ey, ez = px - a, py - b, pz - c
-    return ex * ex + ey * ey + ez * ez > (d + reach_m) ** 2
+    from .dynamics.shape_contact import shape_distance
+
+    return shape_distance(px, py, pz, g) > reach_m
 
 
 def default_walls(wall_x_m: float | None = DEFAULT_WALL_X_M):
@@ -128,6 +128,7 @@ class World:
 
     def __init__(self, cfg: WorldConfig = WorldConfig()):
         from .dynamics import ARQ, QUAD, make_robot
+        from .dynamics.params import pack_walls
 
         if cfg.robot not in ("arq", "quad"):
             raise UserError(f"robot must be 'arq' or 'quad', got {cfg.robot!r}")
@@ -174,7 +175,7 @@ class World:
         self._first_contact: dict[int, float] = {}  # wall index -> first touch [s]
         self._first_wall_contact_t_s: float | None = None  # _first_contact_any(), kept up to date
         self._imu_sat = 0
-        self._wall_geom = [_reach_geometry(w) for w in walls]
+        self._wall_geom = [_reach_geometry(w, row) for w, row in zip(walls, pack_walls(walls))]
         self._floor_idx = frozenset(i for i, w in enumerate(walls) if w.floor)
         self._reach_m = float(params.arm_length_m) * 1.2 + float(params.cage_radius_m)
 

@@ -23,7 +23,7 @@ from sim_bridge._jit import kernel
 from sim_bridge.dynamics.compliant import deriv_compliant
 from sim_bridge.dynamics.contact import P_ATOL, P_HMAX, P_MODEL, P_R0, P_RTOL, max_penetration
 from sim_bridge.dynamics.rigid import deriv_rigid
-from sim_bridge.dynamics.shape_contact import KIND_PLANE, W_BOUND, W_CTR, W_KIND
+from sim_bridge.dynamics.shape_contact import KIND_PLANE, W_KIND, shape_distance
 from sim_bridge.dynamics.state import N_STATE
 
 RIGID, COMPLIANT, LOCKED = 0, 1, 2
@@ -56,7 +56,7 @@ def walls_in_reach(y, P, W, Wb):
     |l_j| |R(q) e_j| + r0 of the body origin, with |R(q) e| <= |1 - |q|^2| + |q|^2 for the slightly
     unnormalized quaternions of the stages, so n.p - offset + that reach < 0 puts every cage on the
     free side (d <= 0: no load, and a negative penetration either way); a box or pole is left out
-    when the body origin is farther than that reach from the sphere that holds it. The model and the contact
+    when the body origin is farther than that reach from it. The model and the contact
     checks then give bit-identical results with the shorter list, at a fraction of the cost while
     the robot flies far from the walls. Every wall is kept when in doubt (NaN, |q|^2 far from 1).
     """
@@ -71,11 +71,8 @@ def walls_in_reach(y, P, W, Wb):
         if W[w, W_KIND] == KIND_PLANE:
             if W[w, 0] * y[0] + W[w, 1] * y[1] + W[w, 2] * y[2] - W[w, 3] + reach < 0.0:
                 continue
-        else:
-            # a finite shape lies within W_BOUND of its centre
-            e0, e1, e2 = y[0] - W[w, W_CTR], y[1] - W[w, W_CTR + 1], y[2] - W[w, W_CTR + 2]
-            if e0 * e0 + e1 * e1 + e2 * e2 > (W[w, W_BOUND] + reach) ** 2:
-                continue
+        elif shape_distance(y[0], y[1], y[2], W[w]) > reach:
+            continue
         for c in range(W.shape[1]):
             Wb[n, c] = W[w, c]
         n += 1

@@ -49,12 +49,28 @@ W_HALF = 24
 #: 27..32 box face offsets, faces with inward normals +E_1, -E_1, +E_2, -E_2, +E_3, -E_3:
 #: sigma E_i . x = offset on the face, free space below.
 W_FACE_OFF = 27
-#: Radius of a sphere about W_CTR that holds the shape [m] (for culling).
-W_BOUND = 33
-N_WALL_COLS = 34
+N_WALL_COLS = 33
 
 #: Edge scan: uniform intervals over the quarter circle (plus samples around the ring's flat direction).
 _N_SCAN = 12
+
+
+@kernel(inline="always")
+def shape_distance(x, y, z, wall):
+    """Distance [m] from the point (x, y, z) to a box or pole row (0 inside): a cage centred farther than
+    its radius from the shape cannot touch it."""
+    t0, t1, t2 = x - wall[W_CTR], y - wall[W_CTR + 1], z - wall[W_CTR + 2]
+    if wall[W_KIND] == KIND_BOX:
+        E = wall[W_AXES:W_AXES + 9]
+        q0 = E[0] * t0 + E[1] * t1 + E[2] * t2
+        q1 = E[3] * t0 + E[4] * t1 + E[5] * t2
+        q2 = E[6] * t0 + E[7] * t1 + E[8] * t2
+        q0 -= min(max(q0, -wall[W_HALF]), wall[W_HALF])
+        q1 -= min(max(q1, -wall[W_HALF + 1]), wall[W_HALF + 1])
+        q2 -= min(max(q2, -wall[W_HALF + 2]), wall[W_HALF + 2])
+        return np.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+    over = max(abs(t2) - wall[W_HALF], 0.0)
+    return max(np.sqrt(t0 * t0 + t1 * t1 + over * over) - wall[W_HALF + 1], 0.0)
 
 
 @kernel(inline="always")

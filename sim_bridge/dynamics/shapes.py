@@ -25,7 +25,7 @@ import numpy as np
 from arq_contracts.errors import UserError, require_finite, require_positive
 from sim_bridge.dynamics.params import C_A_WALL_DEFAULT, HC_EXPONENT, K_C_WALL_N_M, MU
 from sim_bridge.dynamics.shape_contact import (
-    KIND_BOX, KIND_POLE, W_AXES, W_BOUND, W_CTR, W_FACE_OFF, W_HALF, W_KIND,
+    KIND_BOX, KIND_POLE, W_AXES, W_CTR, W_FACE_OFF, W_HALF, W_KIND,
 )
 
 
@@ -88,7 +88,6 @@ def _box_row(row: np.ndarray, center, axes: np.ndarray, half, front_offset: floa
             row[W_FACE_OFF + 2 * i + k] = sg * float(axes[i] @ c) - half[i]
     if front_offset is not None:
         row[W_FACE_OFF] = front_offset
-    row[W_BOUND] = float(np.linalg.norm(half))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -124,9 +123,6 @@ class Box:
     def pack_into(self, row: np.ndarray) -> None:
         _surface_row(self, row)
         _box_row(row, self.center_nwu_m, self.axes_nwu, 0.5 * np.asarray(self.size_m))
-
-    def bounding_sphere(self) -> tuple[tuple[float, float, float], float]:
-        return self.center_nwu_m, 0.5 * float(np.linalg.norm(self.size_m))
 
     def describe(self) -> str:
         c = tuple(round(v, 3) for v in self.center_nwu_m)
@@ -186,11 +182,6 @@ class FiniteWall:
         ctr = np.asarray(self.center_nwu_m) + 0.5 * self.thickness_m * E[0]
         _box_row(row, ctr, E, 0.5 * np.array([self.thickness_m, self.width_m, self.height_m]), front_offset=self.offset_m)
 
-    def bounding_sphere(self) -> tuple[tuple[float, float, float], float]:
-        E = self.axes_nwu
-        ctr = np.asarray(self.center_nwu_m) + 0.5 * self.thickness_m * E[0]
-        return tuple(float(v) for v in ctr), 0.5 * math.sqrt(self.thickness_m ** 2 + self.width_m ** 2 + self.height_m ** 2)
-
     def describe(self) -> str:
         c = tuple(round(v, 3) for v in self.center_nwu_m)
         n = tuple(round(v, 3) for v in self.normal_nwu)
@@ -236,10 +227,6 @@ class Pole:
         row[W_CTR:W_CTR + 3] = (self.center_xy_m[0], self.center_xy_m[1], 0.5 * (self.z_min_m + self.z_max_m))
         row[W_HALF] = 0.5 * (self.z_max_m - self.z_min_m) - self.radius_m
         row[W_HALF + 1] = self.radius_m
-        row[W_BOUND] = 0.5 * (self.z_max_m - self.z_min_m)
-
-    def bounding_sphere(self) -> tuple[tuple[float, float, float], float]:
-        return (self.center_xy_m[0], self.center_xy_m[1], 0.5 * (self.z_min_m + self.z_max_m)), 0.5 * (self.z_max_m - self.z_min_m)
 
     def describe(self) -> str:
         x, y = self.center_xy_m

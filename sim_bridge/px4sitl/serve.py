@@ -75,7 +75,7 @@ def cli_serve_px4(args: argparse.Namespace) -> int:
         i = sitl.instance
         lines = [f"arq-sim serve: robot {args.robot}, autopilot px4 (instance {i}, ready after {sitl.boot_s:.1f} s), "
                  f"physics {w.cfg.physics_hz} Hz, lockstep {1.0 / sitl.cfg.bridge.step_s:g} Hz, walls: "
-                 + ", ".join(f"{x.name} n={tuple(round(c, 3) for c in x.normal_nwu)} d={x.offset_m:g} m" for x in w.walls),
+                 + ", ".join(x.describe() for x in w.walls),
                  f"  MAVLink companion: PX4 sends to udp://127.0.0.1:{sitl.offboard_port} "
                  f"(the companion listens: udpin://127.0.0.1:{sitl.offboard_port}), GCS: udp://127.0.0.1:14550",
                  f"  PX4 run folder (console px4.log, ULog files): {sitl.run_dir}"]

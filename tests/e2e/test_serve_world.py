@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 
@@ -81,3 +82,35 @@ def test_serve_runs_in_the_world_it_names(world, names):
     assert r.returncode == 0, r.stderr
     banner = r.stdout.splitlines()[0]  # "arq-sim serve: robot quad, physics 1000 Hz, walls: floor n=(...) d=0 m, ..."
     assert re.findall(r"(\w+) n=\(", banner) == names, banner
+
+
+DOCS_WORLD = Path(__file__).resolve().parents[2] / "docs" / "worlds" / "poles.toml"
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_the_companion_flies_into_a_pole_in_serve(tmp_path):
+    """`arq-sim serve --world docs/worlds/poles.toml` (a pole 2.75 m ahead, in line with arm 1's motor, and a
+    finite wall behind it): the unmodified companion's wall mission hits the pole, detects it, recovers, lands."""
+    import json
+    import subprocess
+
+    from arq_experiments import demo
+
+    port = demo.free_udp_port()
+    cfg = demo.demo_config(tmp_path / "companion.toml", "arq", 2.0)
+    serve, hall = demo.start_serve(tmp_path, "arq", port, 150.0, extra_args=("--world", str(DOCS_WORLD)))
+    try:
+        comp = subprocess.run(demo.companion_cmd(port, hall, cfg, "wall", tmp_path / "logs"), capture_output=True,
+                              text=True, timeout=120)
+    finally:
+        demo.stop(serve)
+    banner = (tmp_path / "serve.log").read_text().splitlines()[0]
+    assert "panel finite wall at (4.25, 0.0, 1.25)" in banner and "pole pole at (2.8, 0.134) r=0.05 m" in banner, banner
+    assert comp.returncode == 0, comp.stderr
+    summary = json.loads(comp.stdout)
+    assert summary["completed"] is True and len(summary["impacts"]) == 1
+    imp = summary["impacts"][0]
+    assert imp["direction_nwu"][0] > 0.9 and 1.5 < imp["speed_m_s"] < 2.5
+    # it recovered short of the pole (lockstep, same mission: final x 2.40 m)
+    assert 2.0 < summary["final_pos_nwu_m"][0] < 2.6
