@@ -170,6 +170,7 @@ C_A_WALL_DEFAULT = 0.468
 @dataclass(frozen=True)
 class Wall:
     """A planar obstacle: points with normal.p > offset are inside it (defaults: the paper's rigid wall).
+    Finite obstacles with the same surface fields: shapes.py (Box, FiniteWall, Pole).
 
     `normal_nwu` points from free space INTO the obstacle (normalized here; `offset_m` is the
     distance of the plane along the unit normal). A floor at z = 0 is Wall((0, 0, -1), 0.0).

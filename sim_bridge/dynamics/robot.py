@@ -19,6 +19,7 @@ from sim_bridge.dynamics.contact import (
     P_ATOL, P_EPS, P_HMAX, P_MODEL, P_R0, P_RTOL, P_VEPS, Contact, cage_contact, contact_potential, max_penetration,
 )
 from sim_bridge.dynamics.params import RobotParams, Wall, pack_params, pack_walls
+from sim_bridge.dynamics.shapes import Obstacle
 from sim_bridge.dynamics.state import ARM_LEN, ARM_RATE, N_STATE, OMEGA, POS, QUAT, VEL
 
 _integrate_into = _int.integrate_into
@@ -70,7 +71,7 @@ class State:
 
 
 class Robot:
-    """One robot among planar walls. Build it with `make_robot`.
+    """One robot among walls: planes (Wall) and finite obstacles (Box, FiniteWall, Pole). Build it with `make_robot`.
 
     `model` is "rigid" (Newton-Euler, eq. 1-2), "compliant" (Euler-Lagrange, eq. 3-12) or "locked"
     (the compliant equations with the arms held at full length). Integration is adaptive
@@ -79,7 +80,7 @@ class Robot:
 
     _MODELS = {"rigid": _int.RIGID, "compliant": _int.COMPLIANT, "locked": _int.LOCKED}
 
-    def __init__(self, params: RobotParams, walls: Sequence[Wall] = (), model: str = "compliant",
+    def __init__(self, params: RobotParams, walls: Sequence[Obstacle] = (), model: str = "compliant",
                  rtol: float = 1e-8, atol: float = 1e-9, h_max_s: float = 1e-3):
         if not isinstance(params, RobotParams):
             raise UserError(f"params must be a RobotParams, got {type(params).__name__}")
@@ -102,7 +103,7 @@ class Robot:
     def __repr__(self) -> str:
         return f"Robot({self.params.name}, model={self.model}, walls={len(self.walls)})"
 
-    def with_walls(self, walls: Sequence[Wall]) -> "Robot":
+    def with_walls(self, walls: Sequence[Obstacle]) -> "Robot":
         return Robot(self.params, walls, self.model, self.rtol, self.atol, self.h_max_s)
 
     # -- state ---------------------------------------------------------------------------------
@@ -143,8 +144,9 @@ class Robot:
         if not 0 <= wall_index < len(self.walls):
             raise UserError(f"wall_index {wall_index} is out of range ({len(self.walls)} walls)")
         w = self.walls[wall_index]
-        if not np.allclose(w.normal_nwu, (0.0, 0.0, -1.0), atol=1e-9):
-            raise UserError(f"walls[{wall_index}] ({w.name}) is not a floor: normal_nwu must be (0, 0, -1)")
+        if not (isinstance(w, Wall) and np.allclose(w.normal_nwu, (0.0, 0.0, -1.0), atol=1e-9)):
+            raise UserError(f"walls[{wall_index}] ({w.name}) is not a floor: it must be a plane (Wall) "
+                            "with normal_nwu (0, 0, -1)")
         p = self.params
         d = (p.mass_kg * p.gravity_m_s2 / (4.0 * w.k_c_N_m)) ** (1.0 / w.exponent)
         z = -w.offset_m - d
@@ -242,7 +244,8 @@ class Robot:
     def penetration_m(self, s: State) -> float:
         """Deepest cage penetration into any wall [m]; negative: no contact (-inf without walls).
 
-        Negative values are exact down to -5 cm; below that they are an upper bound of the depth.
+        Negative values are exact down to -5 cm for planes; below that, and for finite obstacles, they are
+        an upper bound of the (negative) depth.
         """
         if not self.walls:
             return float("-inf")
@@ -286,7 +289,7 @@ class Robot:
         return self.linear_momentum(s) / self.params.mass_kg
 
 
-def make_robot(params: RobotParams, walls: Sequence[Wall] = (), rigid: bool | None = None, **kw) -> Robot:
+def make_robot(params: RobotParams, walls: Sequence[Obstacle] = (), rigid: bool | None = None, **kw) -> Robot:
     """Robot from parameters: compliant params -> Euler-Lagrange model, rigid ones -> Newton-Euler.
 
     rigid=True on compliant params locks the arms (Newton-Euler with the same mass and inertia).

@@ -382,7 +382,8 @@ def shape_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, 
         d, n0, n1, n2, q0, q1, q2 = pole_penetration(c0, c1, c2, z0, z1, z2, r0, eps, wall)
     if d <= 0.0:
         return d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    # from here on the plane kernel's operations, with the tangent plane's normal and point
+    # from here on the plane kernel's operations, with the tangent plane's normal and point (written
+    # out again rather than shared, so the plane kernel stays as it was: seeded runs do not move)
     w0, w1, w2 = q0 - pos[0], q1 - pos[1], q2 - pos[2]
     r0b = R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2
     r1b = R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2

@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from arq_contracts.errors import UserError, require_finite, require_positive
-from sim_bridge.dynamics.params import C_A_WALL_DEFAULT, HC_EXPONENT, K_C_WALL_N_M, MU
+from sim_bridge.dynamics.params import C_A_WALL_DEFAULT, HC_EXPONENT, K_C_WALL_N_M, MU, Wall
 from sim_bridge.dynamics.shape_contact import (
     KIND_BOX, KIND_POLE, W_AXES, W_CTR, W_FACE_OFF, W_HALF, W_KIND,
 )
@@ -238,3 +238,5 @@ class Pole:
 
 #: The finite shapes (params.Wall is the infinite plane).
 SHAPES = (Box, FiniteWall, Pole)
+#: Anything a robot can touch.
+Obstacle = Wall | Box | FiniteWall | Pole

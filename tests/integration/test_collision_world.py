@@ -26,3 +26,22 @@ def test_a_walls_file_is_what_the_trial_flies_against(tmp_path):
     assert from_file.success == default.success and from_file.a_max_m_s2 == default.a_max_m_s2
     moved = run_trial("quad", 2.0, 0.0, seed=3, world=resolve_world(str(far)))
     assert "no wall contact" in moved.reasons and moved.a_max_m_s2 != default.a_max_m_s2
+
+
+@pytest.mark.slow
+def test_a_world_with_a_pole_and_a_finite_wall_flies_in_the_collision_experiment(capsys):
+    """`arq-sim experiment collision --world docs/worlds/poles.toml`: the approach meets the pole standing 2.75 m
+    ahead in line with arm 1's motor (the finite wall behind it is out of reach), and the trial is scored."""
+    import json
+    from pathlib import Path
+
+    world = Path(__file__).resolve().parents[2] / "docs" / "worlds" / "poles.toml"
+    rc = main(["experiment", "collision", "--robot", "arq", "--speed", "2", "--angle", "0", "--trials", "1",
+               "--world", str(world), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    (trial,) = out["trials_detail"]
+    assert trial["wall_contacts"] >= 1 and "no wall contact" not in (trial["failure_reason"] or "")
+    # one cage on a 5 cm pole is softer than two cages on the paper's wall (339 m/s^2 at 2 m/s, docs/results.md)
+    assert 0.0 < trial["a_max_m_s2"] < 339.0
+    assert trial["detector"] == "hall" and trial["detection_latency_ms"] < 50.0

@@ -73,9 +73,9 @@ def test_penetration_depth_and_normal_match_mujoco():
             seen[geom] += 1
             worst[geom] = max(worst[geom], abs(got[0] - mj))
             if mj > 1e-3:
-                # MuJoCo's witness points differ by the penetration along the contact normal
+                # MuJoCo's witness points differ by the penetration along the contact normal (measured: within 4e-6 rad)
                 sep = fromto[3:6] - fromto[0:3]
-                assert abs(abs(sep @ np.asarray(got[1:4])) / np.linalg.norm(sep) - 1.0) < 1e-6
+                assert abs(sep @ np.asarray(got[1:4])) / np.linalg.norm(sep) > np.cos(1e-4)
                 normal_checked += 1
     assert seen["box"] > 600 and seen["pole"] > 300 and normal_checked > 500
     # measured 1.2e-8 m (box) and 1.2e-8 m (pole)
