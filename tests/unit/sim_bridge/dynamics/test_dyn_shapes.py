@@ -275,3 +275,25 @@ def test_walls_in_reach_culls_shapes_without_changing_anything():
         assert (max_penetration(x, P, Wk) > 0.0) == (max_penetration(x, P, W) > 0.0)
         touching += max_penetration(x, P, W) > 0.0
     assert {0, 1}.issubset(kept) and touching > 20
+
+
+def test_the_disks_face_on_a_box_corner_is_conservative_too():
+    """A tilted robot drops its cage's face onto a box's top corner: the shortest way out is along the
+    disk's own normal, which turns with the robot; its gradient point is the box's corner projected onto
+    the disk. Energy stays (elastic, frictionless), so that point is the right one."""
+    from sim_bridge.dynamics.shape_contact import box_penetration
+
+    box = Box(center_nwu_m=(0.35, 0.35, -0.3), size_m=(0.6, 0.6, 0.6), **ELASTIC)
+    robot = make_robot(ARQ.with_(gravity_m_s2=0.0, b_l_N_s_m=0.0), walls=[box], rtol=1e-10, atol=1e-12)
+    s = robot.initial_state(pos_nwu_m=(0.0, 0.0, 0.12), vel_nwu_m_s=(0.0, 0.0, -1.0), q_wxyz=(0.97, 0.15, -0.15, 0.0),
+                            omega_flu_rad_s=(0.5, 0.3, 0.2))
+    e0 = robot.energy_J(s)
+    along_normal = 0
+    for _ in range(400):
+        s = robot.step(s, np.zeros(4), 1e-3)
+        for j in range(4):
+            c = s.pos_nwu_m + s.arm_length_m[j] * (s.R @ ARM_DIRS_FLU[j])
+            d, n0, n1, n2, *_ = box_penetration(*c, *s.R[:, 2], R0, ARQ.ring_eps, robot._W[0])
+            along_normal += d > 0.0 and abs(abs(np.dot((n0, n1, n2), s.R[:, 2])) - 1.0) < 1e-12
+    assert along_normal >= 3
+    assert abs(robot.energy_J(s) - e0) / e0 < 1e-7  # measured 1e-9
