@@ -103,3 +103,13 @@ def test_the_docs_example_world():
     pole = walls[2]
     assert pole.center_xy_m[0] - pole.radius_m == pytest.approx(2.75)
     assert pole.center_xy_m[1] == pytest.approx(0.19 / 2 ** 0.5, abs=1e-3)
+
+
+def test_the_collision_experiments_wall_friction_goes_to_every_surface_but_the_floor():
+    from arq_experiments.collision import trial_walls
+
+    walls = trial_walls("paper", 0.3, world=resolve_world(str(DOCS_WORLD)))
+    ground, panel, pole = walls
+    assert ground.floor and ground.friction_axis_nwu is None and ground.mu == 0.8
+    for w in (panel, pole):
+        assert w.friction_axis_nwu == (0.0, 0.0, 1.0) and w.mu == 0.3
