@@ -25,6 +25,8 @@ from arq_contracts.errors import UserError
 from .autopilot import Airframe, Autopilot, AutopilotConfig, ImuConfig, ImuModel, MocapConfig, MocapEstimator
 from .autopilot.mixer import MotorModel
 from .dynamics.state import ARM_LEN, ARM_RATE, OMEGA, POS, QUAT, VEL
+from .geo import DEFAULT_ORIGIN, GlobalOrigin
+from .gnss import GnssConfig, GnssModel
 from .mavlink_server import Px4Endpoint
 
 DEFAULT_WALL_X_M = 2.75
@@ -79,6 +81,10 @@ class WorldConfig:
     params: object | None = None  # RobotParams override (a user's own robot)
     #: MAVLink handler exceptions re-raised (True) or logged and dropped (False); None: Px4Endpoint.STRICT_DEFAULT
     strict_endpoint: bool | None = None
+    #: the global position of the world's origin (EKF2's origin: global messages, missions)
+    origin: GlobalOrigin = DEFAULT_ORIGIN
+    #: an emulated GNSS receiver (sim_bridge.gnss); off: PX4 with motion capture only
+    gnss: GnssConfig = field(default_factory=GnssConfig)
 
 
 @dataclass(frozen=True)
@@ -133,7 +139,9 @@ class World:
         self.estimator = MocapEstimator(cfg.mocap, r_mocap)
         self.motors = MotorModel(self.airframe.motor_time_constant_s, self.airframe.max_thrust_per_motor_N)
         self.endpoint = Px4Endpoint(self.autopilot, links=cfg.links, signing_key=cfg.signing_key,
-                                    strict=cfg.strict_endpoint)
+                                    strict=cfg.strict_endpoint, origin=cfg.origin, has_gnss=cfg.gnss.enabled)
+        # its own random stream: spawning a fourth child leaves the first three (and the seeded runs) as they were
+        self.gnss = GnssModel(cfg.gnss, np.random.default_rng(ss.spawn(1)[0])) if cfg.gnss.enabled else None
         self.hall = None
         if params.compliant:
             from .hall_emulator import HallEmulator
@@ -241,6 +249,10 @@ class World:
             self._imu_sat += 1
         est = self.estimator.update(t, x[POS], x[VEL], x[QUAT], imu)
         self.endpoint.update_sensors(imu)
+        if self.gnss is not None:
+            fix = self.gnss.sample(t, x[POS], x[VEL])
+            if fix is not None:
+                self.endpoint.update_gnss(fix)
         lengths = x[ARM_LEN] if self.params.compliant else None
         self._cmd_N = self.autopilot.update(t, est, lengths)
 

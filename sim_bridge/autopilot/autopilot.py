@@ -12,13 +12,40 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from arq_contracts.px4 import Severity
+
 from . import qmath as qm
 from .airframe import Airframe
 from .attitude import AttitudeControl, AttitudeGains, RateControl, RateGains, torque_scale_Nm
 from .commander import CmdResult, Commander, CommanderConfig
 from .mixer import Mixer
+from .navigator import Navigator, NavigatorConfig
 from .position import NAN, NAN3, PositionControl, PositionGains, TrajectorySetpoint, body_z_to_attitude
 from .sensors import Estimate
+
+
+@dataclass(frozen=True)
+class ManualConfig:
+    """POSCTL with MANUAL_CONTROL sticks (PX4's manual position flight task, without its smoothing)."""
+
+    vel_xy_m_s: float = 10.0  # MPC_VEL_MANUAL
+    vel_up_m_s: float = 3.0  # MPC_Z_VEL_MAX_UP
+    vel_down_m_s: float = 1.5  # MPC_Z_VEL_MAX_DN
+    yaw_rate_rad_s: float = math.radians(150.0)  # MPC_MAN_Y_MAX
+    deadzone: float = 0.1  # MPC_HOLD_DZ
+    loss_timeout_s: float = 0.5  # COM_RC_LOSS_T: older sticks are centred
+
+
+@dataclass(frozen=True)
+class ManualInput:
+    """MANUAL_CONTROL in PX4's internal ranges, each -1..1: pitch forward +, roll right +, throttle up +
+    (centred 0), yaw clockwise +."""
+
+    t_s: float
+    pitch: float = 0.0
+    roll: float = 0.0
+    throttle: float = 0.0
+    yaw: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -27,6 +54,8 @@ class AutopilotConfig:
     position: PositionGains = field(default_factory=PositionGains)
     attitude: AttitudeGains = field(default_factory=AttitudeGains)
     rate: RateGains = field(default_factory=RateGains)
+    navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
+    manual: ManualConfig = field(default_factory=ManualConfig)
     attitude_mode: str = "mixed"  # "mixed" (PX4, yaw weight) | "reduced" | "full"
     #: eq. 10: allocate with the measured arm lengths (compliant robot); False = eq. 2 with L
     mixer_uses_arm_lengths: bool = True
@@ -57,6 +86,9 @@ class Autopilot:
         self.mixer = Mixer(airframe.c_tau_m, airframe.max_thrust_per_motor_N, airframe.arm_length_m)
         self.torque_scale = torque_scale_Nm(airframe)
         self.offboard: OffboardSetpoint | None = None
+        self.navigator = Navigator(config.navigator)
+        self.manual: ManualInput | None = None
+        self._manual_was_active = False
         self._hold_sp: TrajectorySetpoint | None = None
         self._last_t: float | None = None
         self._saturated = False
@@ -83,7 +115,38 @@ class Autopilot:
         return self.commander.request_arm(t_s, arm, force, pos)
 
     def cmd_set_mode(self, t_s: float, mode: str) -> tuple[CmdResult, str]:
-        return self.commander.request_mode(t_s, mode)
+        if mode == "MISSION" and not self.navigator.has_mission:
+            return CmdResult.TEMPORARILY_REJECTED, "Mode not available: no valid mission"
+        res = self.commander.request_mode(t_s, mode)
+        if res[0] == CmdResult.ACCEPTED:
+            self.navigator.reposition_target = None  # a plain HOLD holds where it is
+        return res
+
+    def cmd_reposition(self, t_s: float, target_nwu_m, yaw_rad: float = NAN, change_mode: bool = True) -> tuple[CmdResult, str]:
+        """DO_REPOSITION: fly to target (NaN components: keep) and hold there, in HOLD. Ignored (but
+        accepted, as PX4 does) while disarmed or without the change-mode flag outside HOLD."""
+        cmdr = self.commander
+        if not cmdr.armed:
+            return CmdResult.ACCEPTED, ""
+        if cmdr.mode != "HOLD":
+            if not change_mode:
+                return CmdResult.ACCEPTED, ""
+            res = cmdr.request_mode(t_s, "HOLD")
+            if res[0] != CmdResult.ACCEPTED:
+                return res
+        self.navigator.reposition(tuple(float(v) for v in target_nwu_m), yaw_rad)
+        return CmdResult.ACCEPTED, ""
+
+    def cmd_mission_start(self, t_s: float, first: int = 0) -> tuple[CmdResult, str]:
+        """MAV_CMD_MISSION_START: AUTO.MISSION from item `first`."""
+        if not self.navigator.has_mission:
+            return CmdResult.DENIED, "Mission start denied: no valid mission"
+        if first > 0 and not self.navigator.set_current(first):
+            return CmdResult.DENIED, f"Mission start denied: no item {first}"
+        return self.commander.request_mode(t_s, "MISSION")
+
+    def set_manual(self, sticks: ManualInput) -> None:
+        self.manual = sticks
 
     def cmd_takeoff(self, t_s: float, alt_above_home_m: float = NAN) -> tuple[CmdResult, str]:
         if not self.commander.armed:
@@ -176,7 +239,7 @@ class Autopilot:
         if cmdr.mode == "OFFBOARD" and ob is not None and ob.kind != "trajectory":
             self.pos_ctl.reset()
             return
-        sp = self._trajectory_for_mode(cmdr.mode, est)
+        sp = self._trajectory_for_mode(cmdr.mode, est, dt)
         self.traj_sp = sp
         if cmdr.landed and not self._wants_climb(sp, est):
             # PX4 keeps the motors at idle on the ground until a setpoint asks to climb
@@ -202,18 +265,76 @@ class Autopilot:
         p = est.pos_nwu_m
         yaw = qm.yaw_of(est.q_wxyz)
         self._hold_sp = TrajectorySetpoint(pos_nwu_m=p, yaw_rad=yaw)
+        self._manual_was_active = False
+        if mode in ("MISSION", "RTL", "HOLD"):
+            cmdr = self.commander
+            home = cmdr.home_nwu_m if cmdr.home_nwu_m is not None else tuple(p)
+            self.navigator.enter(mode, self._last_t or 0.0, tuple(p), yaw, home, cmdr.landed)
         if mode == "LAND":
             self._hold_sp = TrajectorySetpoint(pos_nwu_m=(p[0], p[1], NAN), vel_nwu_m_s=(NAN, NAN, -self.commander.cfg.land_speed_m_s), yaw_rad=yaw)
 
-    def _trajectory_for_mode(self, mode: str, est: Estimate) -> TrajectorySetpoint:
+    def _trajectory_for_mode(self, mode: str, est: Estimate, dt: float = 0.0) -> TrajectorySetpoint:
         if mode == "OFFBOARD" and self.offboard is not None and self.offboard.trajectory is not None:
             return self.offboard.trajectory
+        nav = self.navigator
+        if mode in ("MISSION", "RTL") or (mode == "HOLD" and nav.reposition_target is not None):
+            return self._navigate(mode, est, dt)
+        if mode == "POSCTL" and self.manual is not None and (self._last_t or 0.0) - self.manual.t_s <= self.cfg.manual.loss_timeout_s:
+            return self._posctl(est, dt)
         if mode == "TAKEOFF" and self._takeoff_z is not None and self._hold_sp is not None:
             hp = self._hold_sp.pos_nwu_m
             return TrajectorySetpoint(pos_nwu_m=(hp[0], hp[1], self._takeoff_z), yaw_rad=self._hold_sp.yaw_rad)
         if self._hold_sp is None:
             self._on_mode_entry(mode, est)
         return self._hold_sp  # type: ignore[return-value]
+
+    def _navigate(self, mode: str, est: Estimate, dt: float) -> TrajectorySetpoint:
+        """AUTO.MISSION, AUTO.RTL, HOLD with a reposition: the navigator's setpoint; its mode requests
+        (a mission's RTL item) and messages go through the commander."""
+        cmdr, nav = self.commander, self.navigator
+        home = cmdr.home_nwu_m if cmdr.home_nwu_m is not None else tuple(est.pos_nwu_m)
+        last = self.traj_sp.pos_nwu_m
+        sp_pos = tuple(last) if all(math.isfinite(v) for v in last) else None
+        t = self._last_t or 0.0
+        sp = nav.update(mode, t, dt, tuple(est.pos_nwu_m), sp_pos, home, cmdr.landed, cmdr.cfg.land_speed_m_s,
+                        cmdr.cfg.takeoff_alt_m)
+        for text in nav.events:
+            cmdr.log(t, Severity.INFO, text)
+        nav.events.clear()
+        if nav.requested_mode is not None:
+            want, nav.requested_mode = nav.requested_mode, None
+            cmdr.switch_mode(t, want, "mission item")
+        return sp
+
+    def _posctl(self, est: Estimate, dt: float) -> TrajectorySetpoint:
+        """POSCTL with live sticks: velocity from the deflected sticks (heading frame), position and
+        heading held where the sticks are centred."""
+        mc, m = self.cfg.manual, self.manual
+        dz = mc.deadzone
+        yaw = qm.yaw_of(est.q_wxyz)
+        hold = self._hold_sp if self._hold_sp is not None else TrajectorySetpoint(pos_nwu_m=est.pos_nwu_m, yaw_rad=yaw)
+        hp = list(hold.pos_nwu_m)
+        pitch, roll = (v if abs(v) > dz else 0.0 for v in (m.pitch, m.roll))
+        thr = m.throttle if abs(m.throttle) > dz else 0.0
+        yaw_in = m.yaw if abs(m.yaw) > dz else 0.0
+        pos = [hp[0], hp[1], hp[2]]
+        vel = [0.0, 0.0, 0.0]
+        if pitch or roll:
+            c, s_ = math.cos(yaw), math.sin(yaw)
+            fwd, right = pitch * mc.vel_xy_m_s, roll * mc.vel_xy_m_s
+            vel[0], vel[1] = fwd * c + right * s_, fwd * s_ - right * c  # NWU: right is -left
+            pos[0] = pos[1] = NAN
+            hp[0], hp[1] = est.pos_nwu_m[0], est.pos_nwu_m[1]
+        if thr:
+            vel[2] = thr * (mc.vel_up_m_s if thr > 0 else mc.vel_down_m_s)
+            pos[2] = NAN
+            hp[2] = est.pos_nwu_m[2]
+        yaw_sp, yaw_rate = (hold.yaw_rad if math.isfinite(hold.yaw_rad) else yaw), NAN
+        if yaw_in:
+            yaw_rate = -yaw_in * mc.yaw_rate_rad_s  # clockwise (NED) is negative about NWU's up axis
+            yaw_sp = NAN
+        self._hold_sp = TrajectorySetpoint(pos_nwu_m=tuple(hp), yaw_rad=yaw if yaw_in else yaw_sp)  # type: ignore[arg-type]
+        return TrajectorySetpoint(pos_nwu_m=tuple(pos), vel_nwu_m_s=tuple(vel), yaw_rad=yaw_sp, yawrate_rad_s=yaw_rate)  # type: ignore[arg-type]
 
     @staticmethod
     def _wants_climb(sp: TrajectorySetpoint, est: Estimate) -> bool:

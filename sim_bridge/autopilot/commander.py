@@ -17,10 +17,11 @@ CmdResult = MavResult
 #: The PX4 modes this emulator knows; a DO_SET_MODE for any other is an unknown mode here.
 KNOWN_MODES: frozenset[Px4Mode] = frozenset({
     Px4Mode.MANUAL, Px4Mode.ALTCTL, Px4Mode.POSCTL, Px4Mode.TAKEOFF, Px4Mode.HOLD, Px4Mode.LAND,
-    Px4Mode.OFFBOARD, Px4Mode.STABILIZED,
+    Px4Mode.OFFBOARD, Px4Mode.STABILIZED, Px4Mode.MISSION, Px4Mode.RTL,
 })
 #: Modes this emulator flies. The others exist in PX4 but need an RC stick input we do not have.
-FLYABLE_MODES = (Px4Mode.POSCTL, Px4Mode.HOLD, Px4Mode.TAKEOFF, Px4Mode.LAND, Px4Mode.OFFBOARD)
+FLYABLE_MODES = (Px4Mode.POSCTL, Px4Mode.HOLD, Px4Mode.TAKEOFF, Px4Mode.LAND, Px4Mode.OFFBOARD, Px4Mode.MISSION,
+                 Px4Mode.RTL)
 
 
 def custom_mode_of(mode: str) -> int:
@@ -122,6 +123,10 @@ class Commander:
             self.log(t_s, Severity.INFO, f"mode {self.mode} -> {mode} ({why})")
             self.mode = Px4Mode(mode)
             self.mode_changed_at_s = t_s
+
+    def switch_mode(self, t_s: float, mode: str, why: str) -> None:
+        """A mode change the flight stack itself decides (a mission's RTL item), not a request."""
+        self._set_mode(t_s, Px4Mode(mode), why)
 
     def request_mode(self, t_s: float, mode: str) -> tuple[CmdResult, str]:
         if mode not in FLYABLE_MODES:

@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from arq_contracts.px4 import FORCE_ARM_MAGIC, MavCmd, MavResult, ModeFlag
 
+from .. import geo, ned
 from ..autopilot.commander import mode_from_main_sub
 from . import telemetry
 from .links import Link, for_us
@@ -52,7 +53,13 @@ class Commands:
             MavCmd.REQUEST_AUTOPILOT_CAPABILITIES: self._capabilities,
             MavCmd.SET_MESSAGE_INTERVAL: self._set_message_interval,
             MavCmd.GET_MESSAGE_INTERVAL: self._get_message_interval,
+            MavCmd.NAV_RETURN_TO_LAUNCH: self._rtl,
+            MavCmd.DO_REPOSITION: self._reposition,
+            MavCmd.DO_CHANGE_SPEED: self._change_speed,
+            MavCmd.MISSION_START: self._mission_start,
         }
+        #: the frame of the command being executed: COMMAND_INT's, MAV_FRAME_GLOBAL for COMMAND_LONG
+        self.frame = M.MAV_FRAME_GLOBAL
 
     # --- the two carriers --------------------------------------------------------------------
     def on_command_long(self, t_s: float, link: Link, msg: M.MAVLink_command_long_message, src: tuple[int, int]) -> None:
@@ -66,11 +73,17 @@ class Commands:
         if not for_us(msg.target_system, msg.target_component):
             link.stats.ignored_other_target += 1
             return
-        params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
-        self.execute(t_s, link, src, msg.command, params)
+        frame = int(msg.frame)
+        scale = 1e-7 if frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                  M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) else 1.0
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x * scale, msg.y * scale, msg.z)
+        self.execute(t_s, link, src, msg.command, params, frame)
 
-    def execute(self, t_s: float, link: Link, src: tuple[int, int], command: int, p: Params) -> None:
-        """Run `command`, ACK it to `src` on `link`, then send what it asked for."""
+    def execute(self, t_s: float, link: Link, src: tuple[int, int], command: int, p: Params,
+                frame: int = M.MAV_FRAME_GLOBAL) -> None:
+        """Run `command`, ACK it to `src` on `link`, then send what it asked for. Positions in p[4:6]
+        are degrees (COMMAND_INT's 1e7 undone), p[6] metres in `frame` (AMSL for COMMAND_LONG)."""
+        self.frame = frame
         handler = self.table.get(command)
         if handler is None:
             out = Outcome(MavResult.UNSUPPORTED, f"command {command} not supported by the emulator")
@@ -109,8 +122,60 @@ class Commands:
         return Outcome(*self.v.ap.cmd_set_mode(t_s, mode))
 
     def _takeoff(self, t_s: float, link: Link, p: Params) -> Outcome:
-        alt = p[6] if math.isfinite(p[6]) else NAN  # param7: altitude AMSL; home is at altitude 0 here
+        """param7: the takeoff altitude AMSL (NaN: MIS_TAKEOFF_ALT above home)."""
+        home_alt = self.v.home_alt_m()
+        alt = p[6] - home_alt if (math.isfinite(p[6]) and home_alt is not None) else NAN
         return Outcome(*self.v.ap.cmd_takeoff(t_s, alt))
+
+    def _rtl(self, t_s: float, link: Link, p: Params) -> Outcome:
+        return Outcome(*self.v.ap.cmd_set_mode(t_s, "RTL"))
+
+    def _altitude_z_nwu(self, alt: float) -> float:
+        """World z (up) of a command's altitude in self.frame; NaN stays NaN (keep the current one)."""
+        if not math.isfinite(alt):
+            return NAN
+        if self.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            home = self.v.ap.commander.home_nwu_m
+            return alt + (home[2] if home is not None else 0.0)
+        return alt - self.v.origin.alt_m
+
+    def _reposition(self, t_s: float, link: Link, p: Params) -> Outcome:
+        """DO_REPOSITION (MAVSDK goto_location): param1 ground speed (> 0 sets it), param2 bit 0
+        change to HOLD, param4 yaw [deg] (NaN: keep), lat/lon (NaN: here), altitude (NaN: keep)."""
+        if self.frame not in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                              M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            return Outcome(MavResult.UNSUPPORTED, f"DO_REPOSITION in frame {self.frame} is not supported")
+        lat, lon = p[4], p[5]
+        if math.isfinite(lat) and math.isfinite(lon) and not (lat == 0.0 and lon == 0.0):
+            if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+                return Outcome(MavResult.DENIED, f"DO_REPOSITION to lat {lat:g} lon {lon:g}: not a position")
+            n, e = geo.project(self.v.origin, lat, lon)
+            x, y = n, -e
+        else:
+            x = y = NAN
+        target = (x, y, self._altitude_z_nwu(p[6]))
+        yaw = ned.heading_nwu_from_ned(math.radians(p[3])) if math.isfinite(p[3]) else NAN
+        if math.isfinite(p[0]) and p[0] > 0:
+            self.v.ap.navigator.set_cruise_speed(p[0])
+        change_mode = math.isfinite(p[1]) and (int(p[1]) & M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) != 0
+        return Outcome(*self.v.ap.cmd_reposition(t_s, target, yaw, change_mode))
+
+    def _change_speed(self, t_s: float, link: Link, p: Params) -> Outcome:
+        """DO_CHANGE_SPEED: param1 speed type (0 air, 1 ground: the cruise speed; 2 climb, 3 descent: not
+        emulated, accepted as PX4 does), param2 speed [m/s] (-2: default, other negatives: unchanged)."""
+        if not (math.isfinite(p[0]) and math.isfinite(p[1])):
+            return Outcome(MavResult.DENIED, "DO_CHANGE_SPEED parameters must be finite")
+        if int(p[0]) in (0, 1):
+            if p[1] > 0:
+                self.v.ap.navigator.set_cruise_speed(p[1])
+            elif int(p[1]) == -2:
+                self.v.ap.navigator.set_cruise_speed(NAN)
+        return Outcome(MavResult.ACCEPTED)
+
+    def _mission_start(self, t_s: float, link: Link, p: Params) -> Outcome:
+        """MAV_CMD_MISSION_START: param1 first item (param2, the last one, is not emulated)."""
+        first = int(p[0]) if math.isfinite(p[0]) and p[0] >= 0 else 0
+        return Outcome(*self.v.ap.cmd_mission_start(t_s, first))
 
     def _land(self, t_s: float, link: Link, p: Params) -> Outcome:
         return Outcome(*self.v.ap.cmd_land(t_s))
@@ -130,10 +195,10 @@ class Commands:
         if not (math.isfinite(p[0]) and math.isfinite(p[1])):
             return Outcome(MavResult.DENIED, "SET_MESSAGE_INTERVAL parameters must be finite")
         mid, us = int(p[0]), float(p[1])
-        if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
-            return Outcome(MavResult.DENIED, "HEARTBEAT rate is fixed at 1 Hz")
+        if mid == M.MAVLINK_MSG_ID_HEARTBEAT:  # PX4 answers FAILED: not a stream it configures
+            return Outcome(MavResult.FAILED, "HEARTBEAT rate is fixed at 1 Hz")
         if mid not in telemetry.STREAMABLE:
-            return Outcome(MavResult.DENIED, f"SET_MESSAGE_INTERVAL: no message {mid} on this vehicle")
+            return Outcome(MavResult.FAILED, f"SET_MESSAGE_INTERVAL: no stream for message {mid} on this vehicle")
         result, reason = link.streams.set_interval(t_s, mid, us)
         if result == MavResult.ACCEPTED:
             self._wake(t_s)

@@ -16,9 +16,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 from arq_contracts.px4 import Px4Mode
 from arq_contracts.types import ImuSample
 
+from .. import geo
 from ..autopilot import Autopilot, OffboardSetpoint
-from . import parameters, setpoints, telemetry
+from ..gnss import GnssSample
+from . import inputs, parameters, setpoints, telemetry
 from .commands import STATUSTEXT_LEN, Commands
+from .mission import MissionManager
 from .links import SIGNING_KEY_BYTES, Link, for_us
 from .streams import DUE_EPS_S
 
@@ -53,7 +56,8 @@ class Px4Endpoint:
     STRICT_DEFAULT: ClassVar[bool] = False
 
     def __init__(self, autopilot: Autopilot, links: dict[str, str] | None = None, signing_key: bytes | None = None,
-                 link_timeout_s: float = 5.0, strict: bool | None = None):
+                 link_timeout_s: float = 5.0, strict: bool | None = None,
+                 origin: geo.GlobalOrigin = geo.DEFAULT_ORIGIN, has_gnss: bool = False):
         self.ap = autopilot
         links = links if links is not None else {"companion": "onboard", "gcs": "normal"}
         if signing_key is not None and len(signing_key) != SIGNING_KEY_BYTES:
@@ -64,8 +68,10 @@ class Px4Endpoint:
         self.strict = self.STRICT_DEFAULT if strict is None else bool(strict)
         self.log: list[EndpointLog] = []
         self.link_timeout_s = link_timeout_s
-        self.vehicle = telemetry.VehicleView(autopilot)
+        self.vehicle = telemetry.VehicleView(autopilot, origin=origin, has_gnss=has_gnss)
         self.commands = Commands(self.vehicle, self._log, self._wake)
+        self.mission = MissionManager(autopilot, origin, self._log)
+        self.params = parameters.ParamProtocol(autopilot, self._log)
         self._commander_events_sent = 0
         self._thrust_clip_logged_s = -math.inf
         self._not_offboard_logged_s = -math.inf
@@ -76,10 +82,22 @@ class Px4Endpoint:
             M.MAVLINK_MSG_ID_COMMAND_INT: self.commands.on_command_int,
             M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_set_position_target_local_ned,
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self._on_set_attitude_target,
-            M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self._on_param_request_list,
-            M.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self._on_param_request_read,
-            M.MAVLINK_MSG_ID_PARAM_SET: self._on_param_set,
+            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_set_position_target_global_int,
+            M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self.params.on_request_list,
+            M.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self.params.on_request_read,
+            M.MAVLINK_MSG_ID_PARAM_SET: self.params.on_set,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
+            M.MAVLINK_MSG_ID_PING: inputs.on_ping,
+            M.MAVLINK_MSG_ID_MANUAL_CONTROL: inputs.make_manual_control(autopilot),
+            M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self.mission.on_request_list,
+            M.MAVLINK_MSG_ID_MISSION_REQUEST: lambda t, lk, m, s: self.mission.on_request(t, lk, m, s, int_mode=False),
+            M.MAVLINK_MSG_ID_MISSION_REQUEST_INT: lambda t, lk, m, s: self.mission.on_request(t, lk, m, s, int_mode=True),
+            M.MAVLINK_MSG_ID_MISSION_COUNT: self.mission.on_count,
+            M.MAVLINK_MSG_ID_MISSION_ITEM: lambda t, lk, m, s: self.mission.on_item(t, lk, m, s, int_mode=False),
+            M.MAVLINK_MSG_ID_MISSION_ITEM_INT: lambda t, lk, m, s: self.mission.on_item(t, lk, m, s, int_mode=True),
+            M.MAVLINK_MSG_ID_MISSION_ACK: self.mission.on_ack,
+            M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: self.mission.on_clear_all,
+            M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self.mission.on_set_current,
         }
 
     @property
@@ -90,6 +108,10 @@ class Px4Endpoint:
     def update_sensors(self, imu: ImuSample) -> None:
         """Latest IMU sample for HIGHRES_IMU (the World calls this every control cycle)."""
         self.vehicle.imu = imu
+
+    def update_gnss(self, fix: GnssSample) -> None:
+        """Latest fix of the GNSS receiver, for GPS_RAW_INT and the GPS health bit."""
+        self.vehicle.gnss = fix
 
     def _log(self, t_s: float, link_id: str, text: str) -> None:
         self.log.append(EndpointLog(t_s, link_id, text))
@@ -176,6 +198,18 @@ class Px4Endpoint:
         if self._setpoint_result(t_s, link, result):
             self._accepted(t_s, link, OffboardSetpoint("trajectory", t_s, trajectory=result))
 
+    def _on_set_position_target_global_int(self, t_s: float, link: Link, msg, src) -> None:
+        if not for_us(msg.target_system, msg.target_component):
+            link.stats.ignored_other_target += 1
+            return
+        home = self.ap.commander.home_nwu_m
+        local = inputs.local_from_global_target(msg, self.vehicle.origin, home[2] if home is not None else None)
+        est = self.ap.estimate
+        result = local if isinstance(local, setpoints.Rejected) else setpoints.decode_position_target(
+            local, est.q_wxyz if est is not None else None)
+        if self._setpoint_result(t_s, link, result):
+            self._accepted(t_s, link, OffboardSetpoint("trajectory", t_s, trajectory=result))
+
     def _on_set_attitude_target(self, t_s: float, link: Link, msg, src) -> None:
         if not for_us(msg.target_system, msg.target_component):
             link.stats.ignored_other_target += 1
@@ -191,25 +225,7 @@ class Px4Endpoint:
             self._log(t_s, link.id, note)
         self._accepted(t_s, link, sp)
 
-    # --- parameters and time -----------------------------------------------------------------
-    def _on_param_request_list(self, t_s: float, link: Link, msg, src) -> None:
-        if for_us(msg.target_system, msg.target_component):
-            for m in parameters.request_list(link.mav, self.ap):
-                link.send(m)
-
-    def _on_param_request_read(self, t_s: float, link: Link, msg, src) -> None:
-        if for_us(msg.target_system, msg.target_component):
-            m = parameters.request_read(link.mav, self.ap, msg.param_id, msg.param_index)
-            if m is not None:
-                link.send(m)
-
-    def _on_param_set(self, t_s: float, link: Link, msg, src) -> None:
-        if for_us(msg.target_system, msg.target_component):
-            m = parameters.set_param(link.mav, self.ap, msg.param_id, msg.param_value,
-                                     lambda text: self._log(t_s, link.id, text))
-            if m is not None:
-                link.send(m)
-
+    # --- time ---------------------------------------------------------------------------------
     def _on_timesync(self, t_s: float, link: Link, msg, src) -> None:
         if msg.tc1 == 0:  # a request: answer with our clock (ns) and the requester's stamp
             link.send(link.mav.timesync_encode(int(t_s * 1e9), msg.ts1))
@@ -219,6 +235,7 @@ class Px4Endpoint:
         """Everything due by t_s: heartbeats, streams, STATUSTEXT for new autopilot events, replies."""
         if len(self.ap.commander.events) != self._commander_events_sent:  # called every physics step
             self._statustext()
+        self.mission.poll(t_s, self.links.values())
         out: list[tuple[str, bytes]] = []
         if t_s + DUE_EPS_S < self._next_any_due_s:
             for link in self.links.values():  # only replies / STATUSTEXT queued since the last poll
@@ -245,7 +262,7 @@ class Px4Endpoint:
             nxt = min(nxt, link.streams.next_event_s())
             if link.last_rx_s is not None and not link.lost_reported:
                 nxt = min(nxt, link.last_rx_s + self.link_timeout_s + 1e-6)
-        self._next_any_due_s = nxt
+        self._next_any_due_s = min(nxt, self.mission.next_event_s())
         return out
 
     def _statustext(self) -> None:

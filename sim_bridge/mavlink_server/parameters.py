@@ -1,19 +1,24 @@
 """The emulated PX4's parameters: one table (name, MAVLink type, how to read and set it, PX4's
 default and metadata bounds), and the PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET protocol.
 
-Values live where the emulator uses them (the commander's config, the airframe, the attitude
-controller); the table reads them from there, so what PARAM_VALUE reports is what the vehicle flies.
-`default`, `px4_min` and `px4_max` are PX4 main's parameter metadata (etc/extras/parameters.json of
-the SITL build in ../shared/px4-sitl); PX4 itself does not enforce the bounds on PARAM_SET, and the
-emulator takes any finite value >= 0 for its settable ones.
+Values live where the emulator uses them (the commander's config, the navigator's, the airframe, the
+attitude controller); the table reads them from there, so what PARAM_VALUE reports is what the vehicle
+flies. `default`, `px4_min` and `px4_max` are PX4 main's parameter metadata (etc/extras/parameters.json
+of the SITL build in ../shared/px4-sitl); `default` is None where PX4 SITL's multicopter airframe
+(rc.mc_defaults) overrides main's default, and the emulator then flies the SITL's value (NAV_ACC_RAD 2,
+RTL_RETURN_ALT 30, RTL_DESCEND_ALT 10). PX4 itself does not enforce the bounds on PARAM_SET; the
+emulator refuses values it cannot fly (negative times, ...) and answers with the value in force.
 
-Wire encoding: every value goes out as the float PARAM_VALUE.param_value; integers are C-cast
-(float(3) = 3.0), not PX4's bytewise encoding (the int32's bytes in the float's place). `wire_value`
-is the one place that changes.
+Wire encoding as PX4's (mavlink_parameters.cpp, PARAM_ENCODE_BYTEWISE in AUTOPILOT_VERSION): an
+INT32's four bytes travel in PARAM_VALUE.param_value's place (memcpy), so MAVProxy, MAVSDK and QGC
+read 1 as 1, and a PARAM_SET of an INT32 is decoded the same way. As PX4 main: PARAM_SET and
+PARAM_REQUEST_READ must name system 1 (not broadcast); an unknown name or index, or a PARAM_SET of the
+wrong type, is answered with PARAM_ERROR.
 """
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, replace
 from typing import Callable
 
@@ -22,7 +27,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from arq_contracts.px4 import ParamType
 
 from ..autopilot import Autopilot
-from .links import SYSTEM_ID
+from .links import COMPONENT_ID, SYSTEM_ID
 
 M = mavlink2
 Log = Callable[[str], None]
@@ -72,7 +77,41 @@ def _write_obl_act(ap: Autopilot, value: float) -> bool:
     return True
 
 
+def _navigator(field: str, lo: float = 0.0) -> tuple[Callable[[Autopilot], float], Callable[[Autopilot, float], bool]]:
+    """Read/write of a float >= lo in the navigator's config (NavigatorConfig.<field>)."""
+
+    def read(ap: Autopilot) -> float:
+        return getattr(ap.navigator.cfg, field)
+
+    def write(ap: Autopilot, value: float) -> bool:
+        if not (math.isfinite(value) and value >= lo):
+            return False
+        nav = ap.navigator
+        nav.cfg = replace(nav.cfg, **{field: float(value)})
+        if field == "cruise_xy_m_s":
+            nav.set_cruise_speed(value)
+        return True
+
+    return read, write
+
+
+def _manual(field: str, scale: float = 1.0) -> tuple[Callable[[Autopilot], float], Callable[[Autopilot, float], bool]]:
+    """Read/write of a float >= 0 in ManualConfig.<field> (PX4 unit = emulator unit / scale)."""
+
+    def read(ap: Autopilot) -> float:
+        return getattr(ap.cfg.manual, field) / scale
+
+    def write(ap: Autopilot, value: float) -> bool:
+        if not (math.isfinite(value) and value >= 0):
+            return False
+        ap.cfg = replace(ap.cfg, manual=replace(ap.cfg.manual, **{field: float(value) * scale}))
+        return True
+
+    return read, write
+
+
 _R, _I = ParamType.REAL32, ParamType.INT32
+_DEG = math.pi / 180.0
 #: The parameter table, in PARAM_VALUE index order.
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("COM_OF_LOSS_T", _R, *_commander("offboard_loss_timeout_s"), default=1.0, px4_min=0.0, px4_max=60.0),
@@ -85,13 +124,46 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MC_YAW_WEIGHT", _R, lambda ap: ap.att_ctl.yaw_weight, default=0.4, px4_min=0.0, px4_max=1.0),
     ParamSpec("MAV_SYS_ID", _I, lambda ap: float(SYSTEM_ID), default=1.0, px4_min=1.0, px4_max=250.0),
     ParamSpec("SYS_AUTOSTART", _I, lambda ap: float(SYS_AUTOSTART_SITL_X500), px4_min=0.0, px4_max=9999999.0),
+    # the navigator (missions, RTL, DO_REPOSITION) and the auto flight task
+    ParamSpec("MPC_XY_CRUISE", _R, *_navigator("cruise_xy_m_s", 0.1), default=5.0, px4_min=3.0, px4_max=20.0),
+    ParamSpec("MPC_XY_VEL_MAX", _R, lambda ap: ap.navigator.cfg.vel_max_xy_m_s, default=12.0, px4_min=0.0, px4_max=20.0),
+    ParamSpec("MPC_ACC_HOR", _R, *_navigator("acc_xy_m_s2", 0.1), default=3.0, px4_min=2.0, px4_max=15.0),
+    ParamSpec("MPC_Z_V_AUTO_UP", _R, *_navigator("vel_up_m_s", 0.1), default=3.0, px4_min=0.5, px4_max=8.0),
+    ParamSpec("MPC_Z_V_AUTO_DN", _R, *_navigator("vel_down_m_s", 0.1), default=1.5, px4_min=0.5, px4_max=4.0),
+    ParamSpec("MPC_ACC_UP_MAX", _R, *_navigator("acc_up_m_s2", 0.1), default=4.0, px4_min=2.0, px4_max=15.0),
+    ParamSpec("MPC_ACC_DOWN_MAX", _R, *_navigator("acc_down_m_s2", 0.1), default=3.0, px4_min=2.0, px4_max=15.0),
+    ParamSpec("MPC_TKO_SPEED", _R, *_navigator("takeoff_speed_m_s", 0.1), default=1.5, px4_min=1.0, px4_max=5.0),
+    ParamSpec("MPC_LAND_ALT1", _R, *_navigator("land_alt1_m"), default=10.0, px4_min=0.0, px4_max=122.0),
+    ParamSpec("MPC_LAND_ALT2", _R, *_navigator("land_alt2_m"), default=5.0, px4_min=0.0, px4_max=122.0),
+    ParamSpec("NAV_ACC_RAD", _R, *_navigator("acceptance_radius_m", 0.05), px4_min=0.05, px4_max=200.0),
+    ParamSpec("NAV_MC_ALT_RAD", _R, *_navigator("alt_acceptance_m", 0.05), default=0.8, px4_min=0.05, px4_max=200.0),
+    ParamSpec("RTL_RETURN_ALT", _R, *_navigator("rtl_return_alt_m"), px4_min=0.0),
+    ParamSpec("RTL_DESCEND_ALT", _R, *_navigator("rtl_descend_alt_m"), px4_min=0.0),
+    ParamSpec("RTL_LAND_DELAY", _R, *_navigator("rtl_land_delay_s", -1.0), default=0.0, px4_min=-1.0),
+    ParamSpec("RTL_MIN_DIST", _R, *_navigator("rtl_min_dist_m", 0.5), default=10.0, px4_min=0.5),
+    ParamSpec("RTL_CONE_ANG", _I, *_navigator("rtl_cone_deg"), default=45.0, px4_min=0.0, px4_max=90.0),
+    # POSCTL with MANUAL_CONTROL
+    ParamSpec("MPC_VEL_MANUAL", _R, *_manual("vel_xy_m_s"), default=10.0, px4_min=3.0, px4_max=20.0),
+    ParamSpec("MPC_Z_VEL_MAX_UP", _R, *_manual("vel_up_m_s"), default=3.0, px4_min=0.5, px4_max=8.0),
+    ParamSpec("MPC_Z_VEL_MAX_DN", _R, *_manual("vel_down_m_s"), default=1.5, px4_min=0.5, px4_max=4.0),
+    ParamSpec("MPC_MAN_Y_MAX", _R, *_manual("yaw_rate_rad_s", _DEG), default=150.0, px4_min=0.0, px4_max=400.0),
+    ParamSpec("COM_RC_LOSS_T", _R, *_manual("loss_timeout_s"), default=0.5, px4_min=0.0, px4_max=35.0),
 )
 INDEX: dict[str, int] = {p.name: i for i, p in enumerate(PARAMS)}
 
 
 def wire_value(spec: ParamSpec, value: float) -> float:
-    """PARAM_VALUE.param_value for a value of `spec` (C-cast for every type, see module docstring)."""
+    """PARAM_VALUE.param_value for a value of `spec`: a float as it is, an INT32's bytes (PX4's memcpy)."""
+    if spec.type == ParamType.INT32:
+        return struct.unpack("<f", struct.pack("<i", int(round(value))))[0]
     return float(value)
+
+
+def value_of_wire(spec: ParamSpec, wire: float) -> float:
+    """The value a PARAM_SET's param_value carries for `spec` (the inverse of wire_value)."""
+    if spec.type == ParamType.INT32:
+        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+    return float(wire)
 
 
 def param_value(mav: M.MAVLink, ap: Autopilot, index: int) -> M.MAVLink_message:
@@ -99,9 +171,19 @@ def param_value(mav: M.MAVLink, ap: Autopilot, index: int) -> M.MAVLink_message:
     return mav.param_value_encode(spec.name.encode(), wire_value(spec, spec.read(ap)), spec.type, len(PARAMS), index)
 
 
+def param_error(mav: M.MAVLink, src: tuple[int, int], error: int, name: str = "", index: int = -1) -> M.MAVLink_message:
+    """PARAM_ERROR (PX4 main): the name, or the index when the request gave one."""
+    return mav.param_error_encode(src[0], src[1], name.encode()[:16], index, error)
+
+
 def _param_id(raw: str | bytes) -> str:
     pid = raw if isinstance(raw, str) else raw.decode(errors="replace")
     return pid.rstrip("\x00")
+
+
+def addressed(target_system: int, target_component: int) -> bool:
+    """PX4's parameter rule: system 1 exactly (no broadcast), component 1 or 0 (MAV_COMP_ID_ALL)."""
+    return target_system == SYSTEM_ID and target_component in (0, COMPONENT_ID)
 
 
 def request_list(mav: M.MAVLink, ap: Autopilot) -> list[M.MAVLink_message]:
@@ -109,23 +191,56 @@ def request_list(mav: M.MAVLink, ap: Autopilot) -> list[M.MAVLink_message]:
     return [param_value(mav, ap, i) for i in range(len(PARAMS))]
 
 
-def request_read(mav: M.MAVLink, ap: Autopilot, param_id: str | bytes, param_index: int) -> M.MAVLink_message | None:
-    """PARAM_REQUEST_READ by index (if in range) or else by name; None if neither names a parameter."""
-    if 0 <= param_index < len(PARAMS):
-        return param_value(mav, ap, param_index)
-    i = INDEX.get(_param_id(param_id))
-    return None if i is None else param_value(mav, ap, i)
+def request_read(mav: M.MAVLink, ap: Autopilot, param_id: str | bytes, param_index: int,
+                 src: tuple[int, int] = (0, 0)) -> M.MAVLink_message:
+    """PARAM_REQUEST_READ by index (>= 0) or else by name; PARAM_ERROR DOES_NOT_EXIST if neither names one."""
+    if param_index >= 0:
+        if param_index < len(PARAMS):
+            return param_value(mav, ap, param_index)
+        return param_error(mav, src, M.MAV_PARAM_ERROR_DOES_NOT_EXIST, index=param_index)
+    name = _param_id(param_id)
+    i = INDEX.get(name)
+    return param_value(mav, ap, i) if i is not None else param_error(mav, src, M.MAV_PARAM_ERROR_DOES_NOT_EXIST, name)
 
 
-def set_param(mav: M.MAVLink, ap: Autopilot, param_id: str | bytes, value: float, log: Log) -> M.MAVLink_message | None:
+def set_param(mav: M.MAVLink, ap: Autopilot, param_id: str | bytes, value: float, log: Log,
+              param_type: int | None = None, src: tuple[int, int] = (0, 0)) -> M.MAVLink_message:
     """PARAM_SET: apply what the table allows and answer with the value now in force (PX4 answers a
-    refused set the same way); an unknown name gets no answer."""
+    refused set the same way); an unknown name or a type that is not the parameter's gets PARAM_ERROR."""
     name = _param_id(param_id)
     i = INDEX.get(name)
     if i is None:
         log(f"PARAM_SET {name}: unknown parameter, ignored")
-        return None
+        return param_error(mav, src, M.MAV_PARAM_ERROR_DOES_NOT_EXIST, name)
     spec = PARAMS[i]
-    if spec.write is None or not spec.write(ap, value):
-        log(f"PARAM_SET {name}={value}: read-only or invalid here, unchanged")
+    if param_type is not None and param_type not in (ParamType.INT32, ParamType.REAL32):
+        return param_error(mav, src, M.MAV_PARAM_ERROR_TYPE_UNSUPPORTED, name)
+    if param_type is not None and param_type != spec.type:
+        log(f"PARAM_SET {name}: type {param_type} is not the parameter's ({int(spec.type)}), ignored")
+        return param_error(mav, src, M.MAV_PARAM_ERROR_TYPE_MISMATCH, name)
+    v = value_of_wire(spec, value)
+    if spec.write is None or not spec.write(ap, v):
+        log(f"PARAM_SET {name}={v:g}: read-only or invalid here, unchanged")
     return param_value(mav, ap, i)
+
+
+class ParamProtocol:
+    """PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET handlers `(t_s, link, msg, src)`."""
+
+    def __init__(self, ap: Autopilot, log: Callable[[float, str, str], None]):
+        self.ap = ap
+        self._log = log
+
+    def on_request_list(self, t_s: float, link, msg, src: tuple[int, int]) -> None:
+        if addressed(msg.target_system, msg.target_component):
+            for m in request_list(link.mav, self.ap):
+                link.send(m)
+
+    def on_request_read(self, t_s: float, link, msg, src: tuple[int, int]) -> None:
+        if addressed(msg.target_system, msg.target_component):
+            link.send(request_read(link.mav, self.ap, msg.param_id, msg.param_index, src))
+
+    def on_set(self, t_s: float, link, msg, src: tuple[int, int]) -> None:
+        if addressed(msg.target_system, msg.target_component):
+            link.send(set_param(link.mav, self.ap, msg.param_id, msg.param_value,
+                                lambda text: self._log(t_s, link.id, text), msg.param_type, src))

@@ -9,7 +9,10 @@ from arq_contracts.px4 import MavResult
 
 M = mavlink2
 
-#: PX4's "onboard" (companion) stream set and rates [Hz]; HEARTBEAT is always 1 Hz.
+#: PX4's "onboard" (companion) stream set and rates [Hz] (mavlink_main.cpp, MAVLINK_MODE_ONBOARD), for
+#: the messages the emulator has; HEARTBEAT is always 1 Hz. GPS_RAW_INT is "unlimited" on PX4 (every new
+#: fix): here the receiver's 10 Hz; without a receiver it sends nothing, as PX4. MISSION_CURRENT (1 Hz,
+#: and on change) is the mission manager's, not a stream (mission.py).
 ONBOARD_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_ATTITUDE: 100.0,
     M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
@@ -21,8 +24,13 @@ ONBOARD_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYS_STATUS: 5.0,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 10.0,
+    M.MAVLINK_MSG_ID_VFR_HUD: 10.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    M.MAVLINK_MSG_ID_PING: 1.0,
 }
-#: PX4's "normal" (ground station) set, lower rates.
+#: PX4's "normal" (ground station) set, lower rates (MAVLINK_MODE_NORMAL).
 NORMAL_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_ATTITUDE: 15.0,
     M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
@@ -34,6 +42,11 @@ NORMAL_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    M.MAVLINK_MSG_ID_PING: 0.1,
 }
 PROFILES = {"onboard": ONBOARD_RATES_HZ, "normal": NORMAL_RATES_HZ}
 #: Fastest rate SET_MESSAGE_INTERVAL can ask for.

@@ -15,22 +15,27 @@ from pymavlink.dialects.v20 import common as mavlink2
 from arq_contracts.px4 import MavFrame, ModeFlag, PositionTargetIgnore, Px4Mode
 from arq_contracts.types import ImuSample
 
-from .. import ned
+from .. import geo, ned
 from ..autopilot import Autopilot
 from ..autopilot import qmath as qm
+from ..autopilot.navigator import Phase
+from ..gnss import GnssSample
 
 M = mavlink2
 NAN = float("nan")
 
-#: SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR_*) present and enabled.
-SENSORS_PRESENT = (
+#: SYS_STATUS: the sensors PX4's health report always has present (its fillOutComponent).
+SENSORS_ALWAYS_PRESENT = (
     M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
-    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_VISION_POSITION
-    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    | M.MAV_SYS_STATUS_SENSOR_YAW_POSITION | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_PREARM_CHECK
+    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_BATTERY
 )
+#: Components PX4 reports healthy without ever setting them present (no failure reported).
+SENSORS_HEALTH_ONLY = (
+    M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | M.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE | M.MAV_SYS_STATUS_RECOVERY_SYSTEM
+)
+#: What the emulated battery reports: 4S at 16.0 V, 12.00 A, 90 % (constant: no discharge model).
+BATTERY_V, BATTERY_CA, BATTERY_PCT = 16.0, 1200, 90
 #: HIGHRES_IMU.fields_updated: all 13 fields (acc, gyro, mag, abs/diff pressure, altitude, temperature).
 HIGHRES_ALL_FIELDS = (1 << 13) - 1
 #: Earth's field in the world frame [G], NWU (~0.21 G north, 0.43 G down).
@@ -43,10 +48,19 @@ _MANUAL_MODES = (Px4Mode.POSCTL, Px4Mode.ALTCTL, Px4Mode.MANUAL, Px4Mode.STABILI
 
 @dataclass
 class VehicleView:
-    """What the builders read: the autopilot and the latest IMU sample (the World sets it)."""
+    """What the builders read: the autopilot, the latest IMU sample and GNSS fix (the World sets them),
+    the global origin of the local frame (EKF2's), whether the vehicle has a GNSS receiver."""
 
     ap: Autopilot
     imu: ImuSample | None = None
+    origin: geo.GlobalOrigin = geo.DEFAULT_ORIGIN
+    gnss: GnssSample | None = None
+    has_gnss: bool = False
+    ping_seq: int = 0
+
+    def home_alt_m(self) -> float | None:
+        h = self.ap.commander.home_nwu_m
+        return None if h is None else self.origin.alt_m + h[2]
 
 
 Builder = Callable[[M.MAVLink, VehicleView, float], "M.MAVLink_message | None"]
@@ -160,28 +174,49 @@ def position_target_local_ned(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.M
     )
 
 
+def _gnss_ok(v: VehicleView) -> bool:
+    g = v.gnss
+    return g is not None and g.fix_type >= 3
+
+
 def sys_status(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    """The sensor bits as PX4's SYS_STATUS stream fills them from its health report: present when the
+    component exists, healthy unless it reports a failure, enabled when present or failing. GPS is
+    present only while a fix is fused (never with motion capture alone), RC only with MANUAL_CONTROL
+    input (missing RC is a warning, as on PX4 SITL), the local position estimate is XY_POSITION_CONTROL."""
     c = v.ap.commander
     est = v.ap.estimate
     est_ok = est is not None and est.valid
-    # Subsystems we do not have are reported healthy-but-absent (no geofence: MAVProxy would
-    # otherwise announce a "fence breach" on every connect).
-    health = SENSORS_PRESENT | M.MAV_SYS_STATUS_GEOFENCE
-    if not est_ok:
-        health &= ~(M.MAV_SYS_STATUS_SENSOR_VISION_POSITION | M.MAV_SYS_STATUS_PREARM_CHECK)
-    if not c.landed and not c.armed:
-        health &= ~M.MAV_SYS_STATUS_PREARM_CHECK
-    # load 25 %, battery 16.0 V, 12.00 A, 90 %
-    return mav.sys_status_encode(SENSORS_PRESENT, SENSORS_PRESENT, health, 250, 16000, 1200, 90, 0, 0, 0, 0, 0, 0)
+    present = SENSORS_ALWAYS_PRESENT | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    health = SENSORS_ALWAYS_PRESENT | SENSORS_HEALTH_ONLY
+    if est_ok:
+        health |= M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    if v.has_gnss:
+        if _gnss_ok(v):
+            present |= M.MAV_SYS_STATUS_SENSOR_GPS
+            health |= M.MAV_SYS_STATUS_SENSOR_GPS
+    else:
+        health |= M.MAV_SYS_STATUS_SENSOR_GPS  # not required: no failure to report
+    m = v.ap.manual
+    if m is not None and t_s - m.t_s <= v.ap.cfg.manual.loss_timeout_s:
+        present |= M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+        health |= M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+    components = present | SENSORS_HEALTH_ONLY | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+    enabled = present | (components & ~health)
+    if est_ok and (c.landed or c.armed):
+        health |= M.MAV_SYS_STATUS_PREARM_CHECK
+    return mav.sys_status_encode(present, enabled, health, 250, int(BATTERY_V * 1000), BATTERY_CA, BATTERY_PCT,
+                                 0, 0, 0, 0, 0, 0)
 
 
 def extended_sys_state(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
     c = v.ap.commander
-    if c.landed:
+    phase = v.ap.navigator.phase if c.mode in (Px4Mode.MISSION, Px4Mode.RTL) else None
+    if c.landed and not (c.armed and phase == Phase.TAKEOFF):
         ls = M.MAV_LANDED_STATE_ON_GROUND
-    elif c.mode == Px4Mode.TAKEOFF:
+    elif c.mode == Px4Mode.TAKEOFF or phase == Phase.TAKEOFF:
         ls = M.MAV_LANDED_STATE_TAKEOFF
-    elif c.mode == Px4Mode.LAND:
+    elif c.mode == Px4Mode.LAND or phase == Phase.LAND:
         ls = M.MAV_LANDED_STATE_LANDING
     else:
         ls = M.MAV_LANDED_STATE_IN_AIR
@@ -193,14 +228,95 @@ def home_position(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_messa
     if h is None:
         return None
     p = ned.ned_from_nwu(h)
-    # No GNSS indoors: a local home (lat/lon 0, altitude 0 mm AMSL), as PX4 reports with mocap only.
-    return mav.home_position_encode(0, 0, 0, p[0], p[1], p[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(t_s * 1e6))
+    lat, lon, alt = geo.global_from_ned(v.origin, p)
+    return mav.home_position_encode(_e7(lat), _e7(lon), int(round(alt * 1000.0)), p[0], p[1], p[2], [1.0, 0.0, 0.0, 0.0],
+                                    0.0, 0.0, 0.0, int(t_s * 1e6))
+
+
+def _e7(deg: float) -> int:
+    return int(round(deg * 1e7))
+
+
+def _cdeg_heading(yaw_ned_rad: float) -> int:
+    """A heading as PX4 sends it: degrees(wrap_2pi(h)) * 100 (0..35999)."""
+    return int(math.degrees(yaw_ned_rad % (2.0 * math.pi)) * 100.0) % 36000
+
+
+def global_position_int(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
+    """The estimate in WGS84 about the origin (EKF2 publishes it once it has an origin), velocities NED
+    [cm/s], altitude above home."""
+    e = v.ap.estimate
+    if e is None:
+        return None
+    p = ned.ned_from_nwu(e.pos_nwu_m)
+    vel = ned.ned_from_nwu(e.vel_nwu_m_s)
+    lat, lon, alt = geo.global_from_ned(v.origin, p)
+    home_alt = v.home_alt_m()
+    rel = alt - (home_alt if home_alt is not None else 0.0)
+    hdg = _cdeg_heading(ned.heading_ned_from_nwu(qm.yaw_of(e.q_wxyz)))
+    return mav.global_position_int_encode(_ms(t_s), _e7(lat), _e7(lon), int(alt * 1000.0), int(rel * 1000.0),
+                                          int(vel[0] * 100.0), int(vel[1] * 100.0), int(vel[2] * 100.0), hdg)
+
+
+def gps_global_origin(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    o = v.origin
+    return mav.gps_global_origin_encode(_e7(o.lat_deg), _e7(o.lon_deg), int(round(o.alt_m * 1000.0)), 0)
+
+
+def gps_raw_int(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
+    """The GNSS receiver's latest fix (None without a receiver, as PX4 without sensor_gps). time_usec is
+    the time since boot (PX4 SITL sends 0 without UTC, which leaves pymavlink's mavsummarize no order)."""
+    g = v.gnss
+    if g is None:
+        return None
+    lat, lon, alt = geo.global_from_ned(v.origin, ned.ned_from_nwu(g.pos_nwu_m))
+    vn, ve, _ = ned.ned_from_nwu(g.vel_nwu_m_s)
+    speed = math.hypot(vn, ve)
+    cog = _cdeg_heading(math.atan2(ve, vn)) if speed > 0.0 else 0
+    alt_mm = int(round(alt * 1000.0))
+    return mav.gps_raw_int_encode(int(g.t_s * 1e6), g.fix_type, _e7(lat), _e7(lon), alt_mm, int(g.hdop * 100),
+                                  int(g.vdop * 100), int(speed * 100.0), cog, g.satellites, alt_mm,
+                                  int(g.eph_m * 1000), int(g.epv_m * 1000), int(g.speed_acc_m_s * 1000), 0, 0)
+
+
+def vfr_hud(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
+    """PX4's VFR_HUD for a multicopter: no airspeed sensor (NaN), ground speed, heading [deg], throttle
+    = thrust setpoint magnitude [%] when armed, AMSL altitude of the estimate, climb rate."""
+    e = v.ap.estimate
+    if e is None:
+        return None
+    vel = ned.ned_from_nwu(e.vel_nwu_m_s)
+    heading = int(math.degrees(ned.heading_ned_from_nwu(qm.yaw_of(e.q_wxyz)) % (2.0 * math.pi))) % 360
+    throttle = int(100.0 * abs(float(v.ap.thrust_sp_norm))) if v.ap.commander.armed else 0
+    alt = v.origin.alt_m + float(e.pos_nwu_m[2])
+    return mav.vfr_hud_encode(NAN, math.hypot(vel[0], vel[1]), heading, throttle, alt, -vel[2])
+
+
+def battery_status(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    """PX4's BATTERY_STATUS without cell voltages: the pack voltage in the first cell, the rest unknown."""
+    voltages = [int(BATTERY_V * 1000)] + [0xFFFF] * 9
+    return mav.battery_status_encode(0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 0x7FFF, voltages,
+                                     BATTERY_CA, -1, -1, BATTERY_PCT, 0, M.MAV_BATTERY_CHARGE_STATE_OK, [0] * 4, 0, 0)
+
+
+def ping(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
+    """PX4's PING stream: a request to every system (target 0/0), sequence counting up."""
+    v.ping_seq = (v.ping_seq + 1) & 0xFFFFFFFF
+    return mav.ping_encode(int(t_s * 1e6), v.ping_seq, 0, 0)
+
+
+#: AUTOPILOT_VERSION.capabilities: PX4 SITL's, less MAVLink FTP and flight termination (not emulated).
+CAPABILITIES = (
+    M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+)
 
 
 def autopilot_version(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
-    caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-            | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-            | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
+    caps = CAPABILITIES
     return mav.autopilot_version_encode(caps, PX4_VERSION, PX4_VERSION, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
                                         PX4_VERSION_UID)
 
@@ -217,6 +333,12 @@ STREAMABLE: dict[int, Builder] = {
     M.MAVLINK_MSG_ID_SYS_STATUS: sys_status,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state,
     M.MAVLINK_MSG_ID_HOME_POSITION: home_position,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: gps_raw_int,
+    M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: gps_global_origin,
+    M.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: battery_status,
+    M.MAVLINK_MSG_ID_PING: ping,
 }
 #: Messages a client can ask for once (MAV_CMD_REQUEST_MESSAGE): the streams, the heartbeat, the version.
 REQUESTABLE: dict[int, Builder] = {

@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import common as M
 from arq_contracts.errors import UserError
 from companion.hall.codec import decode_all
 from sim_bridge.autopilot import AutopilotConfig, CommanderConfig
+from sim_bridge.geo import DEFAULT_ORIGIN
 from sim_bridge.lockstep import Lockstep
 
 
@@ -151,7 +152,8 @@ def test_takeoff_command_climbs_then_holds_and_land_lands():
     assert acks[-1] == (M.MAV_CMD_NAV_TAKEOFF, M.MAV_RESULT_TEMPORARILY_REJECTED)  # disarmed
     assert any("disarmed" in t for t in texts)  # PX4 says why
     cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-    cmd(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), 1.2)
+    # param7 is AMSL (PX4): home is on the floor at the origin, PX4 SITL's home altitude
+    cmd(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), DEFAULT_ORIGIN.alt_m + 1.2)
     assert acks[-1] == (M.MAV_CMD_NAV_TAKEOFF, M.MAV_RESULT_ACCEPTED)
     assert ls.autopilot.commander.mode == "TAKEOFF"
     for _ in range(60):

@@ -6,6 +6,7 @@ from pymavlink.dialects.v20 import common as M
 
 from arq_contracts.types import ImuSample
 from sim_bridge.autopilot import Airframe, Autopilot, Estimate
+from sim_bridge.gnss import GnssSample
 from sim_bridge.mavlink_server import ONBOARD_RATES_HZ, Px4Endpoint
 
 AF = Airframe(mass_kg=1.4, inertia_diag_kg_m2=(0.012, 0.013, 0.022), arm_length_m=0.19, c_tau_m=0.016,
@@ -15,9 +16,10 @@ AF = Airframe(mass_kg=1.4, inertia_diag_kg_m2=(0.012, 0.013, 0.022), arm_length_
 class Rig:
     """An endpoint around a real Autopilot fed a fixed estimate, and a pymavlink 'client'."""
 
-    def __init__(self, key: bytes | None = None, pos=(0.0, 0.0, 0.0)):
+    def __init__(self, key: bytes | None = None, pos=(0.0, 0.0, 0.0), gnss: bool = False):
         self.ap = Autopilot(AF)
-        self.ep = Px4Endpoint(self.ap, links={"companion": "onboard", "gcs": "normal"}, signing_key=key)
+        self.ep = Px4Endpoint(self.ap, links={"companion": "onboard", "gcs": "normal"}, signing_key=key, has_gnss=gnss)
+        self.gnss = gnss
         self.cli = M.MAVLink(None, 255, 190)
         if key is not None:
             self.cli.signing.secret_key = key
@@ -32,6 +34,8 @@ class Rig:
         est = Estimate(t, self.pos, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), True)
         self.ap.update(t, est, None)
         self.ep.update_sensors(ImuSample(t, (0.0, 0.0, 9.81), (0.0, 0.0, 0.0)))
+        if self.gnss and abs(t * 10 - round(t * 10)) < 1e-6:  # a 10 Hz receiver
+            self.ep.update_gnss(GnssSample(t, self.pos, (0.0, 0.0, 0.0), 3, 10, 0.4, 0.5, 0.05, 0.7, 1.1))
         new = []
         for lid, data in self.ep.poll(t):
             if lid == "companion":
@@ -72,7 +76,7 @@ def test_heartbeat_identifies_a_px4_quadrotor_in_posctl():
 
 
 def test_default_onboard_stream_rates():
-    r = Rig()
+    r = Rig(gnss=True)  # GPS_RAW_INT needs a receiver
     msgs = r.run(10.0)
     counts = {}
     for m in msgs:
@@ -92,7 +96,7 @@ def test_set_message_interval_raises_disables_and_restores_rates():
     assert of_type(r.run(r.t + 1.0), "ATTITUDE_QUATERNION") == []
     assert r.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 0) == M.MAV_RESULT_ACCEPTED
     assert len(of_type(r.run(r.t + 1.0), "ATTITUDE_QUATERNION")) == pytest.approx(50, abs=1)
-    assert r.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1000) == M.MAV_RESULT_DENIED
+    assert r.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1000) == M.MAV_RESULT_FAILED  # as PX4 SITL answers
 
 
 def test_commands_other_targets_unknown_commands_and_requests():
@@ -129,7 +133,7 @@ def test_malformed_truncated_and_unknown_input_keeps_the_endpoint_running():
     r.ep.receive(0.0, pkt[:7], "companion")  # truncated: the rest comes in the next datagram/read
     r.ep.receive(0.0, pkt[7:], "companion")
     assert r.ap.commander.armed
-    r.send(r.cli.mission_request_list_encode(1, 1))  # valid MAVLink, not handled
+    r.send(r.cli.debug_encode(0, 1, 2.0))  # valid MAVLink, not handled
     assert r.ep.links["companion"].stats.rx_unknown >= 1
     assert len(of_type(r.run(r.t + 1.0), "HEARTBEAT")) == 1
 

@@ -1,6 +1,7 @@
 """The pieces of the emulated PX4's MAVLink module: parameter table, command table, stream schedule,
 setpoint decoding, strict mode."""
 import math
+import struct
 
 import pytest
 from pymavlink.dialects.v20 import common as M
@@ -62,8 +63,9 @@ def test_param_set_applies_what_the_table_allows_and_answers_the_value_in_force(
             if m.get_type() == "PARAM_VALUE"] == []
     assert sum("read-only or invalid" in e.text for e in ep.log) == 2
     (pv,) = [m for m in replies(ep, CLI.param_request_read_encode(1, 1, b"MAV_SYS_ID", -1)) if m.get_type() == "PARAM_VALUE"]
-    assert (pv.param_value, pv.param_type, pv.param_index, pv.param_count) == (
-        1.0, M.MAV_PARAM_TYPE_INT32, parameters.INDEX["MAV_SYS_ID"], len(parameters.PARAMS))
+    # PX4's bytewise encoding: the int32 1's bytes in the float's place (not the C-cast 1.0)
+    assert (struct.pack("<f", pv.param_value), pv.param_type, pv.param_index, pv.param_count) == (
+        struct.pack("<i", 1), M.MAV_PARAM_TYPE_INT32, parameters.INDEX["MAV_SYS_ID"], len(parameters.PARAMS))
 
 
 # --- commands ----------------------------------------------------------------------------------
