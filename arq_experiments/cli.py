@@ -20,6 +20,15 @@ def _autopilot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--px4", metavar="DIR", type=nonempty, help="PX4 SITL build folder (bin/px4 + etc/; default $ARQ_PX4_DIR)")
 
 
+def _origin(text: str):
+    from sim_bridge.geo import parse_origin
+
+    try:
+        return parse_origin(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = CliParser(prog="arq-sim", description="ARQ/Quad simulator: validation, experiments, emulated PX4.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -61,6 +70,12 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--px4", metavar="DIR", type=nonempty, help="PX4 SITL build folder (bin/px4 + etc/; default $ARQ_PX4_DIR)")
     sv.add_argument("--px4-log", metavar="DIR", type=nonempty,
                     help="with --autopilot px4: put PX4's run folder (console, ULog) under DIR")
+    sv.add_argument("--origin", metavar="LAT,LON,ALT", type=_origin, default="47.397742,8.545594,488",
+                    help="global position of the world's origin (EKF2's origin: GLOBAL_POSITION_INT, missions), "
+                         "degrees and m AMSL; default PX4 SITL's home")
+    sv.add_argument("--gnss", choices=["on", "off"], default="on",
+                    help="an emulated GNSS receiver, as PX4 SITL's (on, the default: GPS_RAW_INT, the GPS health bit "
+                         "MAVSDK and QGC wait for); off: PX4 with motion capture only")
     add_handler(sv, "sim_bridge.serve:cli_serve")
 
     e = sub.add_parser("experiment", help="flight experiments of Section V-B/V-C in lockstep")

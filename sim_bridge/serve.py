@@ -643,8 +643,12 @@ def build_server(args: argparse.Namespace) -> Server:
     if gcs is not None:
         link_profiles["gcs"] = "normal"
     # real time has CPU to spare: hand Hall frames to the pty every 2 ms even while the arms are still
+    from .geo import DEFAULT_ORIGIN
+    from .gnss import GnssConfig
+
     world = World(WorldConfig(robot=args.robot, walls=tuple(walls), seed=args.seed, links=link_profiles, signing_key=key,
-                              hall_idle_s=0.002))
+                              hall_idle_s=0.002, origin=getattr(args, "origin", None) or DEFAULT_ORIGIN,
+                              gnss=GnssConfig(enabled=getattr(args, "gnss", "on") == "on")))
     if key is not None:
         # signing timestamps count 10 us since 2015-01-01 UTC, as PX4's do: pymavlink (and PX4) drop a
         # new stream more than 60 s older than their own clock, so the emulator must not start at 1

@@ -24,6 +24,10 @@ from .position import NAN, NAN3, PositionControl, PositionGains, TrajectorySetpo
 from .sensors import Estimate
 
 
+#: POSCTL: below this speed [m/s] a released stick locks the position (above it the vehicle brakes).
+BRAKED_M_S = 0.3
+
+
 @dataclass(frozen=True)
 class ManualConfig:
     """POSCTL with MANUAL_CONTROL sticks (PX4's manual position flight task, without its smoothing)."""
@@ -319,14 +323,17 @@ class Autopilot:
         yaw_in = m.yaw if abs(m.yaw) > dz else 0.0
         pos = [hp[0], hp[1], hp[2]]
         vel = [0.0, 0.0, 0.0]
+        v_est = est.vel_nwu_m_s
         if pitch or roll:
             c, s_ = math.cos(yaw), math.sin(yaw)
             fwd, right = pitch * mc.vel_xy_m_s, roll * mc.vel_xy_m_s
             vel[0], vel[1] = fwd * c + right * s_, fwd * s_ - right * c  # NWU: right is -left
-            pos[0] = pos[1] = NAN
+        if pitch or roll or math.hypot(v_est[0], v_est[1]) > BRAKED_M_S:
+            pos[0] = pos[1] = NAN  # fly the stick velocity, or brake to 0; the position locks once stopped
             hp[0], hp[1] = est.pos_nwu_m[0], est.pos_nwu_m[1]
         if thr:
             vel[2] = thr * (mc.vel_up_m_s if thr > 0 else mc.vel_down_m_s)
+        if thr or abs(v_est[2]) > BRAKED_M_S:
             pos[2] = NAN
             hp[2] = est.pos_nwu_m[2]
         yaw_sp, yaw_rate = (hold.yaw_rad if math.isfinite(hold.yaw_rad) else yaw), NAN
