@@ -346,7 +346,7 @@ class MissionManager:
                 self._ack(link, src, M.MAV_MISSION_NO_SPACE)
                 return
             if n == 0:
-                self._commit(t_s, MissionType(mt), [])
+                self._commit(t_s, MissionType(mt), [], link.id)
                 self._ack(link, src, M.MAV_MISSION_ACCEPTED)
                 return
             tr.state, tr.seq, tr.count, tr.buf = "getlist", 0, n, []
@@ -405,16 +405,16 @@ class MissionManager:
             self._request(t_s)
             return
         self._idle()
-        self._commit(t_s, MissionType(tr.mission_type), tr.buf)
+        self._commit(t_s, MissionType(tr.mission_type), tr.buf, link.id)
         self._ack(link, src, M.MAV_MISSION_ACCEPTED)
 
-    def _commit(self, t_s: float, mission_type: MissionType, items: list[Item]) -> None:
+    def _commit(self, t_s: float, mission_type: MissionType, items: list[Item], link_id: str = "") -> None:
         self.store[mission_type] = list(items)
         if mission_type == MissionType.MISSION:
             current = next((i for i, it in enumerate(items) if it.current), 0)
             self.ap.navigator.set_mission(nav_items(items, self.origin), current)
             self._sent_current = None
-        self._log(t_s, "", f"{mission_type.name.lower()}: {len(items)} items stored")
+        self._log(t_s, link_id, f"{mission_type.name.lower()}: {len(items)} items stored")
 
     def on_clear_all(self, t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
         if not self._for_us(msg):
@@ -426,7 +426,7 @@ class MissionManager:
         self.tr.mission_type = mt
         kinds = list(MAX_COUNT) if mt == MissionType.ALL else ([MissionType(mt)] if mt in MAX_COUNT else [])
         for k in kinds:
-            self._commit(t_s, k, [])
+            self._commit(t_s, k, [], link.id)
         self._ack(link, src, M.MAV_MISSION_ACCEPTED, mt)
 
     def on_set_current(self, t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
