@@ -1,5 +1,8 @@
-"""An emulated GNSS receiver, as PX4 SITL's simulated GPS (SIH): ground truth plus white noise at
-`rate_hz`, a 3D fix with a fixed satellite count and accuracies.
+"""An emulated GNSS receiver, as PX4 SITL's simulated GPS (SIH): ground truth plus an error at
+`rate_hz`, a 3D fix with a fixed satellite count and accuracies. The position error is what a receiver
+shows: a slowly wandering offset (first-order Gauss-Markov, `sigma_h_m` / `sigma_v_m` with correlation
+time `tau_s`) plus millimetre white noise, so consecutive fixes differ by millimetres to centimetres and a track's length
+(pymavlink's mavsummarize, mavflighttime) is the distance flown, not the noise.
 
 Why the emulated PX4 has one: MAVSDK (and QGroundControl) judge a global position usable only when
 SYS_STATUS reports a present, enabled and healthy GPS, and PX4 sets that bit only while EKF2 fuses
@@ -24,8 +27,10 @@ import numpy as np
 class GnssConfig:
     enabled: bool = False
     rate_hz: float = 10.0  # PX4 SIH's GPS
-    sigma_h_m: float = 0.3  # horizontal noise per sample, each axis
+    sigma_h_m: float = 0.3  # horizontal wandering error, each axis (1 sigma)
     sigma_v_m: float = 0.5
+    tau_s: float = 120.0  # its correlation time
+    sigma_white_m: float = 0.005  # white noise on top, each axis (epoch to epoch, as a receiver's carrier-smoothed fix)
     sigma_vel_m_s: float = 0.05
     satellites: int = 10  # what PX4 SITL reports
     hdop: float = 0.7
@@ -34,6 +39,8 @@ class GnssConfig:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and 0.1 <= self.rate_hz <= 100.0):
             raise ValueError(f"GNSS rate must be 0.1..100 Hz, got {self.rate_hz!r}")
+        if not (math.isfinite(self.tau_s) and self.tau_s > 0):
+            raise ValueError(f"GNSS error correlation time must be > 0 s, got {self.tau_s!r}")
 
 
 @dataclass(frozen=True)
@@ -63,6 +70,10 @@ class GnssModel:
         self.rng = rng
         self._period_s = 1.0 / cfg.rate_hz
         self._next_s = 0.0
+        self._a = math.exp(-self._period_s / cfg.tau_s)
+        sig = (cfg.sigma_h_m, cfg.sigma_h_m, cfg.sigma_v_m)
+        self._sig = sig
+        self._bias = [s_ * float(rng.standard_normal()) for s_ in sig]  # stationary from the start
 
     def sample(self, t_s: float, pos_nwu_m, vel_nwu_m_s) -> GnssSample | None:
         if t_s + 1e-9 < self._next_s:
@@ -71,9 +82,10 @@ class GnssModel:
         if self._next_s <= t_s:
             self._next_s = t_s + self._period_s
         c = self.cfg
-        n = self.rng.standard_normal(6)
-        p = (float(pos_nwu_m[0]) + c.sigma_h_m * n[0], float(pos_nwu_m[1]) + c.sigma_h_m * n[1],
-             float(pos_nwu_m[2]) + c.sigma_v_m * n[2])
-        v = tuple(float(vel_nwu_m_s[i]) + c.sigma_vel_m_s * n[3 + i] for i in range(3))
+        n = self.rng.standard_normal(9)
+        k = math.sqrt(1.0 - self._a * self._a)
+        self._bias = [self._a * b + k * s_ * n[i] for i, (b, s_) in enumerate(zip(self._bias, self._sig))]
+        p = tuple(float(pos_nwu_m[i]) + self._bias[i] + c.sigma_white_m * n[3 + i] for i in range(3))
+        v = tuple(float(vel_nwu_m_s[i]) + c.sigma_vel_m_s * n[6 + i] for i in range(3))
         return GnssSample(t_s, p, v, GPS_FIX_TYPE_3D, c.satellites, c.sigma_h_m * math.sqrt(2.0), c.sigma_v_m,
                           c.sigma_vel_m_s, c.hdop, c.vdop)  # type: ignore[arg-type]

@@ -88,6 +88,7 @@ class Px4Endpoint:
             M.MAVLINK_MSG_ID_PARAM_SET: self.params.on_set,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_PING: inputs.on_ping,
+            M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: inputs.on_ftp,
             M.MAVLINK_MSG_ID_MANUAL_CONTROL: inputs.make_manual_control(autopilot),
             M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self.mission.on_request_list,
             M.MAVLINK_MSG_ID_MISSION_REQUEST: lambda t, lk, m, s: self.mission.on_request(t, lk, m, s, int_mode=False),

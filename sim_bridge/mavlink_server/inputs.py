@@ -1,6 +1,9 @@
-"""The other messages PX4's mavlink_receiver handles that the emulator answers: PING, MANUAL_CONTROL and
+"""The other messages PX4's mavlink_receiver handles that the emulator answers: PING, MANUAL_CONTROL,
 SET_POSITION_TARGET_GLOBAL_INT (mavlink_receiver.cpp's handle_message_ping / _manual_control /
-_set_position_target_global_int). Each handler is `(t_s, link, msg, src)`, registered by the endpoint."""
+_set_position_target_global_int) and MAVLink FTP, which the emulator does not have: every request is
+refused with the NAK PX4's MavlinkFTP sends for a missing file or an unknown opcode, so a client
+(MAVProxy fetches parameters over FTP first) falls back at once instead of timing out.
+Each handler is `(t_s, link, msg, src)`, registered by the endpoint."""
 from __future__ import annotations
 
 import math
@@ -15,7 +18,7 @@ from .. import geo
 from ..autopilot import Autopilot
 from ..autopilot.autopilot import ManualInput
 from . import setpoints
-from .links import COMPONENT_ID, SYSTEM_ID, Link, for_us
+from .links import COMPONENT_ID, SYSTEM_ID, Link
 
 M = mavlink2
 NAN = float("nan")
@@ -79,9 +82,35 @@ def local_from_global_target(msg, origin: geo.GlobalOrigin, home_z_nwu_m: float 
                            target_system=msg.target_system, target_component=msg.target_component)
 
 
-def is_for_us(msg) -> bool:
-    return for_us(msg.target_system, msg.target_component)
+#: MAVLink FTP (mavlink_ftp.h): opcodes, the NAK/ACK response opcodes, error codes.
+FTP_TERMINATE_SESSION, FTP_RESET_SESSIONS = 1, 2
+FTP_FILE_OPCODES = {3, 4, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15}  # list, open, create, write, remove, ..., calc CRC
+FTP_RSP_ACK, FTP_RSP_NAK = 128, 129
+FTP_ERR_UNKNOWN_COMMAND, FTP_ERR_FILE_NOT_FOUND = 7, 10
 
 
-__all__ = ["on_ping", "manual_input", "make_manual_control", "local_from_global_target", "is_for_us",
-           "COMPONENT_ID"]
+def ftp_reply(payload: bytes) -> bytes | None:
+    """The FTP response payload to a request payload (None: not a request): ACK for ending sessions
+    (there are none), NAK FileNotFound for file operations, NAK UnknownCommand for anything else."""
+    if len(payload) < 12:
+        return None
+    seq = payload[0] | payload[1] << 8
+    session, opcode = payload[2], payload[3]
+    if opcode >= FTP_RSP_ACK:
+        return None
+    if opcode in (FTP_TERMINATE_SESSION, FTP_RESET_SESSIONS):
+        rsp, size, data = FTP_RSP_ACK, 0, b""
+    else:
+        err = FTP_ERR_FILE_NOT_FOUND if opcode in FTP_FILE_OPCODES else FTP_ERR_UNKNOWN_COMMAND
+        rsp, size, data = FTP_RSP_NAK, 1, bytes([err])
+    nxt = (seq + 1) & 0xFFFF
+    head = bytes([nxt & 0xFF, nxt >> 8, session, rsp, size, opcode, 0, 0]) + payload[8:12]
+    return (head + data).ljust(251, b"\x00")
+
+
+def on_ftp(t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
+    if msg.target_system not in (0, SYSTEM_ID) or msg.target_component not in (0, COMPONENT_ID):
+        return
+    rsp = ftp_reply(bytes(msg.payload))
+    if rsp is not None:
+        link.send(link.mav.file_transfer_protocol_encode(0, src[0], src[1], list(rsp)))
