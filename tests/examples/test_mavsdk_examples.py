@@ -13,14 +13,14 @@ from mavsdk_examples import EXAMPLES, Autopilot, Status, examples_available, jud
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
-NO_GLOBAL_POSITION = ("serve sends no global position (GLOBAL_POSITION_INT, HOME_POSITION with lat/lon: "
-                      "issue 13 item 1), so the example waits for health.is_global_position_ok forever")
-#: name -> (timeout here [s], xfail reason or None). Timeouts: the example's own run time on PX4 SITL
-#: plus margin (takeoff_and_land ~25 s, offboard_position_ned ~60 s), as its hang costs the suite that long.
+#: name -> (timeout here [s], xfail reason or None). Timeouts: the example's own run time against serve
+#: plus margin (takeoff_and_land ~20 s, offboard_position_ned ~60 s, mission ~90 s: three waypoints at
+#: 25 m, RTL at 30 m, landing), as its hang costs the suite that long.
 IN_MAKE_TEST = {
     "all_params": (60.0, None),
-    "takeoff_and_land": (75.0, NO_GLOBAL_POSITION),
-    "offboard_position_ned": (120.0, NO_GLOBAL_POSITION),
+    "takeoff_and_land": (75.0, None),
+    "offboard_position_ned": (120.0, None),
+    "mission": (200.0, None),
 }
 
 
@@ -33,7 +33,7 @@ def results(tmp_path_factory):
     from extra_venvs import ensure_mavsdk3_venv, venv_python
 
     python = venv_python(ensure_mavsdk3_venv())
-    with ThreadPoolExecutor(max_workers=len(IN_MAKE_TEST)) as pool:
+    with ThreadPoolExecutor(max_workers=2) as pool:  # two real-time sims at once on a 2-core machine
         futs = {n: pool.submit(run_example, n, Autopilot.SERVE, python, out, "arq", t) for n, (t, _) in IN_MAKE_TEST.items()}
         return {n: f.result() for n, f in futs.items()}
 
