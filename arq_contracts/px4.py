@@ -219,3 +219,14 @@ class ParamType(IntEnum):
 
     INT32 = M.MAV_PARAM_TYPE_INT32
     REAL32 = M.MAV_PARAM_TYPE_REAL32
+
+
+class ParamError(IntEnum):
+    """MAV_PARAM_ERROR of PARAM_ERROR (PX4 main's mavlink: common.xml newer than pymavlink 2.4.50's,
+    which lacks the type errors)."""
+
+    DOES_NOT_EXIST = M.MAV_PARAM_ERROR_DOES_NOT_EXIST
+    READ_ONLY = M.MAV_PARAM_ERROR_READ_ONLY
+    TYPE_UNSUPPORTED = 6
+    TYPE_MISMATCH = 7
+    READ_FAIL = 8

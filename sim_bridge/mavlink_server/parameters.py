@@ -24,7 +24,7 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from arq_contracts.px4 import ParamType
+from arq_contracts.px4 import ParamError, ParamType
 
 from ..autopilot import Autopilot
 from .links import COMPONENT_ID, SYSTEM_ID
@@ -173,7 +173,7 @@ def param_value(mav: M.MAVLink, ap: Autopilot, index: int) -> M.MAVLink_message:
 
 def param_error(mav: M.MAVLink, src: tuple[int, int], error: int, name: str = "", index: int = -1) -> M.MAVLink_message:
     """PARAM_ERROR (PX4 main): the name, or the index when the request gave one."""
-    return mav.param_error_encode(src[0], src[1], name.encode()[:16], index, error)
+    return mav.param_error_encode(src[0], src[1], name.encode()[:16], index, int(error))
 
 
 def _param_id(raw: str | bytes) -> str:
@@ -197,10 +197,10 @@ def request_read(mav: M.MAVLink, ap: Autopilot, param_id: str | bytes, param_ind
     if param_index >= 0:
         if param_index < len(PARAMS):
             return param_value(mav, ap, param_index)
-        return param_error(mav, src, M.MAV_PARAM_ERROR_DOES_NOT_EXIST, index=param_index)
+        return param_error(mav, src, ParamError.DOES_NOT_EXIST, index=param_index)
     name = _param_id(param_id)
     i = INDEX.get(name)
-    return param_value(mav, ap, i) if i is not None else param_error(mav, src, M.MAV_PARAM_ERROR_DOES_NOT_EXIST, name)
+    return param_value(mav, ap, i) if i is not None else param_error(mav, src, ParamError.DOES_NOT_EXIST, name)
 
 
 def set_param(mav: M.MAVLink, ap: Autopilot, param_id: str | bytes, value: float, log: Log,
@@ -211,13 +211,13 @@ def set_param(mav: M.MAVLink, ap: Autopilot, param_id: str | bytes, value: float
     i = INDEX.get(name)
     if i is None:
         log(f"PARAM_SET {name}: unknown parameter, ignored")
-        return param_error(mav, src, M.MAV_PARAM_ERROR_DOES_NOT_EXIST, name)
+        return param_error(mav, src, ParamError.DOES_NOT_EXIST, name)
     spec = PARAMS[i]
     if param_type is not None and param_type not in (ParamType.INT32, ParamType.REAL32):
-        return param_error(mav, src, M.MAV_PARAM_ERROR_TYPE_UNSUPPORTED, name)
+        return param_error(mav, src, ParamError.TYPE_UNSUPPORTED, name)
     if param_type is not None and param_type != spec.type:
         log(f"PARAM_SET {name}: type {param_type} is not the parameter's ({int(spec.type)}), ignored")
-        return param_error(mav, src, M.MAV_PARAM_ERROR_TYPE_MISMATCH, name)
+        return param_error(mav, src, ParamError.TYPE_MISMATCH, name)
     v = value_of_wire(spec, value)
     if spec.write is None or not spec.write(ap, v):
         log(f"PARAM_SET {name}={v:g}: read-only or invalid here, unchanged")
