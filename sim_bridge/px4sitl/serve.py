@@ -33,6 +33,12 @@ def refuse_unsupported(args: argparse.Namespace) -> None:
             raise UserError(f"--{attr.replace('_', '-')} cannot be used with --autopilot px4 ({why})")
     if getattr(args, "signing_key", None):
         raise UserError("--signing-key cannot be used with --autopilot px4 (set PX4's MAV_SIGN_CFG instead)")
+    from ..geo import DEFAULT_ORIGIN
+
+    if getattr(args, "origin", None) not in (None, DEFAULT_ORIGIN):
+        raise UserError("--origin cannot be used with --autopilot px4 (the bridge's site, hil_codec.Site, is PX4's origin)")
+    if getattr(args, "gnss", "on") != "on":
+        raise UserError("--gnss cannot be used with --autopilot px4 (PX4's GNSS is the bridge's HIL_GPS switch)")
 
 
 def build_px4_session(args: argparse.Namespace) -> Px4Sitl:
