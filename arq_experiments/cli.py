@@ -7,6 +7,7 @@ from typing import Sequence
 from arq_contracts.cli import CliParser, add_handler, add_verbosity, run_cli
 from arq_contracts.cli_checks import integer, nonempty, number, number_list, out_dir, out_file, positive, seed
 from arq_experiments import limits
+from arq_experiments.grid import WORKERS_MAX
 
 ROBOT_HELP = "which robot: arq (compliant arms, Hall sensors) or quad (its rigid twin)"
 SEED_HELP = "random seed (noise of the IMU, motion capture and Hall sensors), 0 .. 2**32-1"
@@ -92,6 +93,30 @@ def build_parser() -> argparse.ArgumentParser:
         f.add_argument("--plots", metavar="DIR", type=out_dir, help=PLOTS_HELP)
         _autopilot_args(f)
         add_handler(f, f"arq_experiments.freeflight:cli_{name}")
+
+    sw = sub.add_parser("sweep", help="collision trials over a grid on Dask, resumable, into a Parquet dataset "
+                                      "(docs/sweeps.md)")
+    sw.add_argument("spec", metavar="SPEC.toml", type=nonempty, help="the grid: a sweep spec (docs/sweeps.md)")
+    sw.add_argument("--out", metavar="DIR", type=out_dir, required=True,
+                    help="results folder (Parquet part files; trials already there are not run again)")
+    where = sw.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=integer(1, WORKERS_MAX),
+                       help="local worker processes (default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS", type=nonempty,
+                       help="a running Dask scheduler instead, e.g. tcp://10.0.0.5:8786 (its workers fly the trials)")
+    sw.add_argument("--json", action="store_true", help=JSON_HELP)
+    add_handler(sw, "arq_experiments.sweep:cli_sweep")
+
+    sr = sub.add_parser("sweep-report", help="heatmaps and tables of a sweep's results (docs/sweeps.md)")
+    sr.add_argument("dir", metavar="DIR", type=nonempty, help="the results folder of arq-sim sweep --out")
+    sr.add_argument("--plots", metavar="DIR", type=out_dir, help="write the heatmaps (PNG) and the tables "
+                                                                 "(summary.md, summary.csv) into DIR")
+    sr.add_argument("--x", default="speed_m_s", metavar="COLUMN", help="grid axis along the heatmaps' x")
+    sr.add_argument("--y", default="pitch_deg", metavar="COLUMN", help="grid axis along the heatmaps' y")
+    sr.add_argument("--where", action="append", default=[], metavar="COLUMN=VALUE",
+                    help="keep only these trials (repeatable), e.g. --where friction=paper --where param_k_l_N_m=5000")
+    sr.add_argument("--json", action="store_true", help=JSON_HELP)
+    add_handler(sr, "arq_experiments.sweep_report:cli_sweep_report")
     add_verbosity(p)
     return p
 

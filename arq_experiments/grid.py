@@ -1,7 +1,7 @@
 """Grid runner for collision trials: cells x seeds -> one scored row per trial, and the envelope maps.
 
-A cell is (robot, speed, contact pitch) plus optional yaw, wall friction law, wall mu and robot-parameter
-overrides; each cell is flown with `seeds` seeds. `run_trial(TrialSpec) -> dict` is the unit of work: a
+A cell is (robot, speed, contact pitch) plus optional yaw, wall angle, world (walls file), wall friction
+law, wall mu and robot-parameter overrides; each cell is flown with `seeds` seeds. `run_trial(TrialSpec) -> dict` is the unit of work: a
 pure function of its argument (no global state; it imports what it needs inside, so a pickled spec
 is all a worker process, or later a Dask worker, needs). `run_grid` is the local executor (serial,
 or `concurrent.futures` worker processes with workers > 1); issue 11's `arq-sim sweep` puts the same
@@ -25,7 +25,7 @@ import json
 import math
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
@@ -34,6 +34,11 @@ from arq_experiments.limits import COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S
 
 ROBOTS = ("arq", "quad")
 YAW_DEG = (-180.0, 180.0)
+#: wall angle: the paper's wall turned about the vertical through (WALL_X_M, 0, 0); beyond +-45 deg the
+#: planned approach (flown along +x) grazes the wall instead of hitting it.
+WALL_ANGLE_DEG = (-45.0, 45.0)
+#: the default world's label (the paper's wall at x = WALL_X_M); a walls file's is "NAME@SHA12"
+WORLD_WALL = "wall"
 WORKERS_MAX = 64
 SEEDS_MAX = 1000
 
@@ -51,18 +56,54 @@ class TrialSpec:
     wall_mu: float | None = None  # None: Table II's
     #: robot-parameter overrides as sorted (RobotParams field, value) pairs, e.g. (("k_l_N_m", 3e3),)
     params: tuple[tuple[str, float], ...] = ()
+    #: the paper's wall turned by this angle about the vertical (+: counter-clockwise seen from above, NWU)
+    wall_angle_deg: float = 0.0
+    #: WORLD_WALL or a walls file's label "NAME@SHA12" (its content hash: an edited file is another world)
+    world: str = WORLD_WALL
+    #: the walls file's walls (sim_bridge.dynamics objects) when world is not WORLD_WALL; `world` names them
+    walls: tuple | None = field(default=None, compare=False, repr=False)
 
     def coords(self) -> dict:
-        """The cell's coordinates (JSON-ready; params as a dict)."""
-        d = asdict(self)
-        d.pop("seed")
+        """The cell's coordinates (JSON-ready; params as a dict; the walls are named by `world`)."""
+        d = {f: getattr(self, f) for f in ("robot", "speed_m_s", "pitch_deg", "yaw_deg", "friction", "wall_mu",
+                                            "wall_angle_deg", "world")}
         d["params"] = dict(self.params)
         return d
 
     def trial_id(self) -> str:
-        """Stable identity of (coordinates, seed): 16 hex digits of a SHA-256 of the canonical JSON."""
-        text = json.dumps({**self.coords(), "seed": self.seed}, sort_keys=True, separators=(",", ":"))
+        """Stable identity of (coordinates, seed): 16 hex digits of a SHA-256 of the canonical JSON.
+
+        wall_angle_deg and world enter only when not at their defaults, so a trial flown before those
+        axes existed keeps its identity."""
+        d = self.coords()
+        if d["wall_angle_deg"] == 0.0:
+            del d["wall_angle_deg"]
+        if d["world"] == WORLD_WALL:
+            del d["world"]
+        text = json.dumps({**d, "seed": self.seed}, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def trial_world(self) -> list | None:
+        """The walls to fly against: None for the paper's wall (collision.run_trial's default), the walls
+        file's, or the paper's wall turned by wall_angle_deg."""
+        if self.walls is not None:
+            return list(self.walls)
+        if self.wall_angle_deg == 0.0:
+            return None
+        return rotated_wall_world(self.wall_angle_deg)
+
+
+def rotated_wall_world(angle_deg: float) -> list:
+    """The floor and the paper's wall turned by angle_deg about the vertical through (WALL_X_M, 0, 0).
+
+    The wall's normal (into the wall) is (cos a, sin a, 0); the approach still flies along +x, so the
+    robot meets the wall at the angle a from its normal (the plan, made for a wall normal to +x, is
+    the experimenter's and is not changed: the measured contact speed and pitch are in each row)."""
+    from arq_experiments.collision import WALL_X_M
+    from sim_bridge.dynamics import Wall, floor
+
+    a = math.radians(angle_deg)
+    return [floor(), Wall((math.cos(a), math.sin(a), 0.0), WALL_X_M * math.cos(a), name="wall")]
 
 
 @dataclass(frozen=True)
@@ -79,24 +120,29 @@ class Grid:
     params: tuple[dict, ...] = field(default_factory=lambda: ({},))
     seeds: int = 1
     seed0: int = 0
+    wall_angles_deg: tuple[float, ...] = (0.0,)
+    #: (label, walls or None) pairs: (WORLD_WALL, None) is the paper's wall; see TrialSpec.world
+    worlds: tuple[tuple[str, tuple | None], ...] = ((WORLD_WALL, None),)
 
     def trials(self) -> list[TrialSpec]:
         """Every trial of the grid, validated first (a bad grid fails here, before any trial is flown)."""
         self.validate()
         out = []
-        for robot, v, pitch, yaw, fr, mu, prm in itertools.product(
+        for robot, v, pitch, yaw, fr, mu, prm, wa, (wname, walls) in itertools.product(
                 self.robots, self.speeds_m_s, self.pitches_deg, self.yaws_deg, self.frictions, self.wall_mus,
-                self.params):
+                self.params, self.wall_angles_deg, self.worlds):
             for k in range(self.seeds):
                 out.append(TrialSpec(robot, float(v), float(pitch), self.seed0 + k, float(yaw), fr,
-                                     None if mu is None else float(mu), tuple(sorted(prm.items()))))
+                                     None if mu is None else float(mu), tuple(sorted(prm.items())),
+                                     float(wa), wname, walls))
         return out
 
     def validate(self) -> None:
         """UserError naming the first bad axis value."""
         from arq_experiments.collision import robot_overrides, trial_walls
 
-        for name in ("robots", "speeds_m_s", "pitches_deg", "yaws_deg", "frictions", "wall_mus", "params"):
+        for name in ("robots", "speeds_m_s", "pitches_deg", "yaws_deg", "frictions", "wall_mus", "params",
+                     "wall_angles_deg", "worlds"):
             if not getattr(self, name):
                 raise UserError(f"grid: {name} is empty")
         for r in self.robots:
@@ -105,6 +151,9 @@ class Grid:
         _check_range("speed_m_s", self.speeds_m_s, *COLLISION_SPEED_M_S)
         _check_range("pitch_deg", self.pitches_deg, *COLLISION_ANGLE_DEG)
         _check_range("yaw_deg", self.yaws_deg, *YAW_DEG)
+        _check_range("wall_angle_deg", self.wall_angles_deg, *WALL_ANGLE_DEG)
+        if any(w != WORLD_WALL for w, _ in self.worlds) and any(a != 0.0 for a in self.wall_angles_deg):
+            raise UserError("grid: wall_angle_deg turns the paper's wall: it does not go with a walls file world")
         for fr, mu in itertools.product(self.frictions, self.wall_mus):
             trial_walls(fr, mu)
         for r, prm in itertools.product(self.robots, self.params):
@@ -125,7 +174,8 @@ def run_trial(spec: TrialSpec) -> dict:
 
     t0 = time.perf_counter()
     trial = fly(spec.robot, spec.speed_m_s, spec.pitch_deg, spec.seed, friction=spec.friction,
-                wall_mu=spec.wall_mu, yaw_deg=spec.yaw_deg, params=dict(spec.params) or None)
+                wall_mu=spec.wall_mu, world=spec.trial_world(), yaw_deg=spec.yaw_deg,
+                params=dict(spec.params) or None)
     row = {**spec.coords(), **trial_detail(trial)}
     row["trial_id"] = spec.trial_id()
     row["wall_s"] = time.perf_counter() - t0

@@ -1,0 +1,295 @@
+"""`arq-sim sweep SPEC.toml --out DIR [--workers N | --scheduler ADDRESS] [--json]`: collision trials on Dask.
+
+The unit of work is arq_experiments.grid.run_trial (one TrialSpec -> one scored row), submitted to a
+Dask distributed cluster: by default a LocalCluster of N single-threaded worker processes started by
+this driver (one per core), or, with --scheduler, a running cluster (`dask scheduler` + `dask worker`
+on other machines, dask-jobqueue on SLURM: docs/sweeps.md). The driver
+
+- skips every trial already recorded under DIR (identity: coordinates + seed + code version,
+  arq_experiments.sweep_store.sweep_key), so the same command resumes an interrupted sweep;
+- keeps at most a few trials per worker thread queued on the scheduler and writes each batch of
+  finished trials as an atomic Parquet part file as soon as it arrives: a `kill -9` of the driver
+  loses the trials in flight only. The local cluster's worker processes watch a pipe from the driver
+  and exit when it dies (distributed.process.AsyncProcess), so none is left behind;
+- records a trial that raises as a row with its error; a worker that dies is replaced by its nanny
+  and the scheduler runs its trial again (up to distributed.scheduler.allowed-failures = 3 deaths,
+  then the trial is recorded as failed with KilledWorker);
+- shows a progress bar with ETA on stderr (tqdm; a log line every 30 s when stderr is not a
+  terminal) and ends with the summary (DESIGN.md s.6 keys + trials_per_s, startup_s, code_version).
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import socket
+import sys
+import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+from arq_contracts.errors import UserError
+from arq_experiments import sweep_store
+from arq_experiments.grid import TrialSpec, _error_row, run_trial
+
+log = logging.getLogger(__name__)
+
+#: queued trials per worker thread: enough to keep every worker busy, few enough that the scheduler
+#: holds a small window of a large sweep
+QUEUE_PER_THREAD = 2
+#: how long --scheduler waits for the connection and for a first worker [s]
+CONNECT_TIMEOUT_S = 30.0
+PROGRESS_LOG_S = 30.0
+
+
+def local_workers_default() -> int:
+    """One worker process per core this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def run_on_worker(spec: TrialSpec, key: str, version: str, autopilot: str,
+                  trial_fn: Callable[[TrialSpec], dict] = run_trial) -> dict:
+    """The task: fly one trial on a worker and return its row (an exception becomes the row's error)."""
+    t0 = time.perf_counter()
+    mine = sweep_store.code_version()
+    if mine != version:  # a worker with other code would record results under the driver's identity
+        row = _error_row(spec, RuntimeError(f"worker code version {mine} differs from the driver's {version}"))
+    else:
+        try:
+            row = trial_fn(spec)
+        except Exception as exc:  # recorded, not lost
+            row = _error_row(spec, exc)
+    row["grid_trial_id"] = spec.trial_id()
+    row["trial_id"] = key
+    row["code_version"] = version
+    row["git_describe"] = sweep_store.git_describe()
+    row["autopilot"] = autopilot
+    row.setdefault("wall_s", time.perf_counter() - t0)
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    return row
+
+
+@dataclass
+class SweepSummary:
+    trials_total: int
+    trials_done: int = 0  # run now, recorded without error
+    trials_skipped: int = 0  # already recorded under DIR
+    trials_failed: int = 0  # run now, recorded with an error
+    wall_s: float = 0.0  # the whole command
+    workers: int = 0  # worker threads the trials ran on
+    startup_s: float = 0.0  # starting (or connecting to) the cluster
+    trials_per_s: float = 0.0  # (done + failed) / (wall_s - startup_s)
+    scheduler: str = "local"
+    out: str = ""
+    code_version: str = ""
+    part_files: int = 0
+
+    def as_json(self) -> dict:
+        return {k: (round(v, 3) if isinstance(v, float) else v) for k, v in vars(self).items()}
+
+
+class _Progress:
+    """tqdm bar with ETA on a terminal's stderr; otherwise a log line every PROGRESS_LOG_S."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.n, self.failed = total, 0, 0
+        self.t0 = self.t_log = time.monotonic()
+        self.bar = None
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="trial", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+        self.log_lines = enabled and self.bar is None
+
+    def update(self, n: int, failed: int) -> None:
+        self.n += n
+        self.failed += failed
+        if self.bar is not None:
+            self.bar.update(n)
+            if self.failed:
+                self.bar.set_postfix(failed=self.failed)
+        elif self.log_lines and (time.monotonic() - self.t_log >= PROGRESS_LOG_S or self.n == self.total):
+            self.t_log = time.monotonic()
+            el = self.t_log - self.t0
+            rate = self.n / el if el > 0 else 0.0
+            eta = (self.total - self.n) / rate if rate > 0 else math.inf
+            log.info("sweep: %d/%d trials (%d failed), %.2f trials/s, ETA %s", self.n, self.total, self.failed, rate,
+                     "-" if math.isinf(eta) else f"{eta / 60:.1f} min")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _start_local(workers: int):
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           scheduler_port=0, dashboard_address=None, silence_logs=logging.ERROR)
+    return cluster, Client(cluster)
+
+
+def _connect(address: str):
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise UserError(f"--scheduler {address!r}: cannot connect ({type(exc).__name__}: {exc})".splitlines()[0]) from None
+    try:
+        client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+    except (TimeoutError, OSError):
+        client.close()
+        raise UserError(f"--scheduler {address!r}: no worker joined within {CONNECT_TIMEOUT_S:g} s") from None
+    return client
+
+
+def _check_versions(client, version: str) -> None:
+    """Every worker must run the driver's code (else its rows would be filed under the wrong identity)."""
+    versions = client.run(sweep_store.code_version)
+    bad = {w: v for w, v in versions.items() if v != version}
+    if bad:
+        w, v = next(iter(bad.items()))
+        raise UserError(f"worker {w} runs code version {v}, this driver {version}: install the same code on every "
+                        f"worker ({len(bad)} of {len(versions)} differ)")
+
+
+def _row_of(fut, spec: TrialSpec, key: str, version: str, autopilot: str) -> dict:
+    """The finished future's row; a task that could not finish (its worker died every time) as an error row."""
+    if fut.status == "finished":
+        return fut.result()
+    exc = fut.exception() if fut.status == "error" else RuntimeError(f"task {fut.status}")
+    row = _error_row(spec, exc)
+    row.update(grid_trial_id=spec.trial_id(), trial_id=key, code_version=version, autopilot=autopilot,
+               git_describe=sweep_store.git_describe())
+    return row
+
+
+def run_sweep(trials: Sequence[TrialSpec], out: str, workers: int | None = None, scheduler: str | None = None,
+              autopilot: str = "emulated", trial_fn: Callable[[TrialSpec], dict] = run_trial,
+              progress: bool = True, spec_copy: tuple[bytes, str] | None = None) -> SweepSummary:
+    """Run every trial not yet recorded under `out` and record each as it finishes; the summary.
+
+    workers: local worker processes (None: one per core); scheduler: a running Dask scheduler's address
+    instead. trial_fn: the task (a picklable TrialSpec -> row function; arq_experiments.grid.run_trial).
+    """
+    from distributed import as_completed
+
+    from arq_contracts.cli_checks import ensure_out_dir
+
+    t_start = time.perf_counter()
+    if workers is not None and scheduler is not None:
+        raise UserError("--workers and --scheduler do not go together (the scheduler's cluster has its workers)")
+    ensure_out_dir(out, "--out")
+    version = sweep_store.code_version()
+    summary = SweepSummary(trials_total=len(trials), out=str(out), code_version=version,
+                           scheduler=scheduler or "local")
+    with sweep_store.FolderLock(out):
+        sweep_store.remove_stale_temps(out)
+        if spec_copy is not None:
+            sweep_store.save_spec_copy(out, *spec_copy)
+        done = sweep_store.finished_ids(out)
+        todo: dict[str, TrialSpec] = {}
+        for spec in trials:
+            key = sweep_store.sweep_key(spec, version)
+            if key in done:
+                summary.trials_skipped += 1
+            elif key not in todo:
+                todo[key] = spec
+        if todo:
+            _run(todo, out, workers, scheduler, autopilot, trial_fn, progress, summary, t_start, as_completed)
+        sweep_store.compact(out)
+        summary.part_files = len(sweep_store.part_files(out))
+    summary.wall_s = time.perf_counter() - t_start
+    ran = summary.trials_done + summary.trials_failed
+    run_s = summary.wall_s - summary.startup_s
+    summary.trials_per_s = ran / run_s if ran and run_s > 0 else 0.0
+    return summary
+
+
+def _run(todo: dict, out: str, workers, scheduler, autopilot, trial_fn, progress, summary, t_start,
+         as_completed) -> None:
+    version = summary.code_version
+    cluster = None
+    if scheduler is not None:
+        client = _connect(scheduler)
+    else:
+        n = workers if workers is not None else local_workers_default()
+        cluster, client = _start_local(min(n, len(todo)))
+    bar = None
+    try:
+        _check_versions(client, version)
+        summary.startup_s = time.perf_counter() - t_start
+        summary.workers = sum(client.nthreads().values())
+        log.info("sweep: %d trials to run (%d already recorded), %d workers%s", len(todo), summary.trials_skipped,
+                 summary.workers, "" if scheduler is None else f" at {scheduler}")
+        bar = _Progress(len(todo), progress)
+        pending = iter(todo.items())
+        meta: dict = {}
+
+        def submit(k: int) -> list:
+            futs = []
+            for key, spec in _take(pending, k):
+                f = client.submit(run_on_worker, spec, key, version, autopilot, trial_fn, key=f"arq-trial-{key}",
+                                  pure=False)
+                meta[f.key] = (spec, key)
+                futs.append(f)
+            return futs
+
+        window = max(QUEUE_PER_THREAD * summary.workers, 2)
+        ac = as_completed(submit(window))
+        for batch in ac.batches():
+            rows = [_row_of(f, *meta.pop(f.key), version, autopilot) for f in batch]
+            sweep_store.write_part(out, rows)
+            failed = sum(1 for r in rows if r.get("error"))
+            summary.trials_done += len(rows) - failed
+            summary.trials_failed += failed
+            bar.update(len(rows), failed)
+            for r in rows:
+                if r.get("error"):
+                    log.warning("sweep: trial %s (%s %g m/s %+g deg seed %d) failed: %s", r["trial_id"], r["robot"],
+                                r["speed_m_s"], r["pitch_deg"], r["seed"], r["error"])
+            window = max(QUEUE_PER_THREAD * sum(client.nthreads().values()), 2)
+            for f in submit(window - ac.count()):
+                ac.add(f)
+    finally:
+        if bar is not None:
+            bar.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _take(it, k: int) -> list:
+    out = []
+    for _ in range(max(k, 0)):
+        try:
+            out.append(next(it))
+        except StopIteration:
+            break
+    return out
+
+
+def cli_sweep(args: argparse.Namespace) -> int:
+    from arq_contracts.cli import print_json
+    from arq_experiments.sweep_spec import load_spec
+
+    spec = load_spec(args.spec)  # a bad spec fails here, before a cluster starts
+    with open(args.spec, "rb") as fh:
+        raw = fh.read()
+    quiet = getattr(args, "quiet", 0) > 0
+    s = run_sweep(spec.trials, args.out, workers=args.workers, scheduler=args.scheduler, autopilot=spec.autopilot,
+                  progress=not quiet, spec_copy=(raw, spec.text_sha256))
+    if args.json:
+        print_json(s.as_json())
+    else:
+        ran = s.trials_done + s.trials_failed
+        print(f"sweep {args.spec}: {s.trials_total} trials: {ran} run ({s.trials_failed} failed), {s.trials_skipped} "
+              f"already recorded; {s.workers} workers, {s.wall_s:.0f} s ({s.trials_per_s:.2f} trials/s after a "
+              f"{s.startup_s:.1f} s start-up); results: {s.out} ({s.part_files} part files; arq-sim sweep-report "
+              f"{s.out})")
+    return 1 if s.trials_failed else 0
