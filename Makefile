@@ -53,6 +53,16 @@ validate: $(STAMP)
 envelope: $(STAMP)
 	$(VPY) -m arq_experiments.grid envelope --out docs/figures/envelope --workers 2
 
+# collision sweeps (docs/sweeps.md): the design study of the arm's spring and damper (docs/design-study.md;
+# ~25 min here with 2 workers, resumable: run it again after an interruption) and a 1,000-trial sweep
+.PHONY: design-study sweep-1000
+design-study: $(STAMP)
+	$(VPY) -m arq_experiments.sweep_design --out $(OUT)/design-study --figures docs/figures/design-study
+
+sweep-1000: $(STAMP)
+	$(VENV)/bin/arq-sim sweep benchmarks/sweep_1000.toml --out $(OUT)/sweep-1000
+	$(VENV)/bin/arq-sim sweep-report $(OUT)/sweep-1000 --plots $(OUT)/sweep-1000/report
+
 firmware:
 	$(MAKE) -C firmware/arduino_hall
 

@@ -108,10 +108,10 @@ def _param_variants(table: dict, where: str) -> dict[str, list]:
     return out
 
 
-def _variants(common: dict[str, list], own: dict[str, list], robot: str) -> tuple[dict, ...]:
+def _variants(common: dict[str, list], own: dict[str, list], robot: str, where: str) -> tuple[dict, ...]:
     both = sorted(set(common) & set(own))
     if both:
-        raise UserError(f"sweep spec: {both[0]} is given in both [params] and [params.{robot}]")
+        raise UserError(f"{where}: {both[0]} is given in both [params] and [params.{robot}]")
     merged = {**common, **own}
     keys = sorted(merged)
     return tuple(dict(zip(keys, combo)) for combo in itertools.product(*(merged[k] for k in keys))) or ({},)
@@ -125,6 +125,8 @@ def _worlds(names: list[str], spec_dir: Path, where: str) -> tuple:
         if name == WORLD_WALL:
             out.append((WORLD_WALL, None))
             continue
+        if name == "empty":
+            raise UserError(f"{where}: world 'empty': the collision trials need a wall ('wall' or a walls TOML file)")
         path = Path(name) if Path(name).is_absolute() else spec_dir / name
         try:
             walls = collision_world(str(path))
@@ -189,7 +191,7 @@ def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None)
         own = _param_variants(params.get(robot, {}), f"{where} [params.{robot}]")
         g = Grid(robots=(robot,), speeds_m_s=tuple(ax["speed_m_s"]), pitches_deg=tuple(ax["pitch_deg"]),
                  yaws_deg=tuple(ax.get("yaw_deg", [0.0])), frictions=tuple(ax.get("friction", ["coulomb"])),
-                 wall_mus=tuple(ax.get("wall_mu", [None])), params=_variants(common, own, robot), seeds=seeds,
+                 wall_mus=tuple(ax.get("wall_mu", [None])), params=_variants(common, own, robot, where), seeds=seeds,
                  seed0=seed0, wall_angles_deg=tuple(ax.get("wall_angle_deg", [0.0])), worlds=worlds)
         n = math.prod(len(getattr(g, f)) for f in ("speeds_m_s", "pitches_deg", "yaws_deg", "frictions", "wall_mus",
                                                    "params", "wall_angles_deg", "worlds")) * seeds
