@@ -171,11 +171,12 @@ def _row_of(fut, spec: TrialSpec, key: str, version: str, autopilot: str) -> dic
 
 def run_sweep(trials: Sequence[TrialSpec], out: str, workers: int | None = None, scheduler: str | None = None,
               autopilot: str = "emulated", trial_fn: Callable[[TrialSpec], dict] = run_trial,
-              progress: bool = True, spec_copy: tuple[bytes, str] | None = None) -> SweepSummary:
+              progress: bool = True, spec_copy: tuple[bytes, str] | None = None, client=None) -> SweepSummary:
     """Run every trial not yet recorded under `out` and record each as it finishes; the summary.
 
     workers: local worker processes (None: one per core); scheduler: a running Dask scheduler's address
-    instead. trial_fn: the task (a picklable TrialSpec -> row function; arq_experiments.grid.run_trial).
+    instead; client: a distributed.Client to use as it is (left open; a notebook's, a benchmark's warm
+    cluster). trial_fn: the task (a picklable TrialSpec -> row function; arq_experiments.grid.run_trial).
     """
     from distributed import as_completed
 
@@ -201,7 +202,7 @@ def run_sweep(trials: Sequence[TrialSpec], out: str, workers: int | None = None,
             elif key not in todo:
                 todo[key] = spec
         if todo:
-            _run(todo, out, workers, scheduler, autopilot, trial_fn, progress, summary, t_start, as_completed)
+            _run(todo, out, workers, scheduler, autopilot, trial_fn, progress, summary, t_start, as_completed, client)
         sweep_store.compact(out)
         summary.part_files = len(sweep_store.part_files(out))
     summary.wall_s = time.perf_counter() - t_start
@@ -212,10 +213,12 @@ def run_sweep(trials: Sequence[TrialSpec], out: str, workers: int | None = None,
 
 
 def _run(todo: dict, out: str, workers, scheduler, autopilot, trial_fn, progress, summary, t_start,
-         as_completed) -> None:
+         as_completed, given_client=None) -> None:
     version = summary.code_version
     cluster = None
-    if scheduler is not None:
+    if given_client is not None:
+        client = given_client
+    elif scheduler is not None:
         client = _connect(scheduler)
     else:
         n = workers if workers is not None else local_workers_default()
@@ -259,7 +262,8 @@ def _run(todo: dict, out: str, workers, scheduler, autopilot, trial_fn, progress
     finally:
         if bar is not None:
             bar.close()
-        client.close()
+        if given_client is None:
+            client.close()
         if cluster is not None:
             cluster.close()
 
