@@ -46,6 +46,19 @@ def spec_text(k_l=K_L_N_M, b_l=B_L_N_S_M, speeds=SPEEDS_M_S, pitches=PITCHES_DEG
             f"[params.arq]\nk_l_N_m = {fl(k_l)}\nb_l_N_s_m = {fl(b_l)}\n")
 
 
+def priority(t) -> tuple:
+    """Flying order: friction law by friction law, and within one the baseline Quad, Table II's design,
+    then the others nearest Table II first, each design's whole grid together. An interrupted study
+    then holds complete envelopes for the designs it reached (the analysis counts the cells of each)."""
+    import math
+
+    prm = dict(t.params)
+    k, b = prm.get("k_l_N_m", K_L_TABLE2_N_M), prm.get("b_l_N_s_m", B_L_TABLE2_N_S_M)
+    dist = abs(math.log2(k / K_L_TABLE2_N_M)) + abs(math.log2(b / B_L_TABLE2_N_S_M))
+    return (FRICTIONS.index(t.friction) if t.friction in FRICTIONS else len(FRICTIONS), t.robot != "quad", dist,
+            k, b, t.speed_m_s, t.pitch_deg, t.seed)
+
+
 def areas_sql(rel: str, speeds: Sequence[float], pitches: Sequence[float]) -> str:
     """Per (robot, friction, k_l, b_l): envelope area (paper-like and strict), cells and trials flown."""
     sp = ", ".join(f"{v!r}" for v in speeds)
@@ -153,7 +166,7 @@ def cli(args: argparse.Namespace) -> int:
         spec = load_spec(str(spec_path))
         log.info("design study: %d trials (%d designs x %d friction laws x %d cells)", len(spec.trials),
                  len(K_L_N_M) * len(B_L_N_S_M) + 1, len(FRICTIONS), n_cells)
-        s = run_sweep(spec.trials, data, workers=args.workers,
+        s = run_sweep(sorted(spec.trials, key=priority), data, workers=args.workers,
                       spec_copy=(spec_path.read_bytes(), spec.text_sha256))
         print(f"design study: {s.trials_total} trials, {s.trials_done} run, {s.trials_skipped} already recorded, "
               f"{s.trials_failed} failed, {s.wall_s:.0f} s with {s.workers} workers ({s.trials_per_s:.2f} trials/s)")
