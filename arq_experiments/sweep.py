@@ -162,8 +162,7 @@ def _row_of(fut, spec: TrialSpec, key: str, version: str, autopilot: str) -> dic
     """The finished future's row; a task that could not finish (its worker died every time) as an error row."""
     if fut.status == "finished":
         return fut.result()
-    exc = fut.exception() if fut.status == "error" else RuntimeError(f"task {fut.status}")
-    row = _error_row(spec, exc)
+    row = _error_row(spec, fut.exception())
     row.update(grid_trial_id=spec.trial_id(), trial_id=key, code_version=version, autopilot=autopilot,
                git_describe=sweep_store.git_describe())
     return row
@@ -216,6 +215,11 @@ def _run(todo: dict, out: str, workers, scheduler, autopilot, trial_fn, progress
          as_completed, given_client=None) -> None:
     version = summary.code_version
     cluster = None
+    # the client logs a traceback per failed reconnect when the scheduler goes away; the driver says it in one
+    # line (the cancelled trials below) instead
+    client_log = logging.getLogger("distributed.client")
+    client_log_level = client_log.level
+    client_log.setLevel(logging.CRITICAL)
     if given_client is not None:
         client = given_client
     elif scheduler is not None:
@@ -245,8 +249,14 @@ def _run(todo: dict, out: str, workers, scheduler, autopilot, trial_fn, progress
 
         window = max(QUEUE_PER_THREAD * summary.workers, 2)
         ac = as_completed(submit(window))
+        lost = 0
         for batch in ac.batches():
-            rows = [_row_of(f, *meta.pop(f.key), version, autopilot) for f in batch]
+            # a cancelled task (the scheduler went away, or dropped this client) is not a result: not recorded,
+            # so the next run flies it
+            lost += sum(1 for f in batch if f.cancelled())
+            rows = [_row_of(f, *meta.pop(f.key), version, autopilot) for f in batch if not f.cancelled()]
+            if not rows:
+                continue
             sweep_store.write_part(out, rows)
             failed = sum(1 for r in rows if r.get("error"))
             summary.trials_done += len(rows) - failed
@@ -256,9 +266,15 @@ def _run(todo: dict, out: str, workers, scheduler, autopilot, trial_fn, progress
                 if r.get("error"):
                     log.warning("sweep: trial %s (%s %g m/s %+g deg seed %d) failed: %s", r["trial_id"], r["robot"],
                                 r["speed_m_s"], r["pitch_deg"], r["seed"], r["error"])
+            if lost:
+                break
             window = max(QUEUE_PER_THREAD * sum(client.nthreads().values()), 2)
             for f in submit(window - ac.count()):
                 ac.add(f)
+        if lost:
+            raise UserError(f"{lost} trial(s) were cancelled by the cluster (scheduler lost?) after "
+                            f"{summary.trials_done + summary.trials_failed} were recorded; run the same command again "
+                            "to fly the rest")
     finally:
         if bar is not None:
             bar.close()
@@ -266,6 +282,7 @@ def _run(todo: dict, out: str, workers, scheduler, autopilot, trial_fn, progress
             client.close()
         if cluster is not None:
             cluster.close()
+        client_log.setLevel(client_log_level)
 
 
 def _take(it, k: int) -> list:

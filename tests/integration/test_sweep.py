@@ -128,31 +128,58 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _dask_cluster(address: str) -> list[subprocess.Popen]:
+    """`dask scheduler` and one single-threaded `dask worker`, each its own process (and session)."""
+    port = address.rsplit(":", 1)[1]
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
+    return [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard"],
+                             **quiet),
+            subprocess.Popen([str(BIN / "dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
+                              "--no-dashboard", "--death-timeout", "60"], **quiet)]
+
+
+def _stop(procs: list[subprocess.Popen]) -> None:
+    for p in reversed(procs):
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
 def test_scheduler_and_worker_as_separate_processes(tmp_path):
+    """Trials run in the worker's processes; when the scheduler dies mid-sweep the driver says so in one
+    line and keeps what it recorded, and the same command against a new cluster flies only the rest."""
     spec, out = tmp_path / "spec.toml", tmp_path / "out"
-    spec.write_text(SPEC4.replace("[0.0, 15.0, -15.0, 30.0]", "[0.0, 15.0]"))
-    address = f"tcp://127.0.0.1:{_free_port()}"
-    procs = []
+    spec.write_text(SPEC4.replace("[0.0, 15.0, -15.0, 30.0]", "[0.0, 15.0, -15.0]"))
+    procs: list[subprocess.Popen] = []
     try:
-        procs.append(subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
-                                       address.rsplit(":", 1)[1], "--no-dashboard"], stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL, start_new_session=True))
-        procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nworkers", "1", "--nthreads", "1",
-                                       "--no-dashboard", "--death-timeout", "60"], stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL, start_new_session=True))
-        res = subprocess.run([str(BIN / "arq-sim"), "sweep", str(spec), "--out", str(out), "--scheduler", address,
-                              "--json"], capture_output=True, text=True, timeout=300)
+        address = f"tcp://127.0.0.1:{_free_port()}"
+        procs = _dask_cluster(address)
+        cmd = [str(BIN / "arq-sim"), "sweep", str(spec), "--out", str(out), "--scheduler", address, "--json"]
+        driver = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _wait(lambda: out.is_dir() and sweep_store.part_files(out), 180, "the first part file")
+        worker_pids = {str(p.pid) for p in psutil.Process(procs[1].pid).children(recursive=True)}
+        procs[0].kill()  # the scheduler dies mid-sweep
+        stdout, stderr = driver.communicate(timeout=120)
+        assert driver.returncode == 2 and stdout == ""
+        assert stderr.strip().splitlines()[-1].startswith("arq-sim: error: ") and "run the same command again" in stderr
+        assert "Traceback" not in stderr
+        first = sweep_store.iter_rows(out)
+        assert 1 <= len(first) < 3 and all(r["worker"].split(":")[1] in worker_pids for r in first)  # run over there
+        _stop(procs)
+
+        address = f"tcp://127.0.0.1:{_free_port()}"
+        procs = _dask_cluster(address)
+        cmd[cmd.index("--scheduler") + 1] = address
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         assert res.returncode == 0, res.stderr
         summary = json.loads(res.stdout)
-        assert (summary["trials_done"], summary["workers"], summary["scheduler"]) == (2, 1, address)
-        worker_pids = {str(p.pid) for p in psutil.Process(procs[1].pid).children(recursive=True)}
-        rows = sweep_store.iter_rows(out)
-        assert len(rows) == 2 and all(r["worker"].split(":")[1] in worker_pids for r in rows)  # run over there
+        assert (summary["trials_skipped"], summary["trials_done"]) == (len(first), 3 - len(first))
+        assert (summary["workers"], summary["scheduler"]) == (1, address)
+        ids = _raw_ids(out)
+        assert len(ids) == 3 and len(set(ids)) == 3
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(20)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        _stop(procs)
