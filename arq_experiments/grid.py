@@ -33,6 +33,7 @@ from arq_contracts.errors import UserError
 from arq_experiments.limits import COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S
 
 ROBOTS = ("arq", "quad")
+AUTOPILOTS = ("emulated", "px4")
 YAW_DEG = (-180.0, 180.0)
 #: wall angle: the paper's wall turned about the vertical through (WALL_X_M, 0, 0); beyond +-45 deg the
 #: planned approach (flown along +x) grazes the wall instead of hitting it.
@@ -62,24 +63,28 @@ class TrialSpec:
     world: str = WORLD_WALL
     #: the walls file's walls (sim_bridge.dynamics objects) when world is not WORLD_WALL; `world` names them
     walls: tuple | None = field(default=None, compare=False, repr=False)
+    #: "emulated" (sim_bridge's PX4) or "px4" (real PX4 SITL in lockstep, one instance per trial)
+    autopilot: str = "emulated"
+    #: the PX4 SITL build folder on the machine that flies the trial (None: $ARQ_PX4_DIR there); a
+    #: location, not a coordinate
+    px4_dir: str | None = field(default=None, compare=False, repr=False)
 
     def coords(self) -> dict:
         """The cell's coordinates (JSON-ready; params as a dict; the walls are named by `world`)."""
         d = {f: getattr(self, f) for f in ("robot", "speed_m_s", "pitch_deg", "yaw_deg", "friction", "wall_mu",
-                                            "wall_angle_deg", "world")}
+                                            "wall_angle_deg", "world", "autopilot")}
         d["params"] = dict(self.params)
         return d
 
     def trial_id(self) -> str:
         """Stable identity of (coordinates, seed): 16 hex digits of a SHA-256 of the canonical JSON.
 
-        wall_angle_deg and world enter only when not at their defaults, so a trial flown before those
-        axes existed keeps its identity."""
+        wall_angle_deg, world and autopilot enter only when not at their defaults, so a trial flown
+        before those axes existed keeps its identity."""
         d = self.coords()
-        if d["wall_angle_deg"] == 0.0:
-            del d["wall_angle_deg"]
-        if d["world"] == WORLD_WALL:
-            del d["world"]
+        for key, default in (("wall_angle_deg", 0.0), ("world", WORLD_WALL), ("autopilot", "emulated")):
+            if d[key] == default:
+                del d[key]
         text = json.dumps({**d, "seed": self.seed}, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -123,18 +128,20 @@ class Grid:
     wall_angles_deg: tuple[float, ...] = (0.0,)
     #: (label, walls or None) pairs: (WORLD_WALL, None) is the paper's wall; see TrialSpec.world
     worlds: tuple[tuple[str, tuple | None], ...] = ((WORLD_WALL, None),)
+    autopilots: tuple[str, ...] = ("emulated",)
+    px4_dir: str | None = None
 
     def trials(self) -> list[TrialSpec]:
         """Every trial of the grid, validated first (a bad grid fails here, before any trial is flown)."""
         self.validate()
         out = []
-        for robot, v, pitch, yaw, fr, mu, prm, wa, (wname, walls) in itertools.product(
+        for robot, v, pitch, yaw, fr, mu, prm, wa, (wname, walls), ap in itertools.product(
                 self.robots, self.speeds_m_s, self.pitches_deg, self.yaws_deg, self.frictions, self.wall_mus,
-                self.params, self.wall_angles_deg, self.worlds):
+                self.params, self.wall_angles_deg, self.worlds, self.autopilots):
             for k in range(self.seeds):
                 out.append(TrialSpec(robot, float(v), float(pitch), self.seed0 + k, float(yaw), fr,
                                      None if mu is None else float(mu), tuple(sorted(prm.items())),
-                                     float(wa), wname, walls))
+                                     float(wa), wname, walls, ap, self.px4_dir if ap == "px4" else None))
         return out
 
     def validate(self) -> None:
@@ -142,12 +149,19 @@ class Grid:
         from arq_experiments.collision import robot_overrides, trial_walls
 
         for name in ("robots", "speeds_m_s", "pitches_deg", "yaws_deg", "frictions", "wall_mus", "params",
-                     "wall_angles_deg", "worlds"):
+                     "wall_angles_deg", "worlds", "autopilots"):
             if not getattr(self, name):
                 raise UserError(f"grid: {name} is empty")
         for r in self.robots:
             if r not in ROBOTS:
                 raise UserError(f"grid: robot must be one of {', '.join(ROBOTS)}, got {r!r}")
+        for ap in self.autopilots:
+            if ap not in AUTOPILOTS:
+                raise UserError(f"grid: autopilot must be one of {', '.join(AUTOPILOTS)}, got {ap!r}")
+        if "px4" in self.autopilots:
+            from sim_bridge.px4sitl.locate import locate_px4
+
+            locate_px4(self.px4_dir)  # no PX4 build here: one line before any trial
         _check_range("speed_m_s", self.speeds_m_s, *COLLISION_SPEED_M_S)
         _check_range("pitch_deg", self.pitches_deg, *COLLISION_ANGLE_DEG)
         _check_range("yaw_deg", self.yaws_deg, *YAW_DEG)
@@ -175,7 +189,8 @@ def run_trial(spec: TrialSpec) -> dict:
     t0 = time.perf_counter()
     trial = fly(spec.robot, spec.speed_m_s, spec.pitch_deg, spec.seed, friction=spec.friction,
                 wall_mu=spec.wall_mu, world=spec.trial_world(), yaw_deg=spec.yaw_deg,
-                params=dict(spec.params) or None)
+                params=dict(spec.params) or None,
+                **({"autopilot": "px4", "px4_dir": spec.px4_dir} if spec.autopilot == "px4" else {}))
     row = {**spec.coords(), **trial_detail(trial)}
     row["trial_id"] = spec.trial_id()
     row["wall_s"] = time.perf_counter() - t0

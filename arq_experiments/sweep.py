@@ -20,6 +20,8 @@ on other machines, dask-jobqueue on SLURM: docs/sweeps.md). The driver
 from __future__ import annotations
 
 import argparse
+import contextlib
+import itertools
 import logging
 import math
 import os
@@ -51,23 +53,26 @@ def local_workers_default() -> int:
         return os.cpu_count() or 1
 
 
-def run_on_worker(spec: TrialSpec, key: str, version: str, autopilot: str,
+class CodeVersionMismatch(RuntimeError):
+    """A worker runs other code than the driver: its results would be filed under the driver's identity."""
+
+
+def run_on_worker(spec: TrialSpec, key: str, version: str,
                   trial_fn: Callable[[TrialSpec], dict] = run_trial) -> dict:
     """The task: fly one trial on a worker and return its row (an exception becomes the row's error)."""
     t0 = time.perf_counter()
     mine = sweep_store.code_version()
-    if mine != version:  # a worker with other code would record results under the driver's identity
-        row = _error_row(spec, RuntimeError(f"worker code version {mine} differs from the driver's {version}"))
-    else:
-        try:
-            row = trial_fn(spec)
-        except Exception as exc:  # recorded, not lost
-            row = _error_row(spec, exc)
+    if mine != version:  # not a result: the driver stops, nothing is recorded
+        raise CodeVersionMismatch(f"worker {socket.gethostname()}:{os.getpid()} runs code version {mine}, the driver "
+                                  f"{version}: install the same code on every worker")
+    try:
+        row = trial_fn(spec)
+    except Exception as exc:  # recorded, not lost
+        row = _error_row(spec, exc)
     row["grid_trial_id"] = spec.trial_id()
     row["trial_id"] = key
     row["code_version"] = version
     row["git_describe"] = sweep_store.git_describe()
-    row["autopilot"] = autopilot
     row.setdefault("wall_s", time.perf_counter() - t0)
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
@@ -158,27 +163,34 @@ def _check_versions(client, version: str) -> None:
                         f"worker ({len(bad)} of {len(versions)} differ)")
 
 
-def _row_of(fut, spec: TrialSpec, key: str, version: str, autopilot: str) -> dict:
+def _row_of(fut, spec: TrialSpec, key: str, version: str) -> dict:
     """The finished future's row; a task that could not finish (its worker died every time) as an error row."""
     if fut.status == "finished":
         return fut.result()
     row = _error_row(spec, fut.exception())
-    row.update(grid_trial_id=spec.trial_id(), trial_id=key, code_version=version, autopilot=autopilot,
+    row.update(grid_trial_id=spec.trial_id(), trial_id=key, code_version=version,
                git_describe=sweep_store.git_describe())
     return row
 
 
+def _not_a_result(fut) -> str | None:
+    """Why a finished task holds no result to record (None: it does): cancelled, or other code on its worker."""
+    if fut.cancelled():
+        return "cancelled"
+    if fut.status == "error" and isinstance(fut.exception(), CodeVersionMismatch):
+        return str(fut.exception())
+    return None
+
+
 def run_sweep(trials: Sequence[TrialSpec], out: str, workers: int | None = None, scheduler: str | None = None,
-              autopilot: str = "emulated", trial_fn: Callable[[TrialSpec], dict] = run_trial,
-              progress: bool = True, spec_copy: tuple[bytes, str] | None = None, client=None) -> SweepSummary:
+              trial_fn: Callable[[TrialSpec], dict] = run_trial, progress: bool = True,
+              spec_copy: tuple[bytes, str] | None = None, client=None) -> SweepSummary:
     """Run every trial not yet recorded under `out` and record each as it finishes; the summary.
 
     workers: local worker processes (None: one per core); scheduler: a running Dask scheduler's address
     instead; client: a distributed.Client to use as it is (left open; a notebook's, a benchmark's warm
     cluster). trial_fn: the task (a picklable TrialSpec -> row function; arq_experiments.grid.run_trial).
     """
-    from distributed import as_completed
-
     from arq_contracts.cli_checks import ensure_out_dir
 
     t_start = time.perf_counter()
@@ -201,7 +213,13 @@ def run_sweep(trials: Sequence[TrialSpec], out: str, workers: int | None = None,
             elif key not in todo:
                 todo[key] = spec
         if todo:
-            _run(todo, out, workers, scheduler, autopilot, trial_fn, progress, summary, t_start, as_completed, client)
+            with _cluster(client, scheduler, workers, len(todo)) as c:
+                _check_versions(c, version)
+                summary.startup_s = time.perf_counter() - t_start
+                summary.workers = sum(c.nthreads().values())
+                log.info("sweep: %d trials to run (%d already recorded), %d workers%s", len(todo),
+                         summary.trials_skipped, summary.workers, "" if scheduler is None else f" at {scheduler}")
+                _drive(c, todo, out, trial_fn, summary, progress)
         sweep_store.compact(out)
         summary.part_files = len(sweep_store.part_files(out))
     summary.wall_s = time.perf_counter() - t_start
@@ -211,59 +229,68 @@ def run_sweep(trials: Sequence[TrialSpec], out: str, workers: int | None = None,
     return summary
 
 
-def _run(todo: dict, out: str, workers, scheduler, autopilot, trial_fn, progress, summary, t_start,
-         as_completed, given_client=None) -> None:
-    version = summary.code_version
-    cluster = None
+@contextlib.contextmanager
+def _cluster(given, scheduler: str | None, workers: int | None, n_todo: int):
+    """The client to submit to: `given` as it is, one connected to `scheduler`, or a LocalCluster's."""
     # the client logs a traceback per failed reconnect when the scheduler goes away; the driver says it in one
-    # line (the cancelled trials below) instead
+    # line (the cancelled trials, _drive) instead
     client_log = logging.getLogger("distributed.client")
-    client_log_level = client_log.level
+    level = client_log.level
     client_log.setLevel(logging.CRITICAL)
-    if given_client is not None:
-        client = given_client
-    elif scheduler is not None:
-        client = _connect(scheduler)
-    else:
-        n = workers if workers is not None else local_workers_default()
-        cluster, client = _start_local(min(n, len(todo)))
-    bar = None
+    cluster = None
     try:
-        _check_versions(client, version)
-        summary.startup_s = time.perf_counter() - t_start
-        summary.workers = sum(client.nthreads().values())
-        log.info("sweep: %d trials to run (%d already recorded), %d workers%s", len(todo), summary.trials_skipped,
-                 summary.workers, "" if scheduler is None else f" at {scheduler}")
-        bar = _Progress(len(todo), progress)
-        pending = iter(todo.items())
-        meta: dict = {}
+        if given is not None:
+            client = given
+        elif scheduler is not None:
+            client = _connect(scheduler)
+        else:
+            n = workers if workers is not None else local_workers_default()
+            cluster, client = _start_local(min(n, n_todo))
+        try:
+            yield client
+        finally:
+            if given is None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+    finally:
+        client_log.setLevel(level)
 
-        def submit(k: int) -> list:
-            futs = []
-            for key, spec in _take(pending, k):
-                f = client.submit(run_on_worker, spec, key, version, autopilot, trial_fn, key=f"arq-trial-{key}",
-                                  pure=False)
-                meta[f.key] = (spec, key)
-                futs.append(f)
-            return futs
 
-        window = max(QUEUE_PER_THREAD * summary.workers, 2)
-        ac = as_completed(submit(window))
-        lost = 0
+def _drive(client, todo: dict[str, TrialSpec], out: str, trial_fn, summary: SweepSummary, progress: bool) -> None:
+    """Keep QUEUE_PER_THREAD trials per worker thread submitted; write each batch of results as it arrives."""
+    from distributed import as_completed
+
+    version = summary.code_version
+    pending = iter(todo.items())
+    meta: dict = {}
+
+    def submit(k: int) -> list:
+        futs = []
+        for key, spec in itertools.islice(pending, max(k, 0)):
+            f = client.submit(run_on_worker, spec, key, version, trial_fn, key=f"arq-trial-{key}", pure=False)
+            meta[f.key] = (spec, key)
+            futs.append(f)
+        return futs
+
+    bar = _Progress(len(todo), progress)
+    try:
+        ac = as_completed(submit(max(QUEUE_PER_THREAD * summary.workers, 2)))
+        lost, mismatch = 0, None
         for batch in ac.batches():
-            # a cancelled task (the scheduler went away, or dropped this client) is not a result: not recorded,
-            # so the next run flies it
-            lost += sum(1 for f in batch if f.cancelled())
-            rows = [_row_of(f, *meta.pop(f.key), version, autopilot) for f in batch if not f.cancelled()]
-            if not rows:
-                continue
-            sweep_store.write_part(out, rows)
-            failed = sum(1 for r in rows if r.get("error"))
-            summary.trials_done += len(rows) - failed
-            summary.trials_failed += failed
-            bar.update(len(rows), failed)
-            for r in rows:
-                if r.get("error"):
+            # a cancelled task (the scheduler went away, or dropped this client) or one refused by a worker with
+            # other code is not a result: not recorded, so the next run flies it
+            why = [_not_a_result(f) for f in batch]
+            lost += sum(1 for w in why if w is not None)
+            mismatch = mismatch or next((w for w in why if w not in (None, "cancelled")), None)
+            rows = [_row_of(f, *meta.pop(f.key), version) for f, w in zip(batch, why) if w is None]
+            if rows:
+                sweep_store.write_part(out, rows)
+                failed = [r for r in rows if r.get("error")]
+                summary.trials_done += len(rows) - len(failed)
+                summary.trials_failed += len(failed)
+                bar.update(len(rows), len(failed))
+                for r in failed:
                     log.warning("sweep: trial %s (%s %g m/s %+g deg seed %d) failed: %s", r["trial_id"], r["robot"],
                                 r["speed_m_s"], r["pitch_deg"], r["seed"], r["error"])
             if lost:
@@ -271,28 +298,14 @@ def _run(todo: dict, out: str, workers, scheduler, autopilot, trial_fn, progress
             window = max(QUEUE_PER_THREAD * sum(client.nthreads().values()), 2)
             for f in submit(window - ac.count()):
                 ac.add(f)
-        if lost:
-            raise UserError(f"{lost} trial(s) were cancelled by the cluster (scheduler lost?) after "
-                            f"{summary.trials_done + summary.trials_failed} were recorded; run the same command again "
-                            "to fly the rest")
     finally:
-        if bar is not None:
-            bar.close()
-        if given_client is None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-        client_log.setLevel(client_log_level)
-
-
-def _take(it, k: int) -> list:
-    out = []
-    for _ in range(max(k, 0)):
-        try:
-            out.append(next(it))
-        except StopIteration:
-            break
-    return out
+        bar.close()
+    recorded = summary.trials_done + summary.trials_failed
+    if mismatch:
+        raise UserError(f"{mismatch} ({recorded} trials recorded)")
+    if lost:
+        raise UserError(f"{lost} trial(s) were cancelled by the cluster (scheduler lost?) after {recorded} were "
+                        "recorded; run the same command again to fly the rest")
 
 
 def cli_sweep(args: argparse.Namespace) -> int:
@@ -300,11 +313,9 @@ def cli_sweep(args: argparse.Namespace) -> int:
     from arq_experiments.sweep_spec import load_spec
 
     spec = load_spec(args.spec)  # a bad spec fails here, before a cluster starts
-    with open(args.spec, "rb") as fh:
-        raw = fh.read()
     quiet = getattr(args, "quiet", 0) > 0
-    s = run_sweep(spec.trials, args.out, workers=args.workers, scheduler=args.scheduler, autopilot=spec.autopilot,
-                  progress=not quiet, spec_copy=(raw, spec.text_sha256))
+    s = run_sweep(spec.trials, args.out, workers=args.workers, scheduler=args.scheduler, progress=not quiet,
+                  spec_copy=(spec.raw, spec.text_sha256))
     if args.json:
         print_json(s.as_json())
     else:

@@ -167,7 +167,7 @@ def cli(args: argparse.Namespace) -> int:
         log.info("design study: %d trials (%d designs x %d friction laws x %d cells)", len(spec.trials),
                  len(K_L_N_M) * len(B_L_N_S_M) + 1, len(FRICTIONS), n_cells)
         s = run_sweep(sorted(spec.trials, key=priority), data, workers=args.workers,
-                      spec_copy=(spec_path.read_bytes(), spec.text_sha256))
+                      spec_copy=(spec.raw, spec.text_sha256))
         print(f"design study: {s.trials_total} trials, {s.trials_done} run, {s.trials_skipped} already recorded, "
               f"{s.trials_failed} failed, {s.wall_s:.0f} s with {s.workers} workers ({s.trials_per_s:.2f} trials/s)")
     rows = analyse(data)

@@ -13,7 +13,8 @@ Format (docs/sweeps.md has the reference):
     friction = ["coulomb"]         # wall friction law: coulomb | paper (eq. 14)
     wall_mu = [0.8]                # omitted: Table II's
     world = "wall"                 # the paper's wall, or walls TOML files (paths relative to the spec)
-    autopilot = "emulated"         # emulated (px4: no PX4 collision runner yet)
+    autopilot = "emulated"         # emulated | px4 (real PX4 SITL, one instance per trial), or both
+    px4_dir = "/opt/px4-sitl"      # with px4: the build folder on every worker (default: $ARQ_PX4_DIR there)
 
     [params]                       # robot-parameter overrides for every robot: RobotParams field = value(s)
     mass_kg = ...
@@ -36,10 +37,9 @@ from pathlib import Path
 
 from arq_contracts.cli_checks import SEED_MAX, parse_toml_bytes, read_regular_file
 from arq_contracts.errors import UserError
-from arq_experiments.grid import ROBOTS, SEEDS_MAX, WORLD_WALL, Grid, TrialSpec
+from arq_experiments.grid import AUTOPILOTS, ROBOTS, SEEDS_MAX, WORLD_WALL, Grid, TrialSpec
 from arq_experiments.limits import FRICTION_LAWS, WALL_MU_MAX
 
-AUTOPILOTS = ("emulated", "px4")
 #: a sweep larger than this is a typo (a seeds or an axis too many)
 MAX_TRIALS = 1_000_000
 #: [grid] key -> (kind, required); kind: "num" (number axis), "str" (string axis), "int" (integer scalar)
@@ -47,6 +47,7 @@ GRID_KEYS = {
     "robot": ("str", True), "speed_m_s": ("num", True), "pitch_deg": ("num", True),
     "seeds": ("int", False), "seed0": ("int", False), "yaw_deg": ("num", False), "wall_angle_deg": ("num", False),
     "friction": ("str", False), "wall_mu": ("num", False), "world": ("str", False), "autopilot": ("str", False),
+    "px4_dir": ("str", False),
 }
 
 
@@ -55,11 +56,11 @@ class SweepSpec:
     """A checked spec: its trials (in the order of the product), the autopilot and where it came from."""
 
     trials: tuple[TrialSpec, ...]
-    autopilot: str
     path: str
     text_sha256: str
     #: the axes that take more than one value ({name: values}), for the summary and the report
     axes: dict
+    raw: bytes = b""  # the file's bytes (kept beside the results)
 
 
 def _axis(table: dict, key: str, kind: str, where: str) -> list:
@@ -158,12 +159,18 @@ def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None)
     seed0 = _int(grid, "seed0", 0, SEED_MAX, where_g) if "seed0" in grid else 0
     if seed0 + seeds - 1 > SEED_MAX:
         raise UserError(f"{where_g}: seed0 + seeds - 1 must be <= {SEED_MAX}")
-    autopilot = ax.pop("autopilot", ["emulated"])
-    if len(autopilot) != 1 or autopilot[0] not in AUTOPILOTS:
-        raise UserError(f"{where_g}: autopilot must be one of {', '.join(AUTOPILOTS)}, got {grid['autopilot']!r}")
-    if autopilot[0] == "px4":
-        raise UserError(f"{where_g}: autopilot 'px4' is not available for sweeps yet: the collision trials fly the "
-                        "emulated PX4 only (autopilot = \"emulated\")")
+    autopilots = ax.get("autopilot", ["emulated"])
+    for ap in autopilots:
+        if ap not in AUTOPILOTS:
+            raise UserError(f"{where_g}: autopilot must be one of {', '.join(AUTOPILOTS)}, got {ap!r}")
+    px4_dir = ax.pop("px4_dir", [None])
+    if len(px4_dir) != 1:
+        raise UserError(f"{where_g}: px4_dir is one folder, got {grid['px4_dir']!r}")
+    px4_dir = px4_dir[0]
+    if px4_dir is not None and not Path(px4_dir).is_absolute():
+        px4_dir = str((spec_dir or Path(".")) / px4_dir)
+    if px4_dir is not None and "px4" not in autopilots:
+        raise UserError(f"{where_g}: px4_dir goes with autopilot = \"px4\"")
     for r in ax["robot"]:
         if r not in ROBOTS:
             raise UserError(f"{where_g}: robot must be one of {', '.join(ROBOTS)}, got {r!r}")
@@ -192,19 +199,21 @@ def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None)
         g = Grid(robots=(robot,), speeds_m_s=tuple(ax["speed_m_s"]), pitches_deg=tuple(ax["pitch_deg"]),
                  yaws_deg=tuple(ax.get("yaw_deg", [0.0])), frictions=tuple(ax.get("friction", ["coulomb"])),
                  wall_mus=tuple(ax.get("wall_mu", [None])), params=_variants(common, own, robot, where), seeds=seeds,
-                 seed0=seed0, wall_angles_deg=tuple(ax.get("wall_angle_deg", [0.0])), worlds=worlds)
+                 seed0=seed0, wall_angles_deg=tuple(ax.get("wall_angle_deg", [0.0])), worlds=worlds,
+                 autopilots=tuple(autopilots), px4_dir=px4_dir)
         n = math.prod(len(getattr(g, f)) for f in ("speeds_m_s", "pitches_deg", "yaws_deg", "frictions", "wall_mus",
-                                                   "params", "wall_angles_deg", "worlds")) * seeds
+                                                   "params", "wall_angles_deg", "worlds", "autopilots")) * seeds
         if len(trials) + n > MAX_TRIALS:
             raise UserError(f"{where}: more than {MAX_TRIALS} trials; split the sweep")
         try:
             trials.extend(g.trials())
         except UserError as exc:
-            raise UserError(f"{where}: {str(exc).removeprefix('grid: ')}") from None
+            msg = str(exc).removeprefix("grid: ").replace("pass --px4 DIR or set", "give [grid] px4_dir or set")
+            raise UserError(f"{where}: {msg}") from None
     varying = {k: v for k, v in ax.items() if len(v) > 1}
     if seeds > 1:
         varying["seed"] = list(range(seed0, seed0 + seeds))
-    return SweepSpec(tuple(trials), autopilot[0], path, "", varying)
+    return SweepSpec(tuple(trials), path, "", varying)
 
 
 def load_spec(path: str) -> SweepSpec:
@@ -217,4 +226,4 @@ def load_spec(path: str) -> SweepSpec:
     except OSError as exc:
         raise UserError(f"{what}: {exc.strerror or exc}") from None
     spec = parse_spec(parse_toml_bytes(raw, what), path, Path(path).parent)
-    return SweepSpec(spec.trials, spec.autopilot, spec.path, hashlib.sha256(raw).hexdigest(), spec.axes)
+    return SweepSpec(spec.trials, spec.path, hashlib.sha256(raw).hexdigest(), spec.axes, raw)

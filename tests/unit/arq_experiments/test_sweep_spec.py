@@ -24,7 +24,7 @@ def _write(tmp_path, text: str, name: str = "spec.toml") -> str:
 
 def test_the_minimal_spec_of_design_md_is_the_product_times_the_seeds(tmp_path):
     s = load_spec(_write(tmp_path, MINIMAL))
-    assert len(s.trials) == 2 * 2 * 2 * 2 and s.autopilot == "emulated"
+    assert len(s.trials) == 2 * 2 * 2 * 2 and {t.autopilot for t in s.trials} == {"emulated"}
     assert s.trials[0] == TrialSpec("arq", 2.0, 0.0, 0) and s.trials[1] == TrialSpec("arq", 2.0, 0.0, 1)
     assert {(t.robot, t.speed_m_s, t.pitch_deg) for t in s.trials} == {
         (r, v, p) for r in ("arq", "quad") for v in (2.0, 3.5) for p in (0.0, -45.0)}
@@ -76,7 +76,8 @@ def test_a_walls_file_world_is_named_by_its_content(tmp_path):
     (MINIMAL + "wall_mu = 3.0\n", r"wall_mu must be in \[0, 2\]"),
     (MINIMAL + "wall_angle_deg = 80.0\n", r"wall_angle_deg must be in \[-45, 45\]"),
     (MINIMAL + "yaw_deg = 200.0\n", r"yaw_deg must be in \[-180, 180\]"),
-    (MINIMAL + "autopilot = 'px4'\n", "autopilot 'px4' is not available for sweeps yet"),
+    (MINIMAL + "autopilot = ['emulated', 'px4']\npx4_dir = 'no-such-px4'\n", "PX4 folder .*no-such-px4' does not exist"),
+    (MINIMAL + "px4_dir = '/opt/px4'\n", "px4_dir goes with autopilot"),
     (MINIMAL + "autopilot = 'ardupilot'\n", "autopilot must be one of emulated, px4"),
     (MINIMAL + "world = 'empty'\n", "need a wall"),
     (MINIMAL + "world = 'nope.toml'\n", "not found"),
@@ -92,6 +93,28 @@ def test_a_bad_spec_fails_with_one_line_naming_the_cause(tmp_path, text, words):
     with pytest.raises(UserError, match=words) as err:
         load_spec(_write(tmp_path, text))
     assert "\n" not in str(err.value) and "spec.toml" in str(err.value)
+
+
+def test_px4_without_a_build_says_where_to_give_one(tmp_path, monkeypatch):
+    monkeypatch.delenv("ARQ_PX4_DIR", raising=False)
+    with pytest.raises(UserError, match=r"no PX4 SITL build given: give \[grid\] px4_dir or set ARQ_PX4_DIR"):
+        load_spec(_write(tmp_path, MINIMAL + "autopilot = 'px4'\n"))
+
+
+def test_the_autopilot_is_an_axis_and_enters_the_identity_only_when_px4(tmp_path):
+    build = tmp_path / "px4"
+    (build / "bin").mkdir(parents=True)
+    (build / "etc" / "init.d-posix").mkdir(parents=True)
+    (build / "etc" / "init.d-posix" / "rcS").write_text("")
+    (build / "bin" / "px4-alias.sh").write_text("")
+    (build / "bin" / "px4").write_text("#!/bin/sh\n")
+    (build / "bin" / "px4").chmod(0o755)
+    s = load_spec(_write(tmp_path, MINIMAL + "autopilot = ['emulated', 'px4']\npx4_dir = 'px4'\n"))
+    emu = [t for t in s.trials if t.autopilot == "emulated"]
+    px4 = [t for t in s.trials if t.autopilot == "px4"]
+    assert len(emu) == len(px4) == 16 and {t.px4_dir for t in px4} == {str(build)} and {t.px4_dir for t in emu} == {None}
+    assert emu[0].trial_id() == TrialSpec("arq", 2.0, 0.0, 0).trial_id()  # as before the axis existed
+    assert {t.trial_id() for t in emu}.isdisjoint(t.trial_id() for t in px4)
 
 
 def test_a_missing_or_binary_spec_file(tmp_path):
