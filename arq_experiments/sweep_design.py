@@ -24,10 +24,10 @@ from arq_experiments import sweep_store
 
 log = logging.getLogger(__name__)
 
-#: Table II's arm spring and damper, and the study's values around them (x 1/2, x 2, x 4; x 1/2, x 2)
+#: Table II's arm spring and damper, and the study's values around them (x 1/2, x 2)
 K_L_TABLE2_N_M = 5000.0
 B_L_TABLE2_N_S_M = 90.0
-K_L_N_M = (2500.0, 5000.0, 10000.0, 20000.0)
+K_L_N_M = (2500.0, 5000.0, 10000.0)
 B_L_N_S_M = (45.0, 90.0, 180.0)
 SPEEDS_M_S = (1.0, 2.0, 3.5, 5.0)
 PITCHES_DEG = (-45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0)
@@ -60,10 +60,12 @@ def priority(t) -> tuple:
 
 
 def areas_sql(rel: str, speeds: Sequence[float], pitches: Sequence[float]) -> str:
-    """Per (robot, friction, k_l, b_l): envelope area (paper-like and strict), cells and trials flown."""
+    """Per (robot, friction, k_l, b_l): envelope area (paper-like and strict), cells and trials flown, over
+    the trials of one code version (the parameter)."""
     sp = ", ".join(f"{v!r}" for v in speeds)
     pi = ", ".join(f"{v!r}" for v in pitches)
-    return (f"WITH t AS (SELECT * FROM {rel} WHERE error IS NULL AND speed_m_s IN ({sp}) AND pitch_deg IN ({pi})), "
+    return (f"WITH t AS (SELECT * FROM {rel} WHERE error IS NULL AND code_version = ? AND speed_m_s IN ({sp}) "
+            f"AND pitch_deg IN ({pi})), "
             "cells AS (SELECT robot, friction, param_k_l_N_m AS k_l, param_b_l_N_s_m AS b_l, speed_m_s, pitch_deg, "
             "avg(CASE WHEN success THEN 1.0 ELSE 0.0 END) AS rate, "
             "avg(CASE WHEN success_strict THEN 1.0 ELSE 0.0 END) AS rate_strict, count(*) AS n FROM t GROUP BY ALL) "
@@ -72,12 +74,19 @@ def areas_sql(rel: str, speeds: Sequence[float], pitches: Sequence[float]) -> st
             "ORDER BY robot, friction, k_l NULLS FIRST, b_l NULLS FIRST")
 
 
-def analyse(data: str, speeds=SPEEDS_M_S, pitches=PITCHES_DEG) -> list[dict]:
+def analyse(data: str, speeds=SPEEDS_M_S, pitches=PITCHES_DEG, version: str | None = None) -> list[dict]:
+    """The areas of the trials flown by code `version` (None: this code's; a results folder keeps the rows of
+    every version that added to it, and one study is one version)."""
+    version = version or sweep_store.code_version()
     con, rel = sweep_store.trials_relation(data)
     cols = {r[0] for r in con.execute(f"DESCRIBE SELECT * FROM {rel}").fetchall()}
     if not {"param_k_l_N_m", "param_b_l_N_s_m"} <= cols:
         raise UserError(f"{data!r} has no k_l / b_l overrides: not a design-study dataset")
-    return sweep_store.fetch_dicts(con.execute(areas_sql(rel, speeds, pitches)))
+    rows = sweep_store.fetch_dicts(con.execute(areas_sql(rel, speeds, pitches), [version]))
+    if not rows:
+        have = [r[0] for r in con.execute(f"SELECT DISTINCT code_version FROM {rel}").fetchall()]
+        raise UserError(f"{data!r} has no trials of code version {version} (it has: {', '.join(map(str, have))})")
+    return rows
 
 
 def plot(rows: list[dict], out_dir: str, k_l=K_L_N_M, b_l=B_L_N_S_M, frictions=FRICTIONS, n_cells: int = 0) -> str:
@@ -146,6 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--figures", default="docs/figures/design-study", metavar="DIR", help="figure and tables")
     p.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     p.add_argument("--analyse-only", action="store_true", help="no trials: analyse what DIR holds")
+    p.add_argument("--code-version", metavar="V", help="analyse the trials of this code version (default: this code's)")
     add_handler(p, "arq_experiments.sweep_design:cli")
     return run_cli(p, argv)
 
@@ -170,7 +180,7 @@ def cli(args: argparse.Namespace) -> int:
                       spec_copy=(spec.raw, spec.text_sha256))
         print(f"design study: {s.trials_total} trials, {s.trials_done} run, {s.trials_skipped} already recorded, "
               f"{s.trials_failed} failed, {s.wall_s:.0f} s with {s.workers} workers ({s.trials_per_s:.2f} trials/s)")
-    rows = analyse(data)
+    rows = analyse(data, version=args.code_version)
     fig = plot(rows, args.figures, n_cells=n_cells)
     md = markdown(rows, n_cells)
     (Path(args.figures) / "design_study.md").write_text(md)

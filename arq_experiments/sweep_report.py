@@ -122,7 +122,7 @@ def report(folder: str, x: str = "speed_m_s", y: str = "pitch_deg", where: Seque
     if n_rows == 0:
         raise UserError(f"no trials under {folder!r} match --where {' '.join(where)}")
     robots = [r for r in ROBOTS if r in robots]
-    other = [c for c in grid_axes(cols) if c not in (x, y, "robot", "seed", "code_version", "autopilot")]
+    other = [c for c in grid_axes(cols) if c not in (x, y, "robot", "seed")]
     counts = con.execute(f"SELECT {', '.join(f'count(DISTINCT {_q(c)})' for c in other)} FROM {rel} WHERE {cond}",
                          params).fetchone()
     pooled = {c: n for c, n in zip(other, counts) if n > 1}
