@@ -233,7 +233,9 @@ def run_sweep(trials: Sequence[TrialSpec], out: str, workers: int | None = None,
 def _cluster(given, scheduler: str | None, workers: int | None, n_todo: int):
     """The client to submit to: `given` as it is, one connected to `scheduler`, or a LocalCluster's."""
     # the client logs a traceback per failed reconnect when the scheduler goes away; the driver says it in one
-    # line (the cancelled trials, _drive) instead
+    # line (the cancelled trials, _drive) instead (after the import: it sets its loggers' levels)
+    import distributed  # noqa: F401
+
     client_log = logging.getLogger("distributed.client")
     level = client_log.level
     client_log.setLevel(logging.CRITICAL)
@@ -313,6 +315,11 @@ def cli_sweep(args: argparse.Namespace) -> int:
     from arq_experiments.sweep_spec import load_spec
 
     spec = load_spec(args.spec)  # a bad spec fails here, before a cluster starts
+    # for good in this process: the client's reconnect tracebacks can come after run_sweep returned (imported
+    # first: importing distributed sets its loggers' levels from its config)
+    import distributed  # noqa: F401
+
+    logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
     quiet = getattr(args, "quiet", 0) > 0
     s = run_sweep(spec.trials, args.out, workers=args.workers, scheduler=args.scheduler, progress=not quiet,
                   spec_copy=(spec.raw, spec.text_sha256))
