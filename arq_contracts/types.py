@@ -82,6 +82,10 @@ class VehicleState:
     vel_nwu_m_s: Vec3
     q_wxyz: Quat  # body FLU -> world NWU
     omega_flu_rad_s: Vec3 = (0.0, 0.0, 0.0)
+    #: the autopilot's own clock for this state [s]: the older `time_boot_ms` / 1000 of the pose and
+    #: attitude messages it came from. PX4's boot clock: the simulation time under arq-sim serve and
+    #: under PX4 SITL in lockstep. None: not reported.
+    t_autopilot_s: float | None = None
 
 
 class ImpactSource(str, Enum):
@@ -206,6 +210,7 @@ def components(word: str, labels: tuple[str, ...]) -> dict[str, Any]:
 
 
 _XYZ = ("x", "y", "z")
+_XYZ_DIR = ("dir_x", "dir_y", "dir_z")
 _ARMS = ("1", "2", "3", "4")
 
 
@@ -218,8 +223,10 @@ class CoreSignals:
     columns cannot drift from the fields.
     """
 
-    t_s: float
+    t_s: float  # the companion's clock (seconds since its start; simulation time in lockstep)
     phase: str
+    #: the autopilot's clock of the pose used this cycle (VehicleState.t_autopilot_s): joins truth.csv's t_s
+    t_autopilot_s: float | None = None
     pos_nwu_m: Vec3 | None = field(default=None, metadata=components("pos", _XYZ))  # the autopilot's estimate
     vel_nwu_m_s: Vec3 | None = field(default=None, metadata=components("vel", ("vx", "vy", "vz")))
     pitch_deg: float | None = None
@@ -227,7 +234,8 @@ class CoreSignals:
     ref_pos_nwu_m: Vec3 | None = field(default=None, metadata=components("pos", _XYZ))  # controller reference
     ref_vel_nwu_m_s: Vec3 | None = field(default=None, metadata=components("vel", ("vx", "vy", "vz")))
     thrust_N: float | None = None  # the attitude setpoint sent: collective thrust along body +z
-    q_des_wxyz: Quat | None = field(default=None, metadata=components("wxyz", ("w", "x", "y", "z")))
+    q_des_wxyz: Quat | None = field(  # body FLU -> world NWU
+        default=None, metadata=components("wxyz", tuple(f"nwu_flu_{c}" for c in "wxyz")))
     adc_counts: tuple[int, int, int, int] | None = field(  # raw Hall ADC of arm j (0..1023)
         default=None, metadata=components("adc", tuple(f"adc{j}" for j in _ARMS)))
     arm_length_m: tuple[float, float, float, float] | None = field(  # filtered l_j
@@ -239,6 +247,12 @@ class CoreSignals:
     hall_health: str | None = None  # the Hall link: good | degraded | bad (None: no Hall detector)
     impacts_rejected: int = 0  # Hall events the arbiter rejected (contradicted by the pose, unconfirmed)
     impact_count: int = 0
+    # Each detector's own detection in this cycle, whether or not the supervisor acted on it (ARQ flies
+    # on the Hall one, Quad and the fallback on the IMU one): its time (companion clock) and direction.
+    hall_impact_t_s: float | None = None
+    hall_impact_dir_nwu: Vec3 | None = field(default=None, metadata=components("dir", _XYZ_DIR))
+    imu_impact_t_s: float | None = None
+    imu_impact_dir_nwu: Vec3 | None = field(default=None, metadata=components("dir", _XYZ_DIR))
 
 
 @dataclass(frozen=True)

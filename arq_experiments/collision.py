@@ -328,8 +328,7 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
                              else f"P4 stable hover only {trial.hover_time_s:.2f} s after the contact")
     trial.success = not trial.reasons
     if keep_trace:
-        trial.trace = {k: tr[k] for k in ("t_s", "pos", "vel", "pitch_deg", "phase", "arm_length_m")}
-        trial.trace["t_contact_s"] = fc
+        trial.trace = figure_trace(tr, run, fc)
     return trial
 
 
@@ -454,47 +453,130 @@ def wall_tag(friction: str = "coulomb", wall_mu: float | None = None) -> str:
     return ("" if friction == "coulomb" else f"_{friction}") + ("" if wall_mu is None else f"_mu{wall_mu:g}")
 
 
+def figure_trace(tr: dict, run: LockstepRun, t_contact_s: float) -> dict:
+    """What plot_trial draws: the run's per-cycle trace (truth and the companion's signals, runner.Trace),
+    the first wall contact, the true rest arm length (None: rigid), the normal of the wall touched first
+    and which detector the supervisor acted on."""
+    w = run.ls.world
+    out = dict(tr)
+    out["t_contact_s"] = t_contact_s
+    out["arm_rest_m"] = float(w.params.arm_length_m) if w.params.compliant else None
+    by_wall = {k: v for k, v in run.ls.truth.first_contact_by_wall_t_s.items() if k != "floor"}
+    first = min(by_wall, key=by_wall.get) if by_wall else None  # the floor is touched before take-off
+    normals = [wl.normal_nwu for wl in w.walls if wl.name == first]
+    out["wall_normal_nwu"] = tuple(normals[0]) if normals else None
+    impacts = run.core.sup.impacts
+    out["used_detector"] = impacts[0].source.value if impacts else None
+    return out
+
+
+def _scoring_line(name: str, ok: bool, reasons: list) -> str:
+    return f"{name}: {'success' if ok else 'FAIL (' + '; '.join(reasons) + ')'}"
+
+
 def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: str, L_m: float = 0.19,
                friction: str = "coulomb", wall_mu: float | None = None) -> str:
-    """Fig. 9/11-like figure: p_x, v_x, pitch around the impact, and the e_X-e_Z orientation sketch.
+    """trial_figure written to OUT_DIR/collision_<robot>_<speed>ms_<angle>deg[<wall>].png; returns the path.
 
-    friction/wall_mu: the wall the trial was flown against (named in the title and the file name).
+    friction/wall_mu: the wall the trial was flown against (title and file name).
     """
+    from pathlib import Path
+
+    fig = trial_figure(trial, robot, speed, angle, L_m, friction, wall_mu)  # selects the Agg backend first
+    import matplotlib.pyplot as plt
+
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    path = str(Path(out_dir) / f"collision_{robot}_{speed:g}ms_{angle:g}deg{wall_tag(friction, wall_mu)}.png")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def trial_figure(trial: Trial, robot: str, speed: float, angle: float, L_m: float = 0.19,
+                 friction: str = "coulomb", wall_mu: float | None = None):
+    """Fig. 9-like figure of one trial (a trace kept by run_trial), on simulation time relative to the
+    first wall contact; returns the matplotlib Figure.
+
+    Left: p_x, v_x, pitch, height: truth, the companion's estimate (the autopilot's, placed at its
+    time_boot_ms) and reference. Middle: arm compressions true vs measured by the companion, and the
+    e_X-e_Z orientation sketch. Right: the impact direction each detector estimated against the true
+    wall normal. The state and arm panels mark the first contact and the Hall and IMU detections.
+    """
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from pathlib import Path
+
+    from arq_experiments import figures as F
 
     tr = trial.trace
-    t = tr["t_s"] - tr["t_contact_s"]
-    sel = (t >= -0.5) & (t <= 3.0)
-    fig = plt.figure(figsize=(11, 5))
-    ax = [fig.add_subplot(3, 2, 1), fig.add_subplot(3, 2, 3), fig.add_subplot(3, 2, 5)]
-    for a, y, lab in zip(ax, (tr["pos"][sel, 0], tr["vel"][sel, 0], tr["pitch_deg"][sel]),
-                         ("p_x [m]", "v_x [m/s]", "pitch [deg]")):
-        a.plot(t[sel], y, lw=1.5)
-        a.axvline(0.0, color="k", ls="--", lw=0.8)
-        a.set_ylabel(lab)
-    ax[0].axhline(WALL_X_M, color="r", lw=0.8, label="wall")
-    ax[0].legend(loc="lower right")
-    ax[-1].set_xlabel("t - t_contact [s]")
-    sk = fig.add_subplot(1, 2, 2)
+    fc = tr["t_contact_s"]
+    t = tr["t_s"] - fc
+    t_est = tr["t_autopilot_s"] - fc
+    win = (-0.5, 3.0)
+    sel = (t >= win[0]) & (t <= win[1])
+    sel_e = (t_est >= win[0]) & (t_est <= win[1])
+    used = tr.get("used_detector")
+    dets = (F.detections_from(F.HALL, tr["hall_impact_t_s"], tr["hall_impact_dir_nwu"], used)
+            + F.detections_from(F.IMU, tr["imu_impact_t_s"], tr["imu_impact_dir_nwu"], used))
+
+    fig = plt.figure(figsize=(16, 10.5), layout="constrained")
+    gs = fig.add_gridspec(4, 3, width_ratios=(1.3, 1.1, 0.75))
+    ax = [fig.add_subplot(gs[0, 0])]
+    ax += [fig.add_subplot(gs[k, 0], sharex=ax[0]) for k in (1, 2, 3)]
+    panels = (
+        ("p_x [m] (NWU)", tr["pos"][:, 0], tr["est_pos"][:, 0], tr["ref_pos"][:, 0], F.REFERENCE),
+        ("v_x [m/s] (NWU)", tr["vel"][:, 0], tr["est_vel"][:, 0], tr["ref_vel"][:, 0], F.REFERENCE),
+        ("pitch [deg] (+ nose down)", tr["pitch_deg"], tr["est_pitch_deg"], tr["ref_pitch_deg"], F.ATTITUDE_SP),
+        ("height z [m] (NWU)", tr["pos"][:, 2], tr["est_pos"][:, 2], tr["ref_pos"][:, 2], F.REFERENCE),
+    )
+    for a, (ylab, y_true, y_est, y_ref, ref_label) in zip(ax, panels):
+        a.plot(t[sel], y_ref[sel], label=ref_label, **F.REFERENCE_STYLE)
+        a.plot(t[sel], y_true[sel], label=F.TRUTH, **F.TRUTH_STYLE)
+        a.plot(t_est[sel_e], y_est[sel_e], label=F.ESTIMATE, **F.ESTIMATE_STYLE)
+        F.mark_events(a, dets, fc, t_offset_s=fc, t_range_s=win, legend_labels=a is ax[0])
+        a.set_ylabel(ylab)
+        a.grid(alpha=0.3)
+    ax[0].axhline(WALL_X_M, color="r", lw=0.8, label=f"{F.WALL} x = {WALL_X_M:g} m")
+    ax[0].set_xlim(*win)
+    ax[-1].set_xlabel("t - t_contact [s] (simulation time)")
+    ax[0].legend(loc="lower right", fontsize=7)
+    ax[0].set_title("state: truth, companion's estimate and reference")
+
+    zoom = (-0.02, 0.2)
+    arm = fig.add_subplot(gs[0:2, 1])
+    rest = tr.get("arm_rest_m")
+    rigid = rest is None
+    F.arm_panel(arm, t, None if rigid else rest - tr["arm_length_m"], t, tr["defl_m"], zoom, rigid)
+    F.mark_events(arm, dets, fc, t_offset_s=fc, t_range_s=zoom, legend_labels=False)
+    arm.set_xlabel("t - t_contact [s] (simulation time; lines as on the left)")
+    arm.grid(alpha=0.3)
+    if not rigid:
+        arm.legend(loc="upper right", fontsize=7, ncol=2)
+
+    sk = fig.add_subplot(gs[2:4, 1])
     _orientation_sketch(sk, tr, t, L_m, arm_marks=True)
-    sk.set_xlabel("e_X [m]")
-    sk.set_ylabel("e_Z [m]")
-    sk.set_title("orientation, 0-1.5 s after contact (colour: time)")
-    fig.suptitle(f"{robot.upper()} at {speed:g} m/s, contact angle {angle:g} deg "
-                 f"(contact {trial.contact_speed_m_s:.2f} m/s, {trial.contact_pitch_deg:.0f} deg) "
-                 f"paper-like {'success' if trial.success else 'FAIL'}, strict {'success' if trial.success_strict else 'FAIL'}"
-                 + ("" if not wall_tag(friction, wall_mu) else f"\nwall friction: {friction}"
-                    + ("" if wall_mu is None else f", mu {wall_mu:g}")))
-    fig.tight_layout()
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
-    path = str(Path(out_dir) / f"collision_{robot}_{speed:g}ms_{angle:g}deg{wall_tag(friction, wall_mu)}.png")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    sk.set_aspect("equal", adjustable="datalim")  # fill the panel whatever the motion's extent
+    sk.set_xlabel("e_X [m] (world x, north)")
+    sk.set_ylabel("e_Z [m] (world z, up)")
+    sk.set_title("orientation 0-1.5 s after contact (truth; red: wall)")
+    sm = plt.cm.ScalarMappable(cmap="viridis", norm=matplotlib.colors.Normalize(0.0, 1.5))
+    fig.colorbar(sm, ax=sk, label="t - t_contact [s]", shrink=0.8)
+
+    top, side = fig.add_subplot(gs[0:2, 2]), fig.add_subplot(gs[2:4, 2])
+    F.direction_panels(top, side, tr.get("wall_normal_nwu"), F.first_per_source(dets, fc - 0.05, fc + 0.5))
+
+    contact = (f"contact {trial.contact_speed_m_s:.2f} m/s at pitch {trial.contact_pitch_deg:+.0f} deg"
+               if trial.contact_speed_m_s is not None else "no wall contact")
+    wall = f"wall {friction} friction" + ("" if wall_mu is None else f", mu {wall_mu:g}")
+    head = (f"{robot.upper()} at {speed:g} m/s into the wall, planned contact angle {angle:g} deg, "
+            f"seed {trial.seed} (lockstep): {contact}; {wall}")
+    score = [_scoring_line("paper-like scoring (P1-P4)", trial.success, trial.reasons),
+             _scoring_line("strict scoring (S1-S5)", trial.success_strict, trial.reasons_strict)]
+    fig.suptitle("\n".join([head] + [ln for s in score for ln in textwrap.wrap(s, 160)]), fontsize=11)
+    return fig
 
 
 def collision_world(world: str | None) -> list | None:

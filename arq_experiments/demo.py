@@ -8,7 +8,9 @@
    connects the two processes;
 3. the companion takes off, flies at the wall (x = 2.75 m, unknown to it) at 2 m/s, detects the
    impact from the Hall sensors, recovers to the eq. (17) setpoint, hovers, lands and exits;
-4. prints the companion's JSON summary and writes DIR/demo.png (ground truth from DIR/truth.csv).
+4. prints the companion's JSON summary and writes DIR/demo.png: ground truth from DIR/truth.csv and
+   the companion's signals.csv (its estimate, reference, arm compressions, detections) on one time
+   base, the simulation's, through signals.csv's t_autopilot_s (docs/companion.md, "Logs").
 Exit status: 0 when the mission completed.
 """
 from __future__ import annotations
@@ -146,45 +148,112 @@ def _read_csv(path: Path) -> dict[str, list[float]]:
     return cols
 
 
-def plot_demo(out: Path, summary: dict) -> Path:
-    """Ground truth (p_x, v_x, pitch, height) against time; dashed: the wall contact."""
+def _signals_csv(summary: dict) -> Path | None:
+    d = summary.get("log_dir")
+    p = Path(d) / "signals.csv" if d else None
+    return p if p is not None and p.is_file() else None
+
+
+def plot_demo(out: Path, summary: dict, robot: str = "arq", speed: float = 2.0, angle_deg: float = 0.0) -> Path:
+    """demo_figure written to OUT/demo.png; returns the path."""
+    fig = demo_figure(out, summary, robot, speed, angle_deg)  # selects the Agg backend first
+    import matplotlib.pyplot as plt
+
+    path = out / "demo.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def demo_figure(out: Path, summary: dict, robot: str = "arq", speed: float = 2.0, angle_deg: float = 0.0):
+    """The demo on simulation time, as a matplotlib Figure: truth (OUT/truth.csv), the companion's
+    estimate, reference, arm compressions and detections (its signals.csv in summary["log_dir"], put
+    on the autopilot's clock through t_autopilot_s), the estimated impact direction against the wall's
+    normal."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from arq_experiments import figures as F
+    from companion.logs import companion_to_autopilot_s
+    from sim_bridge.dynamics import ARQ, QUAD
+    from sim_bridge.world import default_walls
+
     truth = {k: np.asarray(v) for k, v in _read_csv(out / "truth.csv").items()}
     t = truth["t_s"]
-    qw, qx, qy, qz = truth["qw"], truth["qx"], truth["qy"], truth["qz"]
-    pitch = np.degrees(np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1, 1)))
-    fig, ax = plt.subplots(4, 1, sharex=True, figsize=(8, 8))
-    ax[0].plot(t, truth["x_nwu_m"], label="truth")
-    ax[0].axhline(2.75, color="r", lw=0.8, label="wall")
-    ax[0].set_ylabel("p_x [m]")
-    ax[1].plot(t, truth["vx_nwu_m_s"])
-    ax[1].set_ylabel("v_x [m/s]")
-    ax[2].plot(t, pitch)
-    ax[2].set_ylabel("pitch [deg]")
-    ax[3].plot(t, truth["z_nwu_m"])
-    ax[3].set_ylabel("height [m]")
-    ax[3].set_xlabel("simulation time [s]")
-    ax[0].legend(loc="upper left")
-    if summary.get("impacts"):
-        t_hit = _truth_time_of_impact(t, truth)
-        for a in ax:
-            a.axvline(t_hit, color="k", ls="--", lw=0.8)
+    pitch = F.pitch_from_q(truth["q_nwu_flu_w"], truth["q_nwu_flu_x"], truth["q_nwu_flu_y"], truth["q_nwu_flu_z"])
+    sig_path = _signals_csv(summary)
+    sig = {k: np.asarray(v) for k, v in _read_csv(sig_path).items()} if sig_path is not None else None
+    params = ARQ if robot == "arq" else QUAD
+    wall = next(w for w in default_walls() if w.name != "floor")
+    t_hit = _truth_time_of_impact(t, truth) if summary.get("impacts") else None
+
+    fig = plt.figure(figsize=(15, 10), layout="constrained")
+    gs = fig.add_gridspec(4, 2, width_ratios=(1.5, 1.0))
+    ax = [fig.add_subplot(gs[0, 0])]
+    ax += [fig.add_subplot(gs[k, 0], sharex=ax[0]) for k in (1, 2, 3)]
+    truth_y = (truth["x_nwu_m"], truth["vx_nwu_m_s"], pitch, truth["z_nwu_m"])
+    labels = ("p_x [m] (NWU)", "v_x [m/s] (NWU)", "pitch [deg] (+ nose down)", "height z [m] (NWU)")
+    dets: list = []
+    if sig is not None:
+        t_ap = sig["t_autopilot_s"]  # the estimate: on the autopilot's clock as it is
+        t_c = companion_to_autopilot_s(sig["t_s"], sig["t_s"], t_ap)  # the companion's own samples
+        q = [sig[f"q_des_nwu_flu_{c}"] for c in "wxyz"]
+        est = (sig["x_nwu_m"], sig["vx_nwu_m_s"], sig["pitch_deg"], sig["z_nwu_m"])
+        ref = (sig["ref_x_nwu_m"], sig["ref_vx_nwu_m_s"], F.pitch_from_q(*q), sig["ref_z_nwu_m"])
+        used = "imu" if robot == "quad" else "hall"
+        for src, col in ((F.HALL, "hall"), (F.IMU, "imu")):
+            tt = sig[f"{col}_impact_t_s"]
+            dirs = np.column_stack([sig[f"{col}_impact_dir_{c}_nwu"] for c in "xyz"])
+            dets += F.detections_from(src, companion_to_autopilot_s(tt, sig["t_s"], t_ap), dirs, used)
+    for k, a in enumerate(ax):
+        if sig is not None:
+            a.plot(t_c, ref[k], label=F.ATTITUDE_SP if k == 2 else F.REFERENCE, **F.REFERENCE_STYLE)
+        a.plot(t, truth_y[k], label=F.TRUTH, **F.TRUTH_STYLE)
+        if sig is not None:
+            a.plot(t_ap, est[k], label=F.ESTIMATE, **F.ESTIMATE_STYLE)
+        F.mark_events(a, dets, t_hit, legend_labels=k == 0, contact_label=CONTACT_DEMO, latency=False)
+        a.set_ylabel(labels[k])
+        a.grid(alpha=0.3)
+    ax[0].axhline(wall.offset_m, color="r", lw=0.8, label=f"{F.WALL} x = {wall.offset_m:g} m")
+    ax[0].legend(loc="upper left", fontsize=7)
+    ax[-1].set_xlabel("simulation time [s] (= the emulated PX4's time_boot_ms)")
+    ax[0].set_title("state: truth, companion's estimate and reference")
+
+    arm = fig.add_subplot(gs[0:2, 1])
+    centre = t_hit if t_hit is not None else float(t[np.argmax(truth["x_nwu_m"])])
+    zoom = (centre - 0.05, centre + 0.25)
+    rigid = not params.compliant or sig is None
+    lengths = np.column_stack([truth[f"l{j}_m"] for j in (1, 2, 3, 4)])
+    defl = np.column_stack([sig[f"defl{j}_m"] for j in (1, 2, 3, 4)]) if sig is not None else None
+    F.arm_panel(arm, t, params.arm_length_m - lengths, t_c if sig is not None else t, defl, zoom, rigid)
+    F.mark_events(arm, dets, t_hit, t_range_s=zoom, legend_labels=False, latency=False)
+    # the companion's own samples are placed through its clock: in real time they include the
+    # simulator's lag behind the wall clock (serve.log reports it) and the transport
+    arm.set_xlabel("simulation time [s] (truth logged at 100 Hz; measured: arrival on the companion)")
+    arm.grid(alpha=0.3)
+    if not rigid:
+        arm.legend(loc="upper right", fontsize=7, ncol=2)
+    sub = gs[2:4, 1].subgridspec(1, 2)
+    top, side = fig.add_subplot(sub[0, 0]), fig.add_subplot(sub[0, 1])
+    window = (centre - 0.1, centre + 0.5)
+    F.direction_panels(top, side, wall.normal_nwu, F.first_per_source(dets, *window))
+
     done = "completed" if summary.get("completed") else "NOT completed"
-    fig.suptitle(f"demo: {summary.get('mission')} mission {done}; impacts: {len(summary.get('impacts', []))}")
-    fig.tight_layout()
-    path = out / "demo.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    n = len(summary.get("impacts", []))
+    fig.suptitle(f"demo: {robot.upper()}, {summary.get('mission')} mission at {speed:g} m/s, contact angle "
+                 f"{angle_deg:g} deg; arq-sim serve and arq-companion as two processes (MAVLink over UDP, "
+                 f"Hall over a pty)\nmission {done}; {n} impact{'s' if n != 1 else ''} acted on", fontsize=11)
+    return fig
+
+
+CONTACT_DEMO = "wall contact (truth: largest deceleration, 10 ms log)"
 
 
 def _truth_time_of_impact(t, truth) -> float:
-    """Ground-truth time of the largest x deceleration (the wall contact)."""
+    """Ground-truth time of the largest x deceleration (the wall contact), the row before it."""
     import numpy as np
 
     vx = truth["vx_nwu_m_s"]
@@ -217,7 +286,7 @@ def main(argv=None) -> int:
         return 1
     print(json.dumps(summary, indent=2))
     try:
-        print(f"demo: plot written to {plot_demo(out, summary)}")
+        print(f"demo: plot written to {plot_demo(out, summary, args.robot, args.speed)}")
     except (OSError, KeyError, ValueError) as exc:
         print(f"demo: could not plot ({exc})", file=sys.stderr)
     print(f"demo: companion exit status {code}; logs: {summary.get('log_dir')}, companion stderr: "

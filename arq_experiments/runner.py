@@ -19,6 +19,7 @@ from typing import Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from arq_contracts.types import CoreSignals
 from companion.config import CompanionConfig
 from companion.control.se3 import pitch_of, tilt_of
 from companion.core import CompanionCore
@@ -74,7 +75,14 @@ class LockstepMavlink:
 
 @dataclass
 class Trace:
-    """Per control cycle: ground truth, the companion's phase, reference, and wall contact (bool)."""
+    """Per control cycle: ground truth, the companion's phase, reference, and wall contact (bool).
+
+    Truth is sampled at the cycle's simulation time `t_s` (the companion's clock in lockstep). The
+    companion's signals (CoreSignals of the cycle; NaN where unknown): its estimate `est_*` (the
+    autopilot's, of time `t_autopilot_s`), its reference `ref_*` (ref_pitch_deg: of the attitude
+    setpoint), its measured arm compression `defl_m` (L - l_j, companion's Hall chain), and each
+    detector's detection time and direction in the cycle it fired (`hall_impact_*`, `imu_impact_*`).
+    """
 
     t_s: list = field(default_factory=list)
     pos: list = field(default_factory=list)
@@ -87,9 +95,42 @@ class Trace:
     est_pos: list = field(default_factory=list)
     wall_contact: list = field(default_factory=list)
     floor_contact: list = field(default_factory=list)
+    t_autopilot_s: list = field(default_factory=list)
+    est_vel: list = field(default_factory=list)
+    est_pitch_deg: list = field(default_factory=list)
+    ref_vel: list = field(default_factory=list)
+    ref_pitch_deg: list = field(default_factory=list)
+    defl_m: list = field(default_factory=list)
+    hall_impact_t_s: list = field(default_factory=list)
+    hall_impact_dir_nwu: list = field(default_factory=list)
+    imu_impact_t_s: list = field(default_factory=list)
+    imu_impact_dir_nwu: list = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+def _known(v, n: int = 1):
+    """A signal's value, or NaN (n of them) where the cycle did not know it."""
+    if v is None:
+        return np.nan if n == 1 else (np.nan,) * n
+    return v
+
+
+def _record_signals(tr: Trace, s) -> None:
+    """The companion's side of the trace, from the cycle's CoreSignals (None: no signals at all)."""
+    if s is None:
+        s = CoreSignals(t_s=np.nan, phase="")
+    tr.t_autopilot_s.append(_known(s.t_autopilot_s))
+    tr.est_vel.append(_known(s.vel_nwu_m_s, 3))
+    tr.est_pitch_deg.append(_known(s.pitch_deg))
+    tr.ref_vel.append(_known(s.ref_vel_nwu_m_s, 3))
+    tr.ref_pitch_deg.append(math.degrees(pitch_of(s.q_des_wxyz)) if s.q_des_wxyz is not None else np.nan)
+    tr.defl_m.append(_known(s.deflection_m, 4))
+    tr.hall_impact_t_s.append(_known(s.hall_impact_t_s))
+    tr.hall_impact_dir_nwu.append(_known(s.hall_impact_dir_nwu, 3))
+    tr.imu_impact_t_s.append(_known(s.imu_impact_t_s))
+    tr.imu_impact_dir_nwu.append(_known(s.imu_impact_dir_nwu, 3))
 
 
 @dataclass
@@ -201,6 +242,7 @@ class LockstepRun:
         s, nan3 = out.signals, (np.nan, np.nan, np.nan)  # the companion's reference and estimate
         tr.ref_pos.append(s.ref_pos_nwu_m if s is not None and s.ref_pos_nwu_m is not None else nan3)
         tr.est_pos.append(s.pos_nwu_m if s is not None and s.pos_nwu_m is not None else nan3)
+        _record_signals(tr, s)
         contacts = w.contacts()  # costly only while some wall is within the robot's reach
         tr.wall_contact.append(any(c.wall_index not in self._floor_idx for c in contacts))
         tr.floor_contact.append(any(c.wall_index in self._floor_idx for c in contacts))

@@ -155,6 +155,8 @@ class CompanionCore:
         self.impact_count = 0
         self.last_adc: tuple[int, int, int, int] | None = None
         self._last_thrust_N = 0.0
+        # each detector's own first detection of the current cycle (signals only: never acted on here)
+        self._cycle_detections: tuple[ImpactEvent | None, ImpactEvent | None] = (None, None)
         self.pose_stale = False  # the run ended because the pose stopped arriving in flight
         self.took_off = False  # this core armed the vehicle and flew it (so a run ending in the air is ours to land)
         # one handler per stage: advance it (maybe into another) and return the nominal reference
@@ -189,6 +191,7 @@ class CompanionCore:
         for s in inputs.imu:
             ev = self.imu.update(s, q, thrust_per_mass, vel) if self.imu is not None else None
             imu_event = imu_event or ev
+        self._cycle_detections = (hall_event, imu_event)
         if self.detector_kind != "hall":
             return imu_event
         silent_s = self.hall_silence.update(t_s, inputs.hall[-1].t_s if inputs.hall else None)
@@ -493,9 +496,11 @@ class CompanionCore:
     def _signals(self, t_s: float, phase: str, cyc: _Cycle) -> CoreSignals:
         v, ref, att, a = self.vehicle, cyc.reference, cyc.attitude, self.arm_state
         mode = self.detector_mode
+        hall_ev, imu_ev = self._cycle_detections
         return CoreSignals(
             t_s=t_s,
             phase=phase,
+            t_autopilot_s=v.t_autopilot_s if v is not None else None,
             pos_nwu_m=_vec(v.pos_nwu_m) if v is not None else None,
             vel_nwu_m_s=_vec(v.vel_nwu_m_s) if v is not None else None,
             pitch_deg=math.degrees(pitch_of(v.q_wxyz)) if v is not None else None,
@@ -512,6 +517,10 @@ class CompanionCore:
             hall_health=self.hall_health.level.name.lower() if mode is not None else None,
             impacts_rejected=self.impacts_rejected,
             impact_count=self.impact_count,
+            hall_impact_t_s=hall_ev.t_s if hall_ev is not None else None,
+            hall_impact_dir_nwu=_vec(hall_ev.direction_nwu) if hall_ev is not None else None,
+            imu_impact_t_s=imu_ev.t_s if imu_ev is not None else None,
+            imu_impact_dir_nwu=_vec(imu_ev.direction_nwu) if imu_ev is not None else None,
         )
 
     # ---- results --------------------------------------------------------------------------------

@@ -5,6 +5,10 @@
 - CSV: one row per control cycle (CoreSignals, plus the shell's `cycle_us`), empty when unknown,
   flushed at least every `flush_s` seconds (<= 1 s), so a crash loses at most the last second.
   Plain text, no pandas needed. The columns are derived from CoreSignals' fields.
+
+Time bases (docs/companion.md, "Logs"): `t_s` is the companion's clock; `t_autopilot_s` is the
+autopilot's (time_boot_ms of the pose used), which is the simulator's time under arq-sim serve and
+PX4 SITL in lockstep. `companion_to_autopilot_s` puts any companion-clock time on the autopilot's.
 """
 from __future__ import annotations
 
@@ -14,6 +18,8 @@ import math
 import struct
 from collections.abc import Mapping
 from pathlib import Path
+
+import numpy as np
 
 from arq_contracts.errors import UserError
 from arq_contracts.types import CoreSignals
@@ -121,3 +127,30 @@ class SignalCsv:
             self._fh.flush()
             self._fh.close()
             self._fh = None
+
+
+def companion_to_autopilot_s(t_query_s, t_s, t_autopilot_s, window_s: float = 1.0,
+                             percentile: float = 5.0) -> np.ndarray:
+    """Companion-clock times `t_query_s` on the autopilot's clock, from signals.csv's columns.
+
+    Each row's t_s - t_autopilot_s is the clock offset plus the age of that cycle's pose (>= 0:
+    sending, transport, waiting for the cycle; up to one telemetry period). A low percentile of it
+    within +-window_s of a row is taken as the offset there (a lower envelope that follows a slow drift
+    between the clocks and ignores the odd cycle stamped late by its process being descheduled),
+    interpolated in t_s. The result is late by about the freshest poses' transport latency: 0 in
+    lockstep, about a millisecond over local UDP.
+    """
+    t = np.asarray(t_s, dtype=float)
+    lag = t - np.asarray(t_autopilot_s, dtype=float)
+    ok = np.isfinite(lag)
+    if not ok.any():
+        raise ValueError("no row has t_autopilot_s: the autopilot's clock is unknown")
+    t, lag = t[ok], lag[ok]
+    grid = np.arange(t[0], t[-1] + window_s / 4, window_s / 4)  # a slow drift needs no finer grid
+    lo = np.searchsorted(t, grid - window_s)
+    hi = np.searchsorted(t, grid + window_s, side="right")
+    keep = hi > lo  # a gap in the log (no rows near a grid point): interpolate across it
+    grid, lo, hi = grid[keep], lo[keep], hi[keep]
+    offset = np.array([np.percentile(lag[a:b], percentile) for a, b in zip(lo, hi)])
+    q = np.asarray(t_query_s, dtype=float)
+    return q - np.interp(q, grid, offset)

@@ -380,8 +380,11 @@ class World:
                 *x[ARM_LEN].tolist(), *[float(f) for f in self._thrust_N], float(c.armed)]
 
 
+#: `t_s`: simulation time, which is also the emulated PX4's boot clock (its time_boot_ms / 1000);
+#: q: body FLU -> world NWU, w first; f_j: rotor j's thrust along body +z; armed: 1 / 0.
 TRUTH_COLUMNS = (
-    ["t_s", "x_nwu_m", "y_nwu_m", "z_nwu_m", "vx_nwu_m_s", "vy_nwu_m_s", "vz_nwu_m_s", "qw", "qx", "qy", "qz",
+    ["t_s", "x_nwu_m", "y_nwu_m", "z_nwu_m", "vx_nwu_m_s", "vy_nwu_m_s", "vz_nwu_m_s",
+     "q_nwu_flu_w", "q_nwu_flu_x", "q_nwu_flu_y", "q_nwu_flu_z",
      "wx_flu_rad_s", "wy_flu_rad_s", "wz_flu_rad_s", "l1_m", "l2_m", "l3_m", "l4_m", "f1_N", "f2_N", "f3_N", "f4_N", "armed"]
 )
 

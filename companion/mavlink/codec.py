@@ -87,6 +87,8 @@ class TelemetryState:
     omega_frd: tuple[float, float, float] | None = None
     t_pose_s: float | None = None
     t_att_s: float | None = None
+    boot_pose_ms: int | None = None  # the autopilot's time_boot_ms of the latest pose / attitude
+    boot_att_ms: int | None = None
     armed: bool = False
     mode: str = "UNKNOWN"
     landed: bool = True
@@ -101,10 +103,12 @@ class TelemetryState:
             self.pos_ned = (float(msg.x), float(msg.y), float(msg.z))
             self.vel_ned = (float(msg.vx), float(msg.vy), float(msg.vz))
             self.t_pose_s = t_s
+            self.boot_pose_ms = int(msg.time_boot_ms)
         elif kind == "ATTITUDE_QUATERNION":
             self.q_ned_frd = (float(msg.q1), float(msg.q2), float(msg.q3), float(msg.q4))
             self.omega_frd = (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))
             self.t_att_s = t_s
+            self.boot_att_ms = int(msg.time_boot_ms)
         elif kind == "HEARTBEAT" and is_autopilot_heartbeat(msg):
             self.armed = bool(msg.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
             self.mode = mode_name(msg.custom_mode)
@@ -116,15 +120,18 @@ class TelemetryState:
         return None
 
     def vehicle(self) -> VehicleState | None:
-        """VehicleState (NWU/FLU) stamped with the older of the pose and attitude arrival times."""
+        """VehicleState (NWU/FLU) stamped with the older of the pose and attitude arrival times (`t_s`)
+        and of their time_boot_ms (`t_autopilot_s`: the autopilot's clock)."""
         if self.pos_ned is None or self.q_ned_frd is None:
             return None
+        boot = (self.boot_pose_ms, self.boot_att_ms)
         return VehicleState(
             t_s=min(self.t_pose_s, self.t_att_s),
             pos_nwu_m=tuple(frames.ned_to_nwu(self.pos_ned).tolist()),
             vel_nwu_m_s=tuple(frames.ned_to_nwu(self.vel_ned).tolist()),
             q_wxyz=tuple(frames.q_ned_frd_to_nwu_flu(self.q_ned_frd).tolist()),
             omega_flu_rad_s=tuple(frames.frd_to_flu(self.omega_frd).tolist()),
+            t_autopilot_s=min(boot) / 1000.0 if None not in boot else None,
         )
 
     def status(self) -> AutopilotStatus | None:
