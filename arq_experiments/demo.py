@@ -232,7 +232,7 @@ def demo_figure(out: Path, summary: dict, robot: str = "arq", speed: float = 2.0
     F.mark_events(arm, dets, t_hit, t_range_s=zoom, legend_labels=False, latency=False)
     # the companion's own samples are placed through its clock: in real time they include the
     # simulator's lag behind the wall clock (serve.log reports it) and the transport
-    arm.set_xlabel("simulation time [s] (truth logged at 100 Hz; measured: arrival on the companion)")
+    arm.set_xlabel("simulation time [s] (truth: 100 Hz log; measured: as received)")
     arm.grid(alpha=0.3)
     if not rigid:
         arm.legend(loc="upper right", fontsize=7, ncol=2)

@@ -137,8 +137,8 @@ def companion_to_autopilot_s(t_query_s, t_s, t_autopilot_s, window_s: float = 1.
     sending, transport, waiting for the cycle; up to one telemetry period). A low percentile of it
     within +-window_s of a row is taken as the offset there (a lower envelope that follows a slow drift
     between the clocks and ignores the odd cycle stamped late by its process being descheduled),
-    interpolated in t_s. The result is late by about the freshest poses' transport latency: 0 in
-    lockstep, about a millisecond over local UDP.
+    interpolated in t_s. The result is early by about the freshest poses' transport latency plus a
+    millisecond or two (the percentile): 0 in lockstep, where every pose is read the cycle it is sent.
     """
     t = np.asarray(t_s, dtype=float)
     lag = t - np.asarray(t_autopilot_s, dtype=float)

@@ -16,7 +16,8 @@ FULL = CoreSignals(
     tilt_deg=12.75, ref_pos_nwu_m=(1.5, -2.5, 3.5), ref_vel_nwu_m_s=(0.0, 0.5, 0.0), thrust_N=21.0,
     q_des_wxyz=(0.9, 0.1, -0.2, 0.3), adc_counts=(500, 501, 502, 503), arm_length_m=(0.19, 0.18, 0.17, 0.16),
     deflection_m=(0.0, 0.01, 0.02, 0.03), hall_fallback=True, detector_mode="imu", hall_health="bad",
-    impacts_rejected=3, impact_count=2,
+    impacts_rejected=3, impact_count=2, t_autopilot_s=7.5,
+    hall_impact_t_s=1.246, hall_impact_dir_nwu=(1.0, 0.0, 0.0), imu_impact_t_s=1.25, imu_impact_dir_nwu=(0.8, 0.6, 0.0),
 )
 
 
@@ -28,8 +29,9 @@ def test_columns_follow_the_fields_in_order():
     values = signal_values(FULL)
     assert tuple(values) == SIGNAL_COLUMNS  # every field, every component, in field order
     assert values["x_nwu_m"] == 1.0 and values["vz_nwu_m_s"] == -0.3 and values["ref_y_nwu_m"] == -2.5
-    assert values["q_des_w"] == 0.9 and values["q_des_z"] == 0.3 and values["adc4_counts"] == 503
+    assert values["q_des_nwu_flu_w"] == 0.9 and values["q_des_nwu_flu_z"] == 0.3 and values["adc4_counts"] == 503
     assert values["l1_m"] == 0.19 and values["defl4_m"] == 0.03 and values["hall_fallback"] == 1
+    assert values["t_autopilot_s"] == 7.5 and values["imu_impact_dir_y_nwu"] == 0.6
 
 
 def test_the_estimate_has_the_truth_logs_column_names():
@@ -39,13 +41,22 @@ def test_the_estimate_has_the_truth_logs_column_names():
 
 
 UNIT = re.compile(r"_(s|m|m_s|deg|N|us|counts)$")
-DIMENSIONLESS = {"phase", "hall_fallback", "detector_mode", "hall_health", "impacts_rejected", "impact_count", "q_des_w", "q_des_x", "q_des_y", "q_des_z"}
+DIMENSIONLESS = {"phase", "hall_fallback", "detector_mode", "hall_health", "impacts_rejected", "impact_count"}
+UNIT_VECTOR = re.compile(r"_dir_[xyz]_nwu$")  # a direction: dimensionless, its frame named
+QUATERNION = re.compile(r"^q_des_nwu_flu_[wxyz]$")  # body FLU -> world NWU
 
 
 def test_every_column_names_its_unit():
-    assert [c for c in CSV_COLUMNS if c not in DIMENSIONLESS and not UNIT.search(c)] == []
+    assert [c for c in CSV_COLUMNS if c not in DIMENSIONLESS and not UNIT.search(c)
+            and not UNIT_VECTOR.search(c) and not QUATERNION.match(c)] == []
     # vectors also name their frame
     assert all("_nwu_" in c for c in CSV_COLUMNS if re.match(r"(ref_)?v?[xyz]_", c))
+
+
+def test_truth_log_columns_name_their_unit_and_frame():
+    assert [c for c in TRUTH_COLUMNS if c != "armed" and not UNIT.search(c) and not re.match(r"^q_nwu_flu_[wxyz]$", c)
+            and not c.endswith("_rad_s")] == []
+    assert all(re.search(r"_(nwu|flu)_", c) for c in TRUTH_COLUMNS if re.match(r"^(v|w)?[xyz]_", c))
 
 
 def test_csv_round_trip_and_unknown_cells_empty(tmp_path):
@@ -61,5 +72,5 @@ def test_csv_round_trip_and_unknown_cells_empty(tmp_path):
         got = rows[0][c]
         assert (float(got) == pytest.approx(v, abs=1e-6)) if not isinstance(v, str) else got == v
     assert rows[0]["cycle_us"] == "812.5" and rows[0]["hall_fallback"] == "1"
-    assert rows[1]["x_nwu_m"] == "" and rows[1]["q_des_w"] == "" and rows[1]["impact_count"] == "0"
+    assert rows[1]["x_nwu_m"] == "" and rows[1]["q_des_nwu_flu_w"] == "" and rows[1]["impact_count"] == "0"
     assert rows[2] == {**rows[0], "cycle_us": "9"}
