@@ -39,6 +39,8 @@ def _field_columns(f: dataclasses.Field) -> tuple[str, ...]:
 _FIELD_COLUMNS = tuple((f.name, _field_columns(f), "components" in f.metadata) for f in _SIGNAL_FIELDS)
 SIGNAL_COLUMNS: tuple[str, ...] = tuple(c for _, cols, _ in _FIELD_COLUMNS for c in cols)
 CSV_COLUMNS: tuple[str, ...] = SIGNAL_COLUMNS + ("cycle_us",)  # cycle_us: the shell's compute time of the step
+#: times [s] are written to the microsecond (6 significant digits would be 10 ms after 1000 s of boot time)
+TIME_COLUMNS = frozenset(c for c in SIGNAL_COLUMNS if c == "t_s" or c.startswith("t_") or c.endswith("_t_s"))
 
 
 def signal_values(signals: CoreSignals) -> dict[str, object]:
@@ -115,7 +117,7 @@ class SignalCsv:
         row = []
         for c in CSV_COLUMNS:
             v = values.get(c, "")
-            row.append(f"{v:.6g}" if isinstance(v, float) else v)
+            row.append((f"{v:.6f}" if c in TIME_COLUMNS else f"{v:.6g}") if isinstance(v, float) else v)
         self._w.writerow(row)
         self.rows += 1
         if t_s - self._t_flush >= self._flush_s:

@@ -553,7 +553,8 @@ class Server:
                     c1 = self.clock()
                     self.stats.record(p.lag_s(c1, w.t_s))
                     if self._truth_writer is not None and w.k % self._truth_every == 0:
-                        self._truth_writer.writerow([f"{v:.6g}" for v in w.truth_row()])
+                        t_s, *rest = w.truth_row()  # time to the microsecond: .6g is 10 ms after 1000 s
+                        self._truth_writer.writerow([f"{t_s:.6f}", *(f"{v:.6g}" for v in rest)])
                     self._pump_out()
                     self.stats.busy_s += self.clock() - c0
                     n += 1

@@ -44,6 +44,7 @@ def test_wall_mission_over_sockets_matches_lockstep(tmp_path):
     rows = (log_dir / "signals.csv").read_text().splitlines()
     assert rows[0].startswith("t_s,phase") and len(rows) > 1000
     assert any(",recover," in r for r in rows) and rows[-1].count(",") == rows[0].count(",")
+    _check_one_time_base(log_dir, out / "truth.csv")
 
     # DESIGN.md s.5: the same experiment in lockstep gives the same outcome
     from companion.config import load_config
@@ -54,6 +55,29 @@ def test_wall_mission_over_sockets_matches_lockstep(tmp_path):
     assert res.summary["completed"] is True and len(res.summary["impacts"]) == 1
     # both recover to (and land at) the eq. (17) setpoint, 0.1 m back from where the impact was seen
     assert np.allclose(res.summary["final_pos_nwu_m"][:2], summary["final_pos_nwu_m"][:2], atol=0.05)
+
+
+def _check_one_time_base(log_dir: Path, truth_csv: Path) -> None:
+    """docs/companion.md, "Logs": signals.csv joins the simulator's truth.csv through t_autopilot_s,
+    and the tlog through the messages' time_boot_ms (the poses': t_autopilot_s; the setpoints': t_s)."""
+    from pymavlink import mavutil
+
+    sig = {k: np.asarray(v) for k, v in demo._read_csv(log_dir / "signals.csv").items()}
+    truth = {k: np.asarray(v) for k, v in demo._read_csv(truth_csv).items()}
+    t_ap = sig["t_autopilot_s"]
+    ok = np.isfinite(t_ap)
+    assert ok.mean() > 0.9
+    # the estimate at its autopilot time is the truth at that simulation time: through the whole flight,
+    # the 2 m/s approach and the impact included (10 ms off would be 2 cm there)
+    err = sig["x_nwu_m"][ok] - np.interp(t_ap[ok], truth["t_s"], truth["x_nwu_m"])
+    assert np.sqrt(np.mean(err ** 2)) < 0.005, np.sqrt(np.mean(err ** 2))
+    boot_ms: dict[str, set] = {"pose": set(), "setpoint": set()}
+    m = mavutil.mavlink_connection(str(log_dir / "flight.tlog"))
+    while (msg := m.recv_match(type=["LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "SET_ATTITUDE_TARGET"])) is not None:
+        boot_ms["setpoint" if msg.get_type() == "SET_ATTITUDE_TARGET" else "pose"].add(msg.time_boot_ms)
+    assert {round(t * 1000) for t in t_ap[ok]} <= boot_ms["pose"]
+    setpoint_rows = {int(t * 1000 + 1e-6) for t in sig["t_s"][np.isfinite(sig["thrust_N"])]}
+    assert len(boot_ms["setpoint"] & setpoint_rows) > 0.99 * len(boot_ms["setpoint"]) > 1000
 
 
 def _serve(tmp_path, duration_s):

@@ -101,3 +101,17 @@ def test_companion_times_go_onto_the_autopilot_clock(offset_s, drift):
 def test_without_any_autopilot_time_there_is_no_mapping():
     with pytest.raises(ValueError, match="t_autopilot_s"):
         companion_to_autopilot_s([1.0], [1.0, 2.0], [np.nan, np.nan])
+
+
+def test_times_are_logged_to_the_microsecond_after_an_hour(tmp_path):
+    import csv
+
+    from arq_contracts.types import CoreSignals
+    from companion.logs import SignalCsv
+
+    w = SignalCsv(tmp_path / "s.csv")
+    w.write(3600.123456, CoreSignals(t_s=3600.123456, phase="hover", t_autopilot_s=7200.654321, pitch_deg=1.23456789))
+    w.close()
+    (row,) = csv.DictReader(open(tmp_path / "s.csv", newline=""))
+    assert row["t_s"] == "3600.123456" and row["t_autopilot_s"] == "7200.654321"
+    assert row["pitch_deg"] == "1.23457"  # the rest keeps 6 significant digits
