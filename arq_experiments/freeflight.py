@@ -88,7 +88,8 @@ def step_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_
         sel = (t >= t0) & (t < t0 + interval)
         out["rise_time_s"][axis] = rise_time_s(t[sel], pos[sel, i], y0, t0)
         out["mse_m"][axis] = float(np.mean((pos[sel, i] - y1) ** 2))
-    out["_trace"] = {"t_s": t - start, "pos": pos - o, "ref": tr["ref_pos"] - o}
+    out["_trace"] = {"t_s": t - start, "pos": pos - o, "ref": tr["ref_pos"] - o,
+                     "t_est_s": tr["t_autopilot_s"] - start, "est": tr["est_pos"] - o}
     return out
 
 
@@ -117,7 +118,8 @@ def circle_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px
         e_p = np.mean((p - ref_p) ** 2, axis=0) * 1e3
         e_v = np.mean((v - ref_v) ** 2, axis=0) * 1e3
         out["mse"][name] = {"px": float(e_p[0]), "py": float(e_p[1]), "vx": float(e_v[0]), "vy": float(e_v[1])}
-        traces[name] = {"t_s": t[sel] - t0, "pos": p - centre[:2], "ref": ref_p - centre[:2]}
+        traces[name] = {"t_s": t[sel] - t0, "pos": p - centre[:2], "ref": ref_p - centre[:2],
+                        "est": tr["est_pos"][sel, :2] - centre[:2], "period_s": period}
         t0 += dur + cfg.hover_s
     out["_trace"] = traces
     return out
@@ -128,47 +130,67 @@ def _public(d: dict) -> dict:
 
 
 def _plot_step(robot: str, res: dict, plots: str) -> str:
+    """Table IV's step response: per axis truth, the companion's estimate (at its autopilot time) and
+    reference; the title gives the rise times and MSEs."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from pathlib import Path
 
+    from arq_experiments import figures as F
+
     tr = res["_trace"]
-    fig, ax = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
+    fig, ax = plt.subplots(3, 1, sharex=True, figsize=(9, 7), layout="constrained")
     for i, name in enumerate("xyz"):
-        ax[i].plot(tr["t_s"], tr["ref"][:, i], "k--", lw=1, label="setpoint")
-        ax[i].plot(tr["t_s"], tr["pos"][:, i], lw=1.5, label=robot)
-        ax[i].set_ylabel(f"p_{name} [m]")
-    ax[0].legend()
-    ax[-1].set_xlabel("t [s]")
-    fig.suptitle(f"{robot}: step response (lockstep)")
+        ax[i].plot(tr["t_s"], tr["ref"][:, i], label=F.REFERENCE, **F.REFERENCE_STYLE)
+        ax[i].plot(tr["t_s"], tr["pos"][:, i], label=F.TRUTH, **F.TRUTH_STYLE)
+        ax[i].plot(tr["t_est_s"], tr["est"][:, i], label=F.ESTIMATE, **F.ESTIMATE_STYLE)
+        ax[i].set_ylabel(f"p_{name} [m] (NWU, from the start)")
+        ax[i].set_title(f"{name}: rise time {res['rise_time_s'][name]:.3f} s, MSE {res['mse_m'][name]:.3f} m^2",
+                        fontsize=9, loc="right")
+        ax[i].grid(alpha=0.3)
+    ax[0].legend(loc="upper left", fontsize=8)
+    ax[-1].set_xlabel("t - start of the steps [s] (simulation time)")
+    fig.suptitle(f"{robot.upper()}: step response of Table IV (lockstep, {res.get('autopilot', 'emulated')} PX4); "
+                 "rise time 10-90 %, MSE over each axis' 5 s")
     Path(plots).mkdir(parents=True, exist_ok=True)
     path = str(Path(plots) / f"step_{robot}.png")
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
 def _plot_circle(robot: str, res: dict, plots: str) -> str:
+    """Table IV's circles, seen from above: truth, the companion's estimate and reference; the titles
+    give the MSEs (x 1e-3)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from pathlib import Path
 
-    fig, ax = plt.subplots(1, 2, figsize=(9, 4.5))
+    from arq_experiments import figures as F
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 5.5), layout="constrained")
     for a, (name, tr) in zip(ax, res["_trace"].items()):
-        a.plot(tr["ref"][:, 0], tr["ref"][:, 1], "k--", lw=1, label="reference")
-        a.plot(tr["pos"][:, 0], tr["pos"][:, 1], lw=1.5, label=robot)
+        a.plot(tr["ref"][:, 0], tr["ref"][:, 1], label=F.REFERENCE, **{**F.REFERENCE_STYLE, "lw": 4, "alpha": 0.5})
+        a.plot(tr["pos"][:, 0], tr["pos"][:, 1], label=F.TRUTH, **F.TRUTH_STYLE)
+        a.plot(tr["est"][:, 0], tr["est"][:, 1], label=F.ESTIMATE, **F.ESTIMATE_STYLE)
         a.set_aspect("equal")
-        a.set_title(name)
-        a.set_xlabel("x [m]")
-        a.set_ylabel("y [m]")
-    ax[0].legend()
+        m = res["mse"][name]
+        period = f", period {tr['period_s']:.2f} s" if "period_s" in tr else ""
+        a.set_title(f"{name}{period}\nMSE x 1e-3: px {m['px']:.2f}, py {m['py']:.2f} m^2; "
+                    f"vx {m['vx']:.2f}, vy {m['vy']:.2f} m^2/s^2", fontsize=9)
+        a.set_xlabel("x [m] (NWU, from the circle's centre)")
+        a.set_ylabel("y [m] (west)")
+        a.grid(alpha=0.3)
+    ax[0].legend(loc="center", fontsize=8)
+    fig.suptitle(f"{robot.upper()}: circles of Table IV, radius 1 m, two laps each (lockstep, "
+                 f"{res.get('autopilot', 'emulated')} PX4)")
     Path(plots).mkdir(parents=True, exist_ok=True)
     path = str(Path(plots) / f"circle_{robot}.png")
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
