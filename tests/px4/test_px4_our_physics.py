@@ -37,6 +37,13 @@ def test_hover_holds_height_within_5_cm(sitl):
     err = tr["pos"][hold, 2] - np.asarray(tr["ref_pos"], dtype=float)[hold, 2]  # truth minus setpoint
     assert np.abs(err).max() <= 0.05
     assert tr["tilt_deg"][hold].max() < 5.0
+    # one time base: PX4's time_boot_ms is our simulation time (lockstep), so the pose each cycle used
+    # is from the last few ms of that cycle's simulation time (docs/companion.md, "Logs")
+    ok = np.isfinite(tr["t_autopilot_s"])
+    age = tr["t_s"][ok] - tr["t_autopilot_s"][ok]
+    # measured 4 / 12 / 20 ms (min / median / max): PX4 stamps a pose with its estimate's time, runs one
+    # 4 ms lockstep step behind our clock and streams at the 100 Hz asked for
+    assert ok.mean() > 0.9 and age.min() >= 0.0 and age.max() <= 2 / CompanionConfig().link.telemetry_hz + 0.005
 
 
 def test_wall_mission_hall_detection_recovery_landing_disarm(sitl):
