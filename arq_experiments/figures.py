@@ -149,5 +149,6 @@ def legend_below(ax, ncol: int = 2, fontsize: float = 7) -> None:
 
 
 def pitch_from_q(qw, qx, qy, qz) -> np.ndarray:
-    """Pitch about body y [deg] (FLU: + nose down) of body FLU -> world NWU quaternions."""
+    """Pitch about body y [deg] (FLU: + nose down) of unit body FLU -> world NWU quaternions: the
+    columns' arq_contracts.quat.pitch_of, over arrays, NaN (an unknown row) staying NaN."""
     return np.degrees(np.arcsin(np.clip(2 * (np.asarray(qw) * qy - np.asarray(qz) * qx), -1, 1)))
