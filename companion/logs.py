@@ -139,15 +139,21 @@ def companion_to_autopilot_s(t_query_s, t_s, t_autopilot_s, window_s: float = 1.
     sending, transport, waiting for the cycle; up to one telemetry period). A low percentile of it
     within +-window_s of a row is taken as the offset there (a lower envelope that follows a slow drift
     between the clocks and ignores the odd cycle stamped late by its process being descheduled),
-    interpolated in t_s. The result is early by about the freshest poses' transport latency plus a
-    millisecond or two (the percentile): 0 in lockstep, where every pose is read the cycle it is sent.
+    interpolated in t_s: early by about the freshest poses' transport latency plus a millisecond or
+    two (the percentile); 0 in lockstep, where every pose is read the cycle it is sent.
+
+    While the autopilot (a simulator on a loaded machine) or the link runs behind, that nominal time
+    is ahead of the autopilot's: it is capped at the newest pose received by then plus one telemetry
+    period (the median step of t_autopilot_s) and the time since that row, so the result is never
+    more than about a period late or early.
     """
     t = np.asarray(t_s, dtype=float)
-    lag = t - np.asarray(t_autopilot_s, dtype=float)
+    t_ap = np.asarray(t_autopilot_s, dtype=float)
+    lag = t - t_ap
     ok = np.isfinite(lag)
     if not ok.any():
         raise ValueError("no row has t_autopilot_s: the autopilot's clock is unknown")
-    t, lag = t[ok], lag[ok]
+    t, lag, t_ap = t[ok], lag[ok], t_ap[ok]
     grid = np.arange(t[0], t[-1] + window_s / 4, window_s / 4)  # a slow drift needs no finer grid
     lo = np.searchsorted(t, grid - window_s)
     hi = np.searchsorted(t, grid + window_s, side="right")
@@ -155,4 +161,12 @@ def companion_to_autopilot_s(t_query_s, t_s, t_autopilot_s, window_s: float = 1.
     grid, lo, hi = grid[keep], lo[keep], hi[keep]
     offset = np.array([np.percentile(lag[a:b], percentile) for a, b in zip(lo, hi)])
     q = np.asarray(t_query_s, dtype=float)
-    return q - np.interp(q, grid, offset)
+    nominal = q - np.interp(q, grid, offset)
+    steps = np.diff(np.unique(t_ap))
+    period = float(np.median(steps)) if steps.size else 0.0
+    newest = np.maximum.accumulate(t_ap)  # the newest pose received by each row
+    i = np.searchsorted(t, q, side="right") - 1
+    before = i < 0  # before the first pose: nothing to cap with
+    i = np.clip(i, 0, None)
+    cap = newest[i] + period + (q - t[i])
+    return np.where(before | np.isnan(q), nominal, np.minimum(nominal, cap))

@@ -98,6 +98,22 @@ def test_companion_times_go_onto_the_autopilot_clock(offset_s, drift):
     assert np.ptp(naive[~late]) > 0.008
 
 
+def test_an_autopilot_running_behind_is_followed_within_a_telemetry_period():
+    # the simulator falls 50 ms behind the wall clock for 0.3 s (contact on a loaded machine), then
+    # catches up: its poses arrive late, and the companion's times must not run ahead of its clock
+    t_s, t_ap, late = _synthetic_log(0.5, 0.0)
+    truth = t_s - 0.5
+    behind = (t_s > 20.0) & (t_s < 20.3)
+    # the autopilot's clock at each cycle: stalls for 50 ms, runs 50 ms behind, catches up in a burst
+    t_sim = np.where(behind, truth - np.clip(t_s - 20.0, 0.0, 0.05), truth)
+    t_ap = np.where(behind, np.floor((t_sim - 0.0007) / 0.01) * 0.01, t_ap)
+    mapped = companion_to_autopilot_s(t_s, t_s, t_ap)
+    err = (mapped - t_sim)[~late]
+    assert np.abs(err).max() < 0.01 + 0.004 + 0.001, np.abs(err).max()  # a period, a cycle, the jitter
+    # without the cap, the lower envelope alone would be 50 ms ahead there
+    assert np.abs((mapped - t_sim)[behind & ~late]).max() < 0.015
+
+
 def test_without_any_autopilot_time_there_is_no_mapping():
     with pytest.raises(ValueError, match="t_autopilot_s"):
         companion_to_autopilot_s([1.0], [1.0, 2.0], [np.nan, np.nan])
