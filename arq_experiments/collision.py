@@ -192,14 +192,18 @@ def trial_walls(friction: str = "coulomb", wall_mu: float | None = None, world: 
 def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False,
               friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
               yaw_deg: float = 0.0, params: dict | None = None, autopilot: str = "emulated",
-              px4_dir: str | None = None, **world_kw) -> Trial:
+              px4_dir: str | None = None, observe=None, px4_run_dir: str | None = None,
+              px4_options: dict | None = None, **world_kw) -> Trial:
     """One trial against the wall with `friction` law and `wall_mu` (None: Table II's 0.8).
 
     yaw_deg: the robot's heading relative to the wall's normal (0: two cages meet the wall, as in the
     paper). params: robot-parameter overrides, RobotParams field -> value (e.g. {"k_l_N_m": 3e3});
     the mass, maximum thrust and arm length also reach the companion's vehicle model.
     world_kw goes to the simulated world (sensitivity studies only, e.g. autopilot=...).
-    autopilot "px4": real PX4 SITL (px4_dir, else $ARQ_PX4_DIR) in lockstep with the same world.
+    autopilot "px4": real PX4 SITL (px4_dir, else $ARQ_PX4_DIR) in lockstep with the same world;
+    px4_run_dir keeps PX4's run folder (console, ULog) there, px4_options are Px4SitlConfig fields
+    (arq_experiments.px4_lockstep.open_px4_run's sitl_options). observe(run): called after every
+    control cycle (read only; benchmarks record what the trial does not keep).
     """
     (v_lo, v_hi), (a_lo, a_hi) = COLLISION_SPEED_M_S, COLLISION_ANGLE_DEG
     if not v_lo <= speed <= v_hi:
@@ -222,6 +226,8 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
 
     def stop(r: LockstepRun) -> bool:
         obs.sample(r)
+        if observe is not None:
+            observe(r)
         fc = r.ls.world.first_wall_contact_t_s
         if fc is not None:
             return r.ls.t_s > fc + WINDOW_S
@@ -231,7 +237,7 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         from arq_experiments.px4_lockstep import open_px4_run
 
         with open_px4_run(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0),
-                          px4_dir=px4_dir, **world_kw) as run:
+                          px4_dir=px4_dir, run_dir=px4_run_dir, sitl_options=px4_options, **world_kw) as run:
             res = run.run(60.0, stop=stop)
     else:
         run = LockstepRun(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)

@@ -17,12 +17,13 @@ seed differ slightly.
 """
 from __future__ import annotations
 
+import dataclasses
 import select
 import socket
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import Any, Iterator, Mapping
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -154,7 +155,7 @@ def px4_lockstep_run(sitl: Px4Sitl, mission: str, config: CompanionConfig,
 def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 0, walls=None,
                  start_pos_nwu_m=(0.0, 0.0, 0.0), px4_dir: str | None = None,
                  run_dir: str | Path | None = None, params=None, start_yaw_rad: float = 0.0,
-                 **world_kw) -> Iterator[LockstepRun]:
+                 sitl_options: Mapping[str, Any] | None = None, **world_kw) -> Iterator[LockstepRun]:
     """PX4 booted for one trial (its own instance and run folder), the run ready to fly:
 
         with open_px4_run("arq", "wall", cfg, seed=3, px4_dir=None) as run:   # $ARQ_PX4_DIR
@@ -163,7 +164,8 @@ def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 
     run_dir: where PX4's console and ULog stay (run_dir_for(run_dir, tag) below it); None: a
     temporary folder, removed afterwards (a 20 s trial logs ~8 MB). params: a RobotParams for the
     world and for PX4's airframe parameters; start_yaw_rad: the initial heading. Other world
-    options (the emulated autopilot's) cannot apply to PX4: UserError.
+    options (the emulated autopilot's) cannot apply to PX4: UserError. sitl_options: other
+    Px4SitlConfig fields (benchmarks and diagnostics: bridge, extra_params, imu_diagnostic, mocap).
     """
     if world_kw:
         raise UserError(f"{', '.join(sorted(world_kw))} cannot be used with --autopilot px4 (emulated autopilot only)")
@@ -177,6 +179,8 @@ def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 
     cfg = Px4SitlConfig(robot=robot, walls=tuple(walls) if walls is not None else None, seed=seed,
                         start_pos_nwu_m=tuple(float(v) for v in start_pos_nwu_m), start_yaw_rad=float(start_yaw_rad),
                         params=params)
+    if sitl_options:
+        cfg = dataclasses.replace(cfg, **sitl_options)
     keep = run_dir is not None
     d = run_dir_for(run_dir, f"px4-{robot}-{mission}-{seed}") if keep else Path(tempfile.mkdtemp(prefix="arq-px4-"))
     try:
