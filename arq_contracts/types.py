@@ -235,6 +235,9 @@ class CoreSignals:
         default=None, metadata=components("deflection", tuple(f"defl{j}" for j in _ARMS)))
     hall_fallback: bool = False  # Hall data stale: impact detection from the IMU
     impact_count: int = 0
+    #: time since the last motion-capture pose the companion forwarded to PX4 (companion/mocap.py);
+    #: None without a motion-capture input or before its first pose
+    mocap_age_s: float | None = None
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,9 @@ exchange per companion cycle (both 4 ms). Each cycle, at sim time t:
   2. the companion cycle steps (the Nano's bytes since the last cycle come from the world);
   3. `mavlink_in()` sends its bytes to PX4 (UDP 14580+i), which stamps them on its clock (= t);
   4. `advance(4 ms)`: one HIL_SENSOR -> PX4 -> HIL_ACTUATOR_CONTROLS exchange.
+With MocapRoute.COMPANION (the default) the motion capture due in that exchange leaves as the
+UDP stream's datagrams (`mocap_out`), which the companion's MocapRelay forwards to PX4 as ODOMETRY
+in its next cycle (step 2): simulator -> companion -> PX4, as on the robot.
 
 PX4 is not bit-reproducible (its threads run on the wall clock between our steps), so two runs of a
 seed differ slightly.
@@ -31,7 +34,8 @@ from arq_contracts.errors import UserError
 from arq_contracts.px4 import PX4_COMPONENT_ID, PX4_SYSTEM_ID
 from arq_experiments.runner import LockstepRun
 from companion.config import CompanionConfig
-from sim_bridge.px4sitl.session import Px4Sitl, Px4SitlConfig
+from companion.mocap import BytesMocapSource, MocapConfig, MocapRelay
+from sim_bridge.px4sitl.session import MocapRoute, Px4Sitl, Px4SitlConfig
 
 QUIET_S = 0.0005  # telemetry drained once nothing arrived for this long after the step
 DRAIN_MAX_S = 0.02
@@ -86,9 +90,13 @@ class Px4Lockstep:
     """sim_bridge.lockstep.Lockstep's interface over a started Px4Sitl: the companion's link is
     PX4's own offboard link (UDP 14540+i <- 14580+i), the Nano's bytes come from the world."""
 
-    def __init__(self, sitl: Px4Sitl, measure_telemetry_age: bool = False):
+    def __init__(self, sitl: Px4Sitl, measure_telemetry_age: bool = False, mocap_route: MocapRoute | None = None):
         self.sitl = sitl
         self.world = sitl.world
+        self.mocap_route = MocapRoute(mocap_route or sitl.cfg.mocap_route)
+        self._mocap: list[bytes] = []
+        if self.mocap_route is MocapRoute.COMPANION:  # from now on the poses go through the companion
+            sitl.bridge.mocap_sink = self._mocap.append
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)  # never drop telemetry
         try:
@@ -137,18 +145,38 @@ class Px4Lockstep:
     def hall_out(self) -> bytes:
         return self.world.take_hall()
 
+    def mocap_out(self) -> list[bytes]:
+        """The motion-capture datagrams published since the last call (MocapRoute.COMPANION)."""
+        out = self._mocap[:]
+        self._mocap.clear()  # in place: the bridge's sink appends to this list
+        return out
+
     def close(self) -> None:
+        """The companion is gone: PX4 gets the mocap on the direct path again (the world may go on)."""
+        if self.sitl.bridge is not None:
+            self.sitl.bridge.mocap_sink = None
         self.sock.close()
 
 
 def px4_lockstep_run(sitl: Px4Sitl, mission: str, config: CompanionConfig,
-                     measure_telemetry_age: bool = False) -> LockstepRun:
-    """A LockstepRun of `mission` on a started Px4Sitl (close `run.ls` when done)."""
+                     measure_telemetry_age: bool = False, mocap_route: MocapRoute | None = None) -> LockstepRun:
+    """A LockstepRun of `mission` on a started Px4Sitl (close `run.ls` when done).
+
+    mocap_route (default: the Px4SitlConfig's): COMPANION gives the companion a motion-capture
+    input (companion.mocap.MocapRelay over the world's UDP-stream datagrams) that forwards every
+    pose to PX4 as ODOMETRY, as on the robot; DIRECT leaves the bridge sending it to PX4 itself.
+    """
     if abs(1.0 / config.control.rate_hz - sitl.cfg.bridge.step_s) > 1e-9:
         raise UserError(f"the companion's rate {config.control.rate_hz:g} Hz must equal PX4's lockstep rate "
                         f"{1.0 / sitl.cfg.bridge.step_s:g} Hz")
-    return LockstepRun(sitl.cfg.robot, mission, config, physics_hz=sitl.cfg.physics_hz,
-                       lockstep=Px4Lockstep(sitl, measure_telemetry_age))
+    ls = Px4Lockstep(sitl, measure_telemetry_age, mocap_route)
+    run = LockstepRun(sitl.cfg.robot, mission, config, physics_hz=sitl.cfg.physics_hz, lockstep=ls)
+    if ls.mocap_route is MocapRoute.COMPANION:
+        mc = sitl.cfg.mocap
+        run.companion.mocap = MocapRelay(BytesMocapSource(ls.mocap_out, lambda: ls.t_s),
+                                         MocapConfig(pos_std_m=mc.pos_noise_m, att_std_rad=mc.att_noise_rad,
+                                                     vel_std_m_s=mc.vel_noise_m_s))
+    return run
 
 
 @contextmanager

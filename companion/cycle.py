@@ -7,6 +7,9 @@
 Each step, at the time t_s the caller's clock gives it (companion/clock.py):
  1. every MAVLink message waiting on the port is folded into the OffboardSession, stamped t_s;
  2. the Hall frames that arrived are taken from the Hall port (stamped on arrival by the port);
+    with a motion-capture input (companion/mocap.py), its fresh poses are forwarded to PX4 as
+    ODOMETRY, and a pose gone for EKF2_NOAID_TOUT withholds the autopilot's pose from the core
+    (so the core's stale-pose rule acts); its warnings and `mocap_age_s` join the step's outputs;
  3. if the autopilot has been silent for link_loss_s the step stops here (`link_lost`): no setpoint
     goes out, so PX4's offboard-loss failsafe takes over;
  4. CompanionCore.step(t_s, inputs) decides; its setpoint, its requests and the session's due
@@ -17,6 +20,7 @@ What ends a run and with which exit code is decided from the result by companion
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -44,11 +48,12 @@ class CompanionCycle:
     """CompanionCore + OffboardSession over a MavlinkPort and an optional HallPort (see module docstring)."""
 
     def __init__(self, core: CompanionCore, session: OffboardSession, mavlink: MavlinkPort,
-                 hall: HallPort | None = None) -> None:
+                 hall: HallPort | None = None, mocap=None) -> None:
         self.core = core
         self.session = session
         self.mavlink = mavlink
         self.hall = hall
+        self.mocap = mocap  # a companion.mocap.MocapRelay, or None (the autopilot gets its pose elsewhere)
 
     def open(self, t_s: float, heartbeat=None) -> None:
         """Start the session: fold in the autopilot's first `heartbeat` (if the shell waited for one)
@@ -70,11 +75,21 @@ class CompanionCycle:
         session = self.session
         self.receive(t_s)
         frames = tuple(self.hall.poll()) if self.hall is not None else ()
+        mocap_warnings: list[str] = []
+        if self.mocap is not None:  # forwarded first: PX4's estimator needs the pose whatever we decide
+            msgs, mocap_warnings = self.mocap.step(t_s, self.mavlink.mav)
+            for m in msgs:
+                self.mavlink.send(m)
         if session.link_lost(t_s):
             return CycleResult(t_s, None, link_silent_s=t_s - session.tel.t_last_s)
+        inputs = session.inputs(frames)
+        if self.mocap is not None and self.mocap.pose_stale:
+            inputs = dataclasses.replace(inputs, vehicle=None)  # PX4 dead-reckoned too long: not a pose
         t0 = time.perf_counter()
-        out = self.core.step(t_s, session.inputs(frames))
+        out = self.core.step(t_s, inputs)
         compute_s = time.perf_counter() - t0
+        if self.mocap is not None:
+            out = _with_mocap(out, self.mocap.age_s(t_s), mocap_warnings)
         for m in session.apply(t_s, out) + session.due(t_s):
             self.mavlink.send(m)
         return CycleResult(t_s, out, compute_s)
@@ -87,3 +102,11 @@ class CompanionCycle:
     @property
     def commands_pending(self) -> bool:
         return bool(self.session.pending)
+
+
+def _with_mocap(out: CoreOutputs, age_s: float | None, warnings: list[str]) -> CoreOutputs:
+    """The core's outputs with the motion-capture input's warnings and its `mocap_age_s` signal."""
+    signals = out.signals
+    if signals is not None:
+        signals = dataclasses.replace(signals, mocap_age_s=age_s)
+    return dataclasses.replace(out, warnings=tuple(out.warnings) + tuple(warnings), signals=signals)

@@ -24,7 +24,7 @@ from arq_contracts.types import ImuSample
 
 from . import hil_codec as hc
 from ..dynamics.state import OMEGA, POS, QUAT, VEL
-from .mocap import MocapStream
+from .mocap import MocapStream, encode_pose
 from .process import Px4Error
 
 M = mavlink2
@@ -151,6 +151,11 @@ class Px4Bridge:
         self.statustext: list[str] = []
         self._k = 0
         self._wall_prev: float | None = None
+        #: None: the mocap goes to PX4 on this link as ODOMETRY (the direct path). A callable: each
+        #: pose leaves as one datagram of the motion-capture UDP stream (arq_contracts.mocap_wire),
+        #: handed to it for the companion to forward to PX4 (a MocapUdpPublisher's send, a list's append)
+        self.mocap_sink: Callable[[bytes], None] | None = None
+        self._mocap_seq = 0
 
     def sensor_messages(self, t_s: float, imu: ImuSample, x, accel_nwu_m_s2) -> list:
         """What PX4 gets at t_s: HIL_SENSOR (+ mag, baro on their rates), due mocap, ground truth."""
@@ -170,8 +175,12 @@ class Px4Bridge:
                              accel_limit_m_s2=c.accel_limit_m_s2)]
         mc = self.mocap.cfg
         for s in self.mocap.due(t_s):
-            msgs.append(hc.odometry(int(round(s.t_capture_s * 1e6)), s.pos_nwu_m, s.q_wxyz, s.vel_nwu_m_s,
-                                    mc.pos_noise_m, mc.att_noise_rad, mc.vel_noise_m_s))
+            if self.mocap_sink is None:
+                msgs.append(hc.odometry(int(round(s.t_capture_s * 1e6)), s.pos_nwu_m, s.q_wxyz, s.vel_nwu_m_s,
+                                        mc.pos_noise_m, mc.att_noise_rad, mc.vel_noise_m_s))
+            else:
+                self.mocap_sink(encode_pose(s, self._mocap_seq))
+                self._mocap_seq += 1
         if c.gps and self._k % max(1, round(0.1 / c.step_s)) == 0:
             msgs.append(hc.hil_gps(t_us, x[POS].tolist(), x[VEL].tolist(), c.site))
         if c.ground_truth_every and self._k % c.ground_truth_every == 0:

@@ -4,15 +4,21 @@ Pure (time passed in, seeded randomness). The paper's robots flew on a 200 Hz mo
 (Section V-A); a real pipeline (cameras, host, radio/serial to the Pixhawk) adds several ms, so a
 sample captured at t_c reaches PX4 at the first bridge step >= t_c + latency_s. PX4 stamps it on
 arrival, so EKF2_EV_DELAY must be the mean delivery delay (`mean_delay_s`, set by px4_params).
+
+The same samples can instead leave as the motion-capture UDP stream (`encode_pose`, the format of
+arq_contracts.mocap_wire) for the companion to forward to PX4, as on the robot (docs/px4.md).
 """
 from __future__ import annotations
 
 import math
+import socket
+import struct
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from arq_contracts import mocap_wire as mw
 from arq_contracts.quat import qmul, qnormalize
 
 
@@ -70,3 +76,33 @@ class MocapStream:
             out.append(self._queue.popleft())
         self.sent += len(out)
         return out
+
+
+def encode_pose(sample: MocapSample, seq: int) -> bytes:
+    """One pose of the motion-capture UDP stream (arq_contracts.mocap_wire; docs/px4.md)."""
+    vel = sample.vel_nwu_m_s
+    flags = mw.FLAG_VELOCITY if vel is not None else 0
+    v = vel if vel is not None else (math.nan, math.nan, math.nan)
+    return struct.pack(mw.POSE_FORMAT, mw.MAGIC, mw.VERSION, flags, seq % mw.SEQ_MODULO,
+                       max(0, int(round(sample.t_capture_s * 1e6))), *sample.pos_nwu_m, *sample.q_wxyz, *v)
+
+
+class MocapUdpPublisher:
+    """Sends each pose as one datagram to `addr` (the companion's `--mocap udpin://...`); never blocks."""
+
+    def __init__(self, addr: tuple[str, int]):
+        self.addr = (str(addr[0]), int(addr[1]))
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setblocking(False)
+        self.sent = 0
+        self.dropped = 0
+
+    def send(self, datagram: bytes) -> None:
+        try:
+            self.sock.sendto(datagram, self.addr)
+            self.sent += 1
+        except OSError:  # nobody listening yet (ICMP refused) or a full buffer: as a real mocap host, drop it
+            self.dropped += 1
+
+    def close(self) -> None:
+        self.sock.close()

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
 from typing import Mapping
 
@@ -28,6 +29,13 @@ from .mocap import MocapStream, MocapStreamConfig
 from .params import sitl_params
 from .process import READY_MARKER, InstanceLock, Px4Error, Px4Mode, Px4Process, offboard_port, simulator_port
 from .world import Px4World
+
+
+class MocapRoute(str, Enum):
+    """How the motion capture reaches PX4 once it is booted (docs/px4.md, "Motion capture")."""
+
+    COMPANION = "companion"  # simulator -> UDP stream -> companion -> ODOMETRY -> PX4, as on the robot
+    DIRECT = "direct"  # simulator -> ODOMETRY on the simulator link -> PX4
 
 
 @dataclass(frozen=True)
@@ -69,6 +77,8 @@ class Px4SitlConfig:
     instances: tuple[int, int] = (0, 9)
     params: object | None = None  # RobotParams override
     imu_diagnostic: ImuDiagnostic | None = None  # the clipping diagnostic (never a default)
+    #: after boot (PX4 boots on the direct feed: no companion runs yet), who hands PX4 the mocap
+    mocap_route: MocapRoute = MocapRoute.COMPANION
 
 
 class Px4Sitl:
@@ -218,4 +228,4 @@ class Px4Sih:
         self.stop()
 
 
-__all__ = ["ImuDiagnostic", "Px4Sitl", "Px4SitlConfig", "Px4Sih", "Px4Error", "run_dir_for"]
+__all__ = ["ImuDiagnostic", "MocapRoute", "Px4Sitl", "Px4SitlConfig", "Px4Sih", "Px4Error", "run_dir_for"]

@@ -15,7 +15,7 @@ FULL = CoreSignals(
     t_s=1.25, phase="recover", pos_nwu_m=(1.0, -2.0, 3.0), vel_nwu_m_s=(0.1, 0.2, -0.3), pitch_deg=-12.5,
     tilt_deg=12.75, ref_pos_nwu_m=(1.5, -2.5, 3.5), ref_vel_nwu_m_s=(0.0, 0.5, 0.0), thrust_N=21.0,
     q_des_wxyz=(0.9, 0.1, -0.2, 0.3), adc_counts=(500, 501, 502, 503), arm_length_m=(0.19, 0.18, 0.17, 0.16),
-    deflection_m=(0.0, 0.01, 0.02, 0.03), hall_fallback=True, impact_count=2,
+    deflection_m=(0.0, 0.01, 0.02, 0.03), hall_fallback=True, impact_count=2, mocap_age_s=0.005,
 )
 
 
