@@ -8,7 +8,8 @@ from docs/figures/experiments/collision_matrix.json (the emulator is bit-reprodu
 re-flies them instead). --free-flight adds Table IV (step and circle) on PX4 for both robots.
 
     .venv/bin/python benchmarks/px4_matrix.py [--px4 DIR] [--trials 10] [--cells arq_2_0,quad_2_-45]
-                                              [--out docs/figures/px4] [--free-flight] [--report]
+                                              [--route companion|direct] [--out docs/figures/px4]
+                                              [--free-flight] [--report]
 
 A 10-trial matrix is 140 PX4 trials: about 25 min on a quiet 2-core machine, 1-3 h on a loaded one.
 """
@@ -52,8 +53,16 @@ def _save(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
-def fly_matrix(out: Path, cells, trials: int, px4_dir: str | None, autopilot: str = "px4") -> dict:
-    path = out / ("px4_matrix.json" if autopilot == "px4" else "emulated_matrix.json")
+def matrix_file(out: Path, route: str) -> Path:
+    return out / ("px4_matrix.json" if route == "direct" else f"px4_matrix_{route}.json")
+
+
+def fly_matrix(out: Path, cells, trials: int, px4_dir: str | None, autopilot: str = "px4",
+               route: str = "companion") -> dict:
+    from sim_bridge.px4sitl.session import MocapRoute
+
+    path = matrix_file(out, route) if autopilot == "px4" else out / "emulated_matrix.json"
+    opts = {"mocap_route": MocapRoute(route)} if autopilot == "px4" else None
     data = _load(path)
     for robot, speed, angle in cells:
         key = cell_key(robot, speed, angle)
@@ -64,10 +73,10 @@ def fly_matrix(out: Path, cells, trials: int, px4_dir: str | None, autopilot: st
                 continue
             t0 = time.monotonic()
             try:
-                tr = run_trial(robot, speed, angle, seed, autopilot=autopilot, px4_dir=px4_dir)
+                tr = run_trial(robot, speed, angle, seed, autopilot=autopilot, px4_dir=px4_dir, px4_options=opts)
             except Px4Error as exc:  # a stalled boot under heavy load: once more, and say so
                 print(f"{key} seed {seed}: retrying once ({str(exc)[:160]})", flush=True)
-                tr = run_trial(robot, speed, angle, seed, autopilot=autopilot, px4_dir=px4_dir)
+                tr = run_trial(robot, speed, angle, seed, autopilot=autopilot, px4_dir=px4_dir, px4_options=opts)
             d = trial_detail(tr)
             d["wall_s"] = time.monotonic() - t0
             d["min_pitch_deg"], d["max_pitch_deg"] = tr.min_pitch_deg, tr.max_pitch_deg
@@ -163,6 +172,8 @@ def main() -> int:
     ap.add_argument("--free-flight", action="store_true", help="also Table IV (step, circle) on PX4 and emulated")
     ap.add_argument("--report", action="store_true", help="only print the table from OUT/px4_matrix.json")
     ap.add_argument("--emulated", action="store_true", help="fly the emulator's trials too instead of reading them")
+    ap.add_argument("--route", choices=["companion", "direct"], default="companion",
+                    help="how the mocap reaches PX4 after boot (docs/px4.md); results go to px4_matrix[_ROUTE].json")
     a = ap.parse_args()
     out = Path(a.out)
     cells = all_cells()
@@ -182,11 +193,11 @@ def main() -> int:
             return 0
         if a.emulated:
             fly_matrix(out, cells, a.trials, None, autopilot="emulated")
-        fly_matrix(out, cells, a.trials, a.px4)
+        fly_matrix(out, cells, a.trials, a.px4, route=a.route)
         if a.free_flight:
             free_flight(out, a.px4)
     emu_path = out / "emulated_matrix.json" if (out / "emulated_matrix.json").exists() else EMULATED_MATRIX
-    print(report(_load(out / "px4_matrix.json"), _load(emu_path)))
+    print(report(_load(matrix_file(out, a.route)), _load(emu_path)))
     t4 = _load(out / "px4_table4.json")
     if t4:
         print(json.dumps(t4, indent=1))

@@ -13,11 +13,13 @@ Sections (all lockstep, simulated time, so the machine's load does not change th
             at every 4 ms cycle), EV velocity/position rejections and resets, IMU clipping (our model's
             saturated samples; the accelerometer PX4 integrated vs the true velocity change), what the
             companion saw (its pitch and velocity), settle and score; the emulator on the same seed;
-            and PX4 with the clipping diagnostic (session.ImuDiagnostic: EKF2 on IMU 1, float path, at
-            16 g and at --wide-g).
+            the contact's velocity change as the IMU model's 250 Hz samples give it, clipped at 16 g
+            and unclipped, against the truth; and PX4 with EKF2's vision innovation gates opened
+            (EKF2_EVV_GATE / EKF2_EVP_GATE --gate-sd: a diagnostic of the chain clipped IMU ->
+            velocity error -> mocap rejected, never a default).
 
     .venv/bin/python benchmarks/px4_vs_emulator.py [--px4 DIR] [--only hover,step,failsafe,impact]
-                                                   [--seeds 0,1,2] [--speed 2] [--robot arq] [--wide-g 64] [--json FILE]
+                                                   [--seeds 0,1,2] [--speed 2] [--robot arq] [--gate-sd 100] [--json FILE]
 
 Needs a PX4 SITL build (--px4 DIR or $ARQ_PX4_DIR); without one it says so and exits 0.
 """
@@ -107,9 +109,7 @@ def _transitions(t, values) -> list[tuple[float, object]]:
 
 def failsafe(robot: str, seed: int, px4_dir, after_s: float = 25.0) -> dict:
     """The companion goes silent 2 s into the hover; both autopilots are then left alone."""
-    from arq_experiments.px4_lockstep import open_px4_run
     from arq_experiments.runner import LockstepRun
-    from sim_bridge.px4sitl.ulog import read_topic
 
     cfg = _companion_cfg(robot)
     out = {}
@@ -124,10 +124,22 @@ def failsafe(robot: str, seed: int, px4_dir, after_s: float = 25.0) -> dict:
         ls.advance(run.dt_s)
         samples.append((ls.t_s, str(cmd.mode), bool(cmd.armed), float(ls.world.state.x[2])))
     out["emulated"] = _failsafe_summary(t_cut, samples, None)
-    # PX4
+    for route in ("direct", "companion"):
+        out[f"px4 ({route} mocap)"] = _px4_failsafe(robot, seed, px4_dir, cfg, after_s, route)
+    return out
+
+
+def _px4_failsafe(robot: str, seed: int, px4_dir, cfg, after_s: float, route: str) -> dict:
+    """direct: only the setpoints stop. companion: the companion's silence also stops the mocap it
+    forwards, as on the robot when the companion dies."""
+    from arq_experiments.px4_lockstep import open_px4_run
+    from sim_bridge.px4sitl.session import MocapRoute
+    from sim_bridge.px4sitl.ulog import read_topic
+
     work = Path(tempfile.mkdtemp(prefix="arq-px4-failsafe-"))
     try:
-        with open_px4_run(robot, "hover", cfg, seed=seed, px4_dir=px4_dir, run_dir=work) as run:
+        with open_px4_run(robot, "hover", cfg, seed=seed, px4_dir=px4_dir, run_dir=work,
+                          sitl_options={"mocap_route": MocapRoute(route)}) as run:
             run.run(60.0, stop=_cut_when_hovering(2.0))
             ls, t_cut = run.ls, run.ls.t_s
             samples = []
@@ -150,10 +162,9 @@ def failsafe(robot: str, seed: int, px4_dir, after_s: float = 25.0) -> dict:
         px4["COM_OF_LOSS_T_s"] = float(par.get("COM_OF_LOSS_T", math.nan))
         px4["COM_FAIL_ACT_T_s"] = float(par.get("COM_FAIL_ACT_T", math.nan))
         px4["COM_OBL_RC_ACT"] = int(par.get("COM_OBL_RC_ACT", -1))
-        out["px4"] = px4
+        return px4
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    return out
 
 
 def _failsafe_summary(t_cut: float, samples, ulog_states) -> dict:
@@ -162,11 +173,9 @@ def _failsafe_summary(t_cut: float, samples, ulog_states) -> dict:
     if ulog_states is not None:  # PX4: vehicle_status at each change (its HEARTBEAT is only 1 Hz)
         modes = [(ts, m) for ts, m, _, _ in ulog_states if ts >= t_cut - 0.5]
         modes = _transitions([m[0] for m in modes], [m[1] for m in modes])
-        arm = [(ts, a) for ts, _, _, a in ulog_states]
-        disarm = next((ts for ts, a in arm if ts > t_cut and not a), None)
     else:
         modes = _transitions(t, [s[1] for s in samples])
-        disarm = next((s[0] for s in samples if not s[2]), None)
+    disarm = next((s[0] for s in samples if not s[2]), None)  # PX4: from its actuator answers (the ULog stops at disarm)
     z = np.array([s[3] for s in samples])
     touchdown = next((float(ti) for ti, zi in zip(t, z) if zi < 0.05), None)
     rel = lambda x: None if x is None else round(float(x) - t_cut, 3)  # noqa: E731
@@ -180,9 +189,11 @@ class _Recorder:
 
     def __init__(self):
         self.t, self.q, self.vel, self.pos, self.sig_pitch, self.sig_vel = [], [], [], [], [], []
+        self.accel = []
 
     def __call__(self, r) -> None:
         x = r.ls.world.state.x
+        self.accel.append(np.asarray(r.ls.world._accel, dtype=float))  # what the IMU model samples (read only)
         self.t.append(r.ls.t_s)
         self.pos.append(x[0:3].copy())
         self.vel.append(x[3:6].copy())
@@ -272,10 +283,27 @@ def companion_view(rec: dict, tc: float, window_s: float = 3.0) -> dict:
             "vel_err_above_0.2_s": _longest_true_s(t[sel], np.nan_to_num(ve) > 0.2)}
 
 
-def impact_trial(robot: str, speed: float, seed: int, px4_dir, variant: str, wide_g: float) -> dict:
+def contact_dv(rec: dict, tc: float, accel_limit_m_s2: float = 16.0 * 9.80665) -> dict:
+    """The contact's velocity change along body x (~ world x near 0 deg), 4 ms before to 60 ms after
+    the first contact: true, and as the IMU model's 250 Hz samples of the specific force sum it up
+    unclipped and clipped at 16 g (what PX4 can integrate)."""
+    from arq_contracts.quat import qrotate_inv
+
+    t = rec["t"]
+    sel = (t >= tc - 0.004) & (t <= tc + 0.06)
+    dt = np.diff(t, prepend=t[0] - 0.004)[sel]
+    f_body = np.array([qrotate_inv(tuple(q), (a[0], a[1], a[2] + 9.80665))
+                       for q, a in zip(rec["q"][sel], rec["accel"][sel])])
+    i0, i1 = np.flatnonzero(sel)[[0, -1]]
+    return {"true_dv_x_m_s": float(rec["vel"][i1, 0] - rec["vel"][max(i0 - 1, 0), 0]),
+            "imu_dv_x_unclipped_m_s": float(np.sum(f_body[:, 0] * dt)),
+            "imu_dv_x_clipped_m_s": float(np.sum(np.clip(f_body[:, 0], -accel_limit_m_s2, accel_limit_m_s2) * dt)),
+            "samples_clipped": int(np.sum(np.abs(f_body) >= accel_limit_m_s2))}
+
+
+def impact_trial(robot: str, speed: float, seed: int, px4_dir, variant: str, gate_sd: float) -> dict:
     from arq_experiments.collision import run_trial
     from sim_bridge.px4sitl.bridge import BridgeConfig
-    from sim_bridge.px4sitl.session import ImuDiagnostic
 
     rec = _Recorder()
     t0 = time.monotonic()
@@ -284,10 +312,8 @@ def impact_trial(robot: str, speed: float, seed: int, px4_dir, variant: str, wid
         ulog = None
     else:
         opts = {"bridge": BridgeConfig(), "extra_params": dict(LOG_ALL_ESTIMATOR)}
-        if variant == "px4-imu1":
-            opts["imu_diagnostic"] = ImuDiagnostic(16.0)
-        elif variant == "px4-imu1-wide":
-            opts["imu_diagnostic"] = ImuDiagnostic(wide_g)
+        if variant == "px4-gates":
+            opts["extra_params"].update({"EKF2_EVV_GATE": gate_sd, "EKF2_EVP_GATE": gate_sd})
         work = Path(tempfile.mkdtemp(prefix="arq-px4-impact-"))
         tr = run_trial(robot, speed, 0.0, seed, autopilot="px4", px4_dir=px4_dir, observe=rec,
                        px4_run_dir=str(work), px4_options=opts)
@@ -299,6 +325,7 @@ def impact_trial(robot: str, speed: float, seed: int, px4_dir, variant: str, wid
            "failure_reason_strict": "; ".join(tr.reasons_strict) or None, "wall_s": time.monotonic() - t0}
     if tr.contact_t_s is not None:
         out["companion"] = companion_view(r, tr.contact_t_s)
+        out["contact_dv"] = contact_dv(r, tr.contact_t_s)
         if ulog is not None:
             out["ekf2"] = ulog_impact_errors(ulog, r, tr.contact_t_s)
     if ulog is not None:
@@ -317,19 +344,18 @@ def retry_once(fn, *args):
         return fn(*args)
 
 
-def impact(robot: str, speed: float, seeds, px4_dir, wide_g: float) -> list[dict]:
+def impact(robot: str, speed: float, seeds, px4_dir, gate_sd: float) -> list[dict]:
     out = []
     for seed in seeds:
-        for variant in ("emulated", "px4", "px4-imu1", "px4-imu1-wide"):
-            r = retry_once(impact_trial, robot, speed, seed, px4_dir, variant, wide_g)
+        for variant in ("emulated", "px4", "px4-gates"):
+            r = retry_once(impact_trial, robot, speed, seed, px4_dir, variant, gate_sd)
             out.append(r)
-            _print_impact(r, wide_g)
+            _print_impact(r, gate_sd)
     return out
 
 
-def _print_impact(r: dict, wide_g: float) -> None:
-    name = {"px4-imu1": "PX4, EKF2 on IMU 1, 16 g", "px4-imu1-wide": f"PX4, EKF2 on IMU 1, {wide_g:g} g"}.get(
-        r["variant"], r["variant"])
+def _print_impact(r: dict, gate_sd: float) -> None:
+    name = {"px4-gates": f"PX4, EV gates {gate_sd:g} sd"}.get(r["variant"], r["variant"])
     c = r.get("companion", {})
     line = (f"  seed {r['seed']} {name:26s}: paper-like {r['success']}, strict {r['success_strict']}, settle "
             f"{r['settle_time_s'] if r['settle_time_s'] is None else round(r['settle_time_s'], 2)} s, pitch "
@@ -337,13 +363,17 @@ def _print_impact(r: dict, wide_g: float) -> None:
             f"companion saw: pitch err max {c.get('pitch_err_max_deg', math.nan):.1f} deg, vel err max "
             f"{c.get('vel_err_max_m_s', math.nan):.2f} m/s (> 0.2 m/s for {c.get('vel_err_above_0.2_s', math.nan):.2f} s)")
     print(line, flush=True)
+    d = r.get("contact_dv")
+    if d and r["variant"] != "px4-gates":
+        print(f"      contact dv_x: true {d['true_dv_x_m_s']:+.2f} m/s; IMU model's samples {d['imu_dv_x_unclipped_m_s']:+.2f} "
+              f"unclipped, {d['imu_dv_x_clipped_m_s']:+.2f} clipped at 16 g ({d['samples_clipped']} samples clipped)", flush=True)
     e = r.get("ekf2")
     if e:
         print(f"      EKF2: attitude err max {e['att_err_max_deg']:.2f} deg, velocity err max {e['vel_err_max_m_s']:.2f} m/s "
               f"(> 0.2 m/s for {e['vel_err_above_0.2_s']:.2f} s), position err max {e['pos_err_max_m']:.2f} m; "
               f"EV vel rejected {e['ev_vel_rejected_s']:.2f} s, EV pos rejected {e['ev_pos_rejected_s']:.2f} s; "
-              f"xy resets (t after contact, step m) {e['xy_resets_after_contact']}; contact dv_x: IMU "
-              f"{e['imu_dv_x_m_s']:+.2f} vs true {e['true_dv_x_m_s']:+.2f} m/s", flush=True)
+              f"xy resets (t after contact, step m) {e['xy_resets_after_contact']}; contact dv_x PX4 integrated "
+              f"{e['imu_dv_x_m_s']:+.2f} m/s", flush=True)
 
 
 def main() -> int:
@@ -353,7 +383,7 @@ def main() -> int:
     ap.add_argument("--robot", choices=["arq", "quad"], default="arq")
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--speed", type=float, default=2.0)
-    ap.add_argument("--wide-g", type=float, default=64.0)
+    ap.add_argument("--gate-sd", type=float, default=100.0, help="EKF2_EVV_GATE/EKF2_EVP_GATE of the diagnostic run")
     ap.add_argument("--json", help="also write the figures to this JSON file")
     a = ap.parse_args()
     try:
@@ -385,12 +415,12 @@ def main() -> int:
         res["failsafe"] = f = retry_once(failsafe, a.robot, seeds[0], a.px4)
         for k, v in f.items():
             extra = (f" (PX4 read COM_OF_LOSS_T {v['COM_OF_LOSS_T_s']:g} s, COM_FAIL_ACT_T {v['COM_FAIL_ACT_T_s']:g} s, "
-                     f"COM_OBL_RC_ACT {v['COM_OBL_RC_ACT']})") if k == "px4" else ""
-            print(f"failsafe {k:8s}: after the last setpoint: modes {v['modes_after_cut_s']}, touchdown "
+                     f"COM_OBL_RC_ACT {v['COM_OBL_RC_ACT']})") if k.startswith("px4") else ""
+            print(f"failsafe {k:22s}: after the last setpoint: modes {v['modes_after_cut_s']}, touchdown "
                   f"{v['touchdown_s']} s, disarm {v['disarm_s']} s{extra}", flush=True)
     if "impact" in only:
         print(f"impact: {a.robot}, {a.speed:g} m/s, 0 deg, seeds {seeds}", flush=True)
-        res["impact"] = impact(a.robot, a.speed, seeds, a.px4, a.wide_g)
+        res["impact"] = impact(a.robot, a.speed, seeds, a.px4, a.gate_sd)
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1, default=str))
     return 0

@@ -119,8 +119,6 @@ class BridgeConfig:
     answer_timeout_s: float = 3.0  # after PX4's first answer, per step
     max_missed_answers: int = 3  # consecutive timed-out steps before PX4 counts as stuck
     site: hc.Site = field(default_factory=hc.Site)
-    #: HIL_SENSOR accelerometer limit: PX4's 16 g FIFO; wider only for session.ImuDiagnostic
-    accel_limit_m_s2: float = hc.ACCEL_LIMIT_M_S2
 
 
 @dataclass
@@ -171,8 +169,7 @@ class Px4Bridge:
             b = hc.baro_at(float(x[POS][2]), c.site)
             baro = hc.Baro(b.abs_pressure_hPa + float(self.rng.normal(0.0, c.baro_noise_hPa)), b.pressure_alt_m,
                            b.temperature_degC)
-        msgs = [hc.hil_sensor(t_us, imu.accel_flu_m_s2, imu.gyro_flu_rad_s, mag, baro,
-                             accel_limit_m_s2=c.accel_limit_m_s2)]
+        msgs = [hc.hil_sensor(t_us, imu.accel_flu_m_s2, imu.gyro_flu_rad_s, mag, baro)]
         mc = self.mocap.cfg
         for s in self.mocap.due(t_s):
             if self.mocap_sink is None:

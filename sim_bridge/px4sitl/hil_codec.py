@@ -93,12 +93,10 @@ def baro_at(height_m: float, site: Site = Site()) -> Baro:
 
 def hil_sensor(time_us: int, accel_flu_m_s2: Sequence[float], gyro_flu_rad_s: Sequence[float],
                mag_frd_gauss: Sequence[float] | None = None, baro: Baro | None = None,
-               imu_id: int = 0, accel_limit_m_s2: float = ACCEL_LIMIT_M_S2) -> mavlink2.MAVLink_hil_sensor_message:
+               imu_id: int = 0) -> mavlink2.MAVLink_hil_sensor_message:
     """HIL_SENSOR with the IMU always and the magnetometer / barometer when given (their bits set).
-    The IMU is clipped to PX4's +-16 g / +-2000 deg/s FIFO (ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S).
-    accel_limit_m_s2: a wider limit for the clipping diagnostic only (session.ImuDiagnostic: PX4's
-    IMU 0 would wrap such values, so EKF2 must then run on IMU 1, which takes floats)."""
-    al, gl = float(accel_limit_m_s2), GYRO_LIMIT_RAD_S
+    The IMU is clipped to PX4's +-16 g / +-2000 deg/s FIFO (ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S)."""
+    al, gl = ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
     a = tuple(min(al, max(-al, c)) for c in frd_from_flu(accel_flu_m_s2))
     g = tuple(min(gl, max(-gl, c)) for c in frd_from_flu(gyro_flu_rad_s))
     bits = ACCEL_BITS | GYRO_BITS

@@ -12,7 +12,6 @@ ULog files into run_dir.
 """
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 from enum import Enum
@@ -21,7 +20,6 @@ from typing import Mapping
 
 import numpy as np
 
-from ..autopilot.sensors import ImuConfig
 from ..world import WorldConfig, default_walls
 from .bridge import BridgeConfig, Px4Bridge, SimulatorLink
 from .locate import Px4Build
@@ -36,28 +34,6 @@ class MocapRoute(str, Enum):
 
     COMPANION = "companion"  # simulator -> UDP stream -> companion -> ODOMETRY -> PX4, as on the robot
     DIRECT = "direct"  # simulator -> ODOMETRY on the simulator link -> PX4
-
-
-@dataclass(frozen=True)
-class ImuDiagnostic:
-    """A diagnostic of the IMU clipping hypothesis (docs/px4.md s.7), never a default.
-
-    PX4's simulated IMU 0 is an int16 FIFO of +-16 g (wider values wrap); IMUs 1 and 2 take floats.
-    With this switch PX4 runs one EKF2 on IMU 1 (SENS_IMU_MODE 1, EKF2_MULTI_IMU 0, IMU 0 disabled
-    by its priority), and our IMU model and the HIL codec clip the accelerometer at accel_range_g
-    instead of 16 g. accel_range_g = 16 isolates the EKF2 set-up from the range.
-    """
-
-    accel_range_g: float = 16.0
-
-    def px4_params(self) -> dict[str, int]:
-        return {"EKF2_MULTI_IMU": 0, "SENS_IMU_MODE": 1, "CAL_ACC0_PRIO": 0, "CAL_GYRO0_PRIO": 0}
-
-    @property
-    def accel_range_m_s2(self) -> float:
-        from .hil_codec import PX4_G
-
-        return self.accel_range_g * PX4_G
 
 
 @dataclass(frozen=True)
@@ -76,7 +52,6 @@ class Px4SitlConfig:
     boot_timeout_s: float = 60.0  # wall time from start to "Ready for takeoff"
     instances: tuple[int, int] = (0, 9)
     params: object | None = None  # RobotParams override
-    imu_diagnostic: ImuDiagnostic | None = None  # the clipping diagnostic (never a default)
     #: after boot (PX4 boots on the direct feed: no companion runs yet), who hands PX4 the mocap
     mocap_route: MocapRoute = MocapRoute.COMPANION
 
@@ -115,23 +90,17 @@ class Px4Sitl:
             i = self.lock.index
             self.link = SimulatorLink(simulator_port(i))  # listening before PX4 starts: it connects at once
             params = dict(sitl_params(self._robot_params(), c.mocap, c.bridge))
-            bridge_cfg, imu_cfg = c.bridge, ImuConfig()
-            if c.imu_diagnostic is not None:
-                params.update(c.imu_diagnostic.px4_params())
-                rng_m_s2 = c.imu_diagnostic.accel_range_m_s2
-                bridge_cfg = dataclasses.replace(bridge_cfg, accel_limit_m_s2=max(rng_m_s2, bridge_cfg.accel_limit_m_s2))
-                imu_cfg = dataclasses.replace(imu_cfg, accel_range_m_s2=rng_m_s2)
             params.update(c.extra_params)
             self.run_dir.mkdir(parents=True, exist_ok=True)
             self.process = Px4Process(self.build, Px4Mode.EXTERNAL, self.run_dir, i, params)
             ss = np.random.SeedSequence([c.seed, 4])  # streams apart from the World's own
             r_mocap, r_sens = (np.random.default_rng(s) for s in ss.spawn(2))
-            self.bridge = Px4Bridge(self.link, bridge_cfg, MocapStream(c.mocap, r_mocap),
+            self.bridge = Px4Bridge(self.link, c.bridge, MocapStream(c.mocap, r_mocap),
                                     self._robot_params().max_thrust_per_motor_N, r_sens, self.process)
             walls = c.walls if c.walls is not None else tuple(default_walls())
             wcfg = WorldConfig(robot=c.robot, walls=tuple(walls), physics_hz=c.physics_hz, seed=c.seed,
                                start_pos_nwu_m=c.start_pos_nwu_m, start_yaw_rad=c.start_yaw_rad,
-                               hall_idle_s=c.hall_idle_s, params=c.params, imu=imu_cfg)
+                               hall_idle_s=c.hall_idle_s, params=c.params)
             self.world = Px4World(wcfg, self.bridge)
             self.world.warm_up()  # compile before PX4 starts: PX4 waits for us once connected
             self.process.start()
@@ -228,4 +197,4 @@ class Px4Sih:
         self.stop()
 
 
-__all__ = ["ImuDiagnostic", "MocapRoute", "Px4Sitl", "Px4SitlConfig", "Px4Sih", "Px4Error", "run_dir_for"]
+__all__ = ["MocapRoute", "Px4Sitl", "Px4SitlConfig", "Px4Sih", "Px4Error", "run_dir_for"]
