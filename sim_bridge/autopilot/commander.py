@@ -39,8 +39,11 @@ class CommanderConfig:
     """PX4 parameters that shape the state machine (names in comments)."""
 
     offboard_loss_timeout_s: float = 1.0  # COM_OF_LOSS_T
-    offboard_loss_action: str = "hold_then_land"  # "hold" | "land" | "hold_then_land" (COM_OBL_ACT)
-    failsafe_hold_s: float = 5.0  # how long "hold_then_land" holds before landing
+    #: COM_OBL_RC_ACT (PX4 main): "land" (4) or "hold" (5); the legacy "hold_then_land" is "land"
+    offboard_loss_action: str = "land"
+    #: COM_FAIL_ACT_T: HOLD this long before a "land" failsafe acts (0: land at once). Real PX4 main
+    #: without RC was measured landing at once all the same (docs/px4.md, section 7).
+    failsafe_hold_s: float = 5.0
     disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT: armed on the ground without taking off
     disarm_land_s: float = 2.0  # COM_DISARM_LAND: after landing
     takeoff_alt_m: float = 2.5  # MIS_TAKEOFF_ALT
@@ -51,8 +54,10 @@ class CommanderConfig:
     in_air_height_m: float = 0.15
 
     def __post_init__(self) -> None:
-        if self.offboard_loss_action not in ("hold", "land", "hold_then_land"):
-            raise ValueError(f"offboard_loss_action must be hold|land|hold_then_land, got {self.offboard_loss_action!r}")
+        if self.offboard_loss_action == "hold_then_land":  # the name before PX4 main's (same behaviour)
+            object.__setattr__(self, "offboard_loss_action", "land")
+        if self.offboard_loss_action not in ("hold", "land"):
+            raise ValueError(f"offboard_loss_action must be land|hold (COM_OBL_RC_ACT 4|5), got {self.offboard_loss_action!r}")
 
 
 @dataclass
@@ -191,8 +196,9 @@ class Commander:
             self._failsafe_since_s = t_s
             act = c.offboard_loss_action
             self.log(t_s, Severity.WARNING, f"Failsafe: offboard signal lost (no setpoint for {c.offboard_loss_timeout_s:.1f} s), action {act}")
-            self._set_mode(t_s, Px4Mode.LAND if act == "land" else Px4Mode.HOLD, "offboard loss")
-        if self.failsafe and self.mode == Px4Mode.HOLD and c.offboard_loss_action == "hold_then_land":
+            land_now = act == "land" and c.failsafe_hold_s <= 0.0
+            self._set_mode(t_s, Px4Mode.LAND if land_now else Px4Mode.HOLD, "offboard loss")
+        if self.failsafe and self.mode == Px4Mode.HOLD and c.offboard_loss_action == "land":
             if t_s - self._failsafe_since_s >= c.failsafe_hold_s:
                 self._set_mode(t_s, Px4Mode.LAND, "failsafe hold time elapsed")
         if self.armed and self.mode == Px4Mode.TAKEOFF and self.home_nwu_m is not None:

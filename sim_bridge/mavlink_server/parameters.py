@@ -29,8 +29,11 @@ Log = Callable[[str], None]
 
 #: SYS_AUTOSTART the emulator reports: PX4 SITL's first multicopter airframe (4001, gz_x500).
 SYS_AUTOSTART_SITL_X500 = 4001
-#: COM_OBL_ACT (older PX4): 0 land, 1 hold. "hold_then_land" is reported as hold, its first action.
-_OBL_ACT_OF = {"land": 0, "hold": 1, "hold_then_land": 1}
+#: COM_OBL_RC_ACT (PX4 main): 4 Land, 5 Hold -- the choices the emulator flies (no RC: no Position mode).
+_OBL_RC_ACT_OF = {"land": 4, "hold": 5}
+_OBL_RC_ACTION_OF = {v: k for k, v in _OBL_RC_ACT_OF.items()}
+#: COM_OBL_ACT (older PX4, kept for old ground stations): 0 land, 1 hold.
+_OBL_ACT_OF = {"land": 0, "hold": 1}
 _OBL_ACTION_OF = {0: "land", 1: "hold"}
 
 
@@ -64,12 +67,20 @@ def _commander(field: str) -> tuple[Callable[[Autopilot], float], Callable[[Auto
     return read, write
 
 
-def _write_obl_act(ap: Autopilot, value: float) -> bool:
-    if value not in _OBL_ACTION_OF:
-        return False
-    cmdr = ap.commander
-    cmdr.cfg = replace(cmdr.cfg, offboard_loss_action=_OBL_ACTION_OF[int(value)])
-    return True
+def _action_writer(table: dict[int, str]) -> Callable[[Autopilot, float], bool]:
+    """PARAM_SET of an offboard-loss action parameter whose values `table` maps to actions."""
+
+    def write(ap: Autopilot, value: float) -> bool:
+        if value not in table:
+            return False
+        cmdr = ap.commander
+        cmdr.cfg = replace(cmdr.cfg, offboard_loss_action=table[int(value)])
+        return True
+
+    return write
+
+
+_write_obl_act = _action_writer(_OBL_ACTION_OF)
 
 
 _R, _I = ParamType.REAL32, ParamType.INT32
@@ -77,6 +88,9 @@ _R, _I = ParamType.REAL32, ParamType.INT32
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("COM_OF_LOSS_T", _R, *_commander("offboard_loss_timeout_s"), default=1.0, px4_min=0.0, px4_max=60.0),
     ParamSpec("COM_OBL_ACT", _I, lambda ap: float(_OBL_ACT_OF[ap.commander.cfg.offboard_loss_action]), _write_obl_act),
+    ParamSpec("COM_OBL_RC_ACT", _I, lambda ap: float(_OBL_RC_ACT_OF[ap.commander.cfg.offboard_loss_action]),
+              _action_writer(_OBL_RC_ACTION_OF), px4_min=0.0, px4_max=7.0),
+    ParamSpec("COM_FAIL_ACT_T", _R, *_commander("failsafe_hold_s"), default=5.0, px4_min=0.0, px4_max=25.0),
     ParamSpec("COM_DISARM_LAND", _R, *_commander("disarm_land_s"), default=2.0),
     ParamSpec("COM_DISARM_PRFLT", _R, *_commander("disarm_preflight_s"), default=10.0),
     ParamSpec("MIS_TAKEOFF_ALT", _R, *_commander("takeoff_alt_m"), default=2.5, px4_min=0.0),
