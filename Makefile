@@ -48,6 +48,13 @@ bench: $(STAMP)
 validate: $(STAMP)
 	$(VENV)/bin/arq-sim validate --plots $(OUT)/validation
 
+# the Section V-B matrix and Table IV on real PX4 SITL (ARQ_PX4_DIR or PX4=DIR; 140 trials, ~25 min on a quiet
+# machine, 1-3 h on a loaded one; resumable: docs/figures/px4/px4_matrix_companion.json); not part of `make test`
+PX4_TRIALS ?= 10
+.PHONY: px4-matrix
+px4-matrix: $(STAMP)
+	$(VPY) benchmarks/px4_matrix.py --trials $(PX4_TRIALS) --route companion --free-flight $(if $(PX4),--px4 $(PX4))
+
 # collision envelope maps (docs/figures/envelope; ~10 min here, not part of `make test`)
 .PHONY: envelope
 envelope: $(STAMP)

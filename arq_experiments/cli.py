@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--px4", metavar="DIR", type=nonempty, help="PX4 SITL build folder (bin/px4 + etc/; default $ARQ_PX4_DIR)")
     sv.add_argument("--px4-log", metavar="DIR", type=nonempty,
                     help="with --autopilot px4: put PX4's run folder (console, ULog) under DIR")
+    sv.add_argument("--mocap-out", metavar="URL", type=nonempty,
+                    help="with --autopilot px4: publish the motion capture as the UDP stream to udp://HOST:PORT "
+                         "for the companion to forward (arq-companion run --mocap udpin://...); default: straight to PX4")
     add_handler(sv, "sim_bridge.serve:cli_serve")
 
     e = sub.add_parser("experiment", help="flight experiments of Section V-B/V-C in lockstep")

@@ -24,6 +24,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--mission", choices=["hover", "wall", "step", "circle"], default="hover", help="what to fly")
     r.add_argument("--log", metavar="DIR", type=out_dir, default="logs", help="directory for the .tlog and the CSV")
     r.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    r.add_argument("--mocap", metavar="URL", type=nonempty, default=None,
+                   help="motion capture to forward to PX4 as ODOMETRY: udpin://HOST:PORT (the simulator's stream) or "
+                        "motioncapture://TYPE/BODY?hostname=... (Vicon, OptiTrack, Qualisys, VRPN; docs/px4.md)")
     add_handler(r, "companion.runtime:cli_run")
 
     d = sub.add_parser("hall-decode", help="decode a raw capture of the Nano's bytes")

@@ -62,8 +62,9 @@ def _warn(msg: str) -> None:
 
 
 def run_mission(mavlink_url: str, hall_url: str, config: CompanionConfig, mission: str, log_dir: str | Path,
-                max_duration_s: float = 600.0, verbose: bool = True) -> tuple[int, dict]:
-    """Fly `mission` in real time. Returns (exit code, summary dict per docs/companion.md)."""
+                max_duration_s: float = 600.0, verbose: bool = True, mocap_url: str | None = None) -> tuple[int, dict]:
+    """Fly `mission` in real time. Returns (exit code, summary dict per docs/companion.md).
+    mocap_url: a motion-capture input whose poses are forwarded to PX4 (companion/mocap.py)."""
     from companion.mavlink.link import parse_url
 
     parse_url(mavlink_url)  # URL errors before anything is opened
@@ -77,7 +78,7 @@ def run_mission(mavlink_url: str, hall_url: str, config: CompanionConfig, missio
         cycle: CompanionCycle | None = None
         with _stop_on_signals():
             try:
-                cycle, hb = _connect(links, core, config, mavlink_url, hall_url, clock, tlog)
+                cycle, hb = _connect(links, core, config, mavlink_url, hall_url, clock, tlog, mocap_url)
                 if verbose:
                     print(f"arq-companion: autopilot {hb.get_srcSystem()}/{hb.get_srcComponent()} on {mavlink_url}; "
                           f"mission {mission}; logs in {run_dir}", file=sys.stderr, flush=True)
@@ -107,7 +108,7 @@ def _new_run_dir(log_dir: str | Path, mission: str) -> Path:
 
 
 def _connect(links: ExitStack, core: CompanionCore, cfg: CompanionConfig, mavlink_url: str, hall_url: str,
-             clock: Clock, tlog: TlogWriter) -> tuple[CompanionCycle, object]:
+             clock: Clock, tlog: TlogWriter, mocap_url: str | None = None) -> tuple[CompanionCycle, object]:
     """Open the Hall link (Hall detector only) and the MAVLink link into `links`, wait for the autopilot.
 
     Returns the opened CompanionCycle and the autopilot's first heartbeat.
@@ -120,13 +121,19 @@ def _connect(links: ExitStack, core: CompanionCore, cfg: CompanionConfig, mavlin
     if core.detector_kind == "hall":
         hall = HallLink(hall_url, clock=clock.now_s).start(require_connection=True)
         links.callback(hall.stop)
+    mocap = None
+    if mocap_url:  # before the autopilot: a wrong URL or a busy port fails at once
+        from companion.mocap import MocapRelay, open_source
+
+        mocap = MocapRelay(open_source(mocap_url, clock.now_s))
+        links.callback(mocap.close)
     key = bytes.fromhex(cfg.link.signing_key_hex) if cfg.link.signing_key_hex else None
     port = links.enter_context(MavlinkTransport(mavlink_url, cfg.link.system_id, cfg.link.component_id, tlog, key))
     hb = port.wait_autopilot(cfg.link.connect_timeout_s, cfg.link.target_system)
     session = OffboardSession(port.mav, cfg)
     if cfg.link.target_component == 0:
         session.tc = hb.get_srcComponent()
-    cycle = CompanionCycle(core, session, port, hall)
+    cycle = CompanionCycle(core, session, port, hall, mocap)
     cycle.open(clock.now_s(), hb)
     return cycle, hb
 
@@ -224,7 +231,8 @@ def cli_run(args: argparse.Namespace) -> int:
     if not args.hall:
         raise UserError("--hall: empty URL")
     cfg = load_config(args.config)
-    code, summary = run_mission(args.mavlink, args.hall, cfg, args.mission, args.log, verbose=not args.json)
+    code, summary = run_mission(args.mavlink, args.hall, cfg, args.mission, args.log, verbose=not args.json,
+                                mocap_url=getattr(args, "mocap", None))
     reason = summary.pop("reason", "")
     if reason:  # only a run that did not complete has one
         print(f"arq-companion: {reason}", file=sys.stderr, flush=True)

@@ -451,6 +451,8 @@ def cli_serve(args: argparse.Namespace) -> int:
         from .px4sitl.serve import cli_serve_px4
 
         return cli_serve_px4(args)
+    if getattr(args, "mocap_out", None):
+        raise UserError("--mocap-out needs --autopilot px4 (the emulated PX4 takes its motion capture internally)")
     server = build_server(args)
     w = server.world
     lines = [f"arq-sim serve: robot {args.robot}, physics {w.cfg.physics_hz} Hz, walls: "

@@ -48,9 +48,23 @@ def build_px4_session(args: argparse.Namespace) -> Px4Sitl:
     return Px4Sitl(build, cfg, run_dir_for(getattr(args, "px4_log", None), "px4"))
 
 
+def mocap_out_address(url: str | None) -> tuple[str, int] | None:
+    """`--mocap-out udp://HOST:PORT` -> (host, port); None when not given."""
+    import re
+
+    if url is None:
+        return None
+    m = re.fullmatch(r"udp://([^:/]+):(\d+)", url)
+    if not m or not 1 <= int(m.group(2)) <= 65535:
+        raise UserError(f"--mocap-out: expected udp://HOST:PORT (port 1-65535), got {url!r}")
+    return m.group(1), int(m.group(2))
+
+
 def cli_serve_px4(args: argparse.Namespace) -> int:
     from ..serve import Server
+    from .mocap import MocapUdpPublisher
 
+    mocap_addr = mocap_out_address(getattr(args, "mocap_out", None))
     sitl = build_px4_session(args)
     if args.hall_link and args.robot == "arq":
         import os
@@ -60,10 +74,13 @@ def cli_serve_px4(args: argparse.Namespace) -> int:
             raise UserError(f"--hall-link {args.hall_link!r}: directory {parent!r} does not exist")
         if os.path.exists(args.hall_link) and not os.path.islink(args.hall_link):
             raise UserError(f"--hall-link {args.hall_link!r} exists and is not a symlink")
-    hall_port = server = None
+    hall_port = server = publisher = None
     sitl.start()
     try:
         w = sitl.world
+        if mocap_addr is not None:  # PX4 booted on the direct feed; from now on the companion forwards it
+            publisher = MocapUdpPublisher(mocap_addr)
+            sitl.bridge.mocap_sink = publisher.send
         if w.hall is not None:
             from ..hall_emulator import PtyHallPort
 
@@ -85,6 +102,8 @@ def cli_serve_px4(args: argparse.Namespace) -> int:
             lines.append("  Hall: none (the rigid robot has no Hall sensors)" + (" - --hall-link ignored" if args.hall_link else ""))
         if args.truth_log:
             lines.append(f"  ground truth log: {args.truth_log}")
+        lines.append(f"  motion capture: UDP stream to udp://{mocap_addr[0]}:{mocap_addr[1]} (the companion: --mocap "
+                     f"udpin://{mocap_addr[0]}:{mocap_addr[1]}) " if mocap_addr else "  motion capture: straight to PX4 (ODOMETRY on the simulator link)")
         print("\n".join(lines), flush=True)
 
         def _term(signum, frame):
@@ -100,6 +119,8 @@ def cli_serve_px4(args: argparse.Namespace) -> int:
             server.close()
         elif hall_port is not None:
             hall_port.close()
+        if publisher is not None:
+            publisher.close()
         sitl.stop()
     st = sitl.bridge.stats
     print(f"arq-sim serve: stopped at t={sitl.world.t_s:.3f} s, {server.stats.summary()}; PX4 answered "
