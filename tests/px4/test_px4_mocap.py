@@ -32,7 +32,9 @@ class Watch:
 
 
 def test_hover_on_poses_forwarded_by_the_companion(px4_build, tmp_path):
-    cfg = Px4SitlConfig(robot="arq", instances=(3, 9), mocap_route=MocapRoute.COMPANION)
+    # SDLOG_PROFILE 3: the default set + estimator replay, which logs every vehicle_visual_odometry
+    cfg = Px4SitlConfig(robot="arq", instances=(3, 9), mocap_route=MocapRoute.COMPANION,
+                        extra_params={"SDLOG_PROFILE": 3})
     with Px4Sitl(px4_build, cfg, tmp_path / "px4") as sitl:
         run = px4_lockstep_run(sitl, "hover", CompanionConfig())
         w = Watch(run)
@@ -51,7 +53,7 @@ def test_hover_on_poses_forwarded_by_the_companion(px4_build, tmp_path):
     assert np.abs(tr["pos"][hold, 2] - np.asarray(tr["ref_pos"], dtype=float)[hold, 2]).max() <= 0.05
     # PX4 took them from its MAVLink link (not the simulator link) and EKF2 fused them
     ulog = sitl.process.ulogs[0]
-    vo = read_topic(ulog, "vehicle_visual_odometry", ("x",))
+    vo = read_topic(ulog, "vehicle_visual_odometry", ("position[0]",))
     after = vo["t_s"] > t0 + 1.0
     assert np.median(np.diff(vo["t_s"][after])) == pytest.approx(0.005, abs=0.0015)
     ev = read_topic(ulog, "estimator_aid_src_ev_pos", ("fused",))
