@@ -173,7 +173,7 @@ def px4_lockstep_run(sitl: Px4Sitl, mission: str, config: CompanionConfig,
     run = LockstepRun(sitl.cfg.robot, mission, config, physics_hz=sitl.cfg.physics_hz, lockstep=ls)
     if ls.mocap_route is MocapRoute.COMPANION:
         mc = sitl.cfg.mocap
-        run.companion.mocap = MocapRelay(BytesMocapSource(ls.mocap_out, lambda: ls.t_s),
+        run.companion.mocap = MocapRelay(BytesMocapSource(ls.mocap_out, lambda: ls.t_s, same_clock=True),
                                          MocapConfig(pos_std_m=mc.pos_noise_m, att_std_rad=mc.att_noise_rad,
                                                      vel_std_m_s=mc.vel_noise_m_s))
     return run

@@ -13,9 +13,10 @@ reaches PX4 through the companion computer. `MocapRelay` does that here:
   EKF2_EV_DELAY is the mocap's capture-to-PX4 delay;
 - late or missing poses are handled as PX4 handles EV loss, and said so (a warning on each change,
   and the `mocap_age_s` column of signals.csv):
-    * a pose delivered more than `max_excess_delay_s` later than the fastest delivery seen (or
-      older than the last one forwarded) is dropped: PX4 would stamp it on arrival and fuse it at
-      the wrong time;
+    * a pose more than `max_excess_delay_s` older than the newest of the same burst, or delivered
+      that much later than the fastest delivery seen (when the source's clock runs at ours), or
+      not newer than the last one forwarded, is dropped: PX4 would stamp it on arrival and fuse it
+      at the wrong time;
     * no pose for `max_interval_s` (EKF2's EV_MAX_INTERVAL, 0.2 s): EKF2 does not (re)start vision
       fusion across such a gap; for `lost_s` (0.4 s) it stops vision fusion and dead-reckons on its
       IMU; for `dead_reckoning_s` (EKF2_NOAID_TOUT, 5 s) PX4's local position becomes invalid, and
@@ -25,6 +26,7 @@ Pure apart from the sources' sockets and threads: time is passed in.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import socket
@@ -52,6 +54,9 @@ class MocapPose:
     vel_nwu_m_s: Vec3 | None = None
     t_capture_s: float | None = None  # the source's own clock at capture (None: the source has none)
     seq: int | None = None
+    #: t_capture_s runs at the companion clock's rate, so its delay can be judged (False: a
+    #: simulation clock, which may run slower than the wall clock under load)
+    clock_comparable: bool = True
 
 
 class MocapState(str, Enum):
@@ -89,7 +94,8 @@ def decode_pose(data: bytes, t_s: float) -> MocapPose | None:
         return None
     q = tuple(c / n for c in q)
     has_vel = bool(flags & mw.FLAG_VELOCITY) and all(math.isfinite(c) for c in vel)
-    return MocapPose(float(t_s), pos, q, vel if has_vel else None, t_us * 1e-6, int(seq))
+    return MocapPose(float(t_s), pos, q, vel if has_vel else None, t_us * 1e-6, int(seq),
+                     clock_comparable=not flags & mw.FLAG_SIM_CLOCK)
 
 
 # ---- sources ------------------------------------------------------------------------------------
@@ -106,11 +112,14 @@ class MocapSource(Protocol):
 
 
 class BytesMocapSource:
-    """The UDP stream's datagrams from any in-memory source (`take()` -> datagrams), stamped by `clock()`."""
+    """The UDP stream's datagrams from any in-memory source (`take()` -> datagrams), stamped by `clock()`.
+    same_clock: `clock` is the stream's own clock (the lockstep harness's simulated time), so the
+    delays can be judged even when the stream says its clock is a simulation's."""
 
-    def __init__(self, take: Callable[[], list[bytes]], clock: Callable[[], float]):
+    def __init__(self, take: Callable[[], list[bytes]], clock: Callable[[], float], same_clock: bool = False):
         self._take = take
         self._clock = clock
+        self.same_clock = same_clock
         self.bad = 0
 
     def poll(self) -> list[MocapPose]:
@@ -121,7 +130,7 @@ class BytesMocapSource:
             if p is None:
                 self.bad += 1
             else:
-                out.append(p)
+                out.append(dataclasses.replace(p, clock_comparable=True) if self.same_clock else p)
         return out
 
     def close(self) -> None:
@@ -287,16 +296,20 @@ class MocapRelay:
     def pose_stale(self) -> bool:
         return self.state is MocapState.DEAD
 
-    def _fresh(self, p: MocapPose, warnings: list[str]) -> bool:
+    def _fresh(self, p: MocapPose, newest_capture_s: float | None, warnings: list[str]) -> bool:
         if p.seq is not None and self._last_seq is not None:
             if (p.seq - self._last_seq) % mw.SEQ_MODULO >= mw.SEQ_MODULO // 2 or p.seq == self._last_seq:
                 self.dropped_old += 1  # a duplicate or out of order: EKF2 needs time order
                 return False
         if p.t_capture_s is not None:
-            d = p.t_s - p.t_capture_s
-            if self._min_delay_s is None or d < self._min_delay_s:
-                self._min_delay_s = d
-            excess = d - self._min_delay_s
+            # late: older than the newest pose of the same burst, or (on a clock that runs at ours)
+            # delivered later than the fastest delivery seen
+            excess = newest_capture_s - p.t_capture_s if newest_capture_s is not None else 0.0
+            if p.clock_comparable:
+                d = p.t_s - p.t_capture_s
+                if self._min_delay_s is None or d < self._min_delay_s:
+                    self._min_delay_s = d
+                excess = max(excess, d - self._min_delay_s)
             if excess > self.cfg.max_excess_delay_s:
                 self.dropped_late += 1
                 if p.t_s - self._t_warn_late >= 1.0:
@@ -311,8 +324,11 @@ class MocapRelay:
     def step(self, t_s: float, mav) -> tuple[list, list[str]]:
         warnings: list[str] = []
         msgs = []
-        for p in self.source.poll():
-            if self._fresh(p, warnings):
+        poses = self.source.poll()
+        caps = [p.t_capture_s for p in poses if p.t_capture_s is not None]
+        newest = max(caps) if caps else None
+        for p in poses:
+            if self._fresh(p, newest, warnings):
                 msgs.append(encode_odometry(mav, p, self.cfg))
                 self.forwarded += 1
                 self.t_last_s = p.t_s

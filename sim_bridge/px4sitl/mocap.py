@@ -81,7 +81,7 @@ class MocapStream:
 def encode_pose(sample: MocapSample, seq: int) -> bytes:
     """One pose of the motion-capture UDP stream (arq_contracts.mocap_wire; docs/px4.md)."""
     vel = sample.vel_nwu_m_s
-    flags = mw.FLAG_VELOCITY if vel is not None else 0
+    flags = (mw.FLAG_VELOCITY if vel is not None else 0) | mw.FLAG_SIM_CLOCK  # our capture time is sim time
     v = vel if vel is not None else (math.nan, math.nan, math.nan)
     return struct.pack(mw.POSE_FORMAT, mw.MAGIC, mw.VERSION, flags, seq % mw.SEQ_MODULO,
                        max(0, int(round(sample.t_capture_s * 1e6))), *sample.pos_nwu_m, *sample.q_wxyz, *v)

@@ -38,6 +38,7 @@ def test_the_simulators_datagram_decodes_to_the_same_pose():
     assert p.t_s == 2.0 and p.seq == 7 and p.t_capture_s == pytest.approx(1.25)
     assert p.pos_nwu_m == pytest.approx((1.0, 2.0, 1.5)) and p.vel_nwu_m_s == pytest.approx((0.5, -0.25, 0.125))
     assert p.q_wxyz == pytest.approx(Q30, abs=1e-7)
+    assert not p.clock_comparable  # the simulator's capture time is simulation time (FLAG_SIM_CLOCK)
     no_vel = decode_pose(encode_pose(MocapSample(0.0, (0.0, 0.0, 0.0), None, (1.0, 0.0, 0.0, 0.0)), 0), 0.0)
     assert no_vel.vel_nwu_m_s is None
 
@@ -77,9 +78,9 @@ class Feed:
         return out
 
 
-def relay(cfg=MocapConfig()):
+def relay(cfg=MocapConfig(), same_clock=True):
     f = Feed()
-    return f, MocapRelay(BytesMocapSource(f.take, lambda: f.t), cfg)
+    return f, MocapRelay(BytesMocapSource(f.take, lambda: f.t, same_clock=same_clock), cfg)
 
 
 def test_each_fresh_pose_is_forwarded_once_at_the_mocap_rate():
@@ -131,11 +132,36 @@ def test_late_duplicate_and_out_of_order_poses_are_dropped():
     f.t = 1.204
     f.q += [encode_pose(sample(1.199), 12)]
     assert len(r.step(1.204, mav())[0]) == 1
+    # a burst (poses held back, then delivered together): all but the newest 20 ms are late, whatever the clock
+    f, r = relay(same_clock=False)
+    f.t = 2.0
+    f.q += [encode_pose(sample(1.88 + 0.006 * k), 100 + k) for k in range(21)]  # newest captured at 2.0 s
+    assert len(r.step(2.0, mav())[0]) == 4 and r.dropped_late == 17  # 2.0, 1.994, 1.988, 1.982 kept
+
     # the sequence number wraps at 2**16: 65535 then 0 is in order
     f, r = relay()
     f.t = 1.0
     f.q += [encode_pose(sample(0.995), 65535), encode_pose(sample(0.9955), 65536)]
     assert len(r.step(1.0, mav())[0]) == 2 and r.dropped_old == 0
+
+
+def test_a_simulation_clock_slower_than_ours_is_not_taken_for_lateness():
+    # `arq-sim serve` on a loaded machine: simulated time runs at half the wall clock's rate, so
+    # arrival - capture grows 5 ms per pose; PX4 (on the same simulated clock) sees no delay
+    f, r = relay(same_clock=False)
+    for k in range(200):
+        f.t = 10.0 + 0.010 * k
+        f.q.append(encode_pose(sample(1.0 + 0.005 * k), k))
+        msgs, warnings = r.step(f.t, mav())
+        assert len(msgs) == 1 and warnings == []
+    assert r.dropped_late == 0
+    # the same arrivals on a comparable clock are late: 0.5 s behind after 1 s
+    f, r = relay(same_clock=True)
+    for k in range(200):
+        f.t = 10.0 + 0.010 * k
+        f.q.append(encode_pose(sample(1.0 + 0.005 * k), k))
+        r.step(f.t, mav())
+    assert r.dropped_late > 150
 
 
 def test_udp_source_reads_the_stream_and_counts_garbage():

@@ -156,7 +156,7 @@ def test_on_the_companion_route_the_mocap_leaves_as_the_udp_stream_not_as_odomet
     assert all(len(d) == mw.POSE_LEN for d in datagrams)
     assert [p[3] for p in poses] == list(range(len(poses)))  # seq
     assert [p[4] for p in poses] == list(range(0, 195_000, 5000))  # 200 Hz captures, the same as the direct path
-    assert all(p[0] == mw.MAGIC and p[1] == mw.VERSION and p[2] == mw.FLAG_VELOCITY for p in poses)
+    assert all(p[0] == mw.MAGIC and p[1] == mw.VERSION and p[2] == mw.FLAG_VELOCITY | mw.FLAG_SIM_CLOCK for p in poses)
     # at rest on the floor, level: the pose is the world's, in NWU / FLU
     assert np.allclose([p[5:8] for p in poses], world.truth().pos_nwu_m, atol=0.01)
     assert np.allclose([p[8:12] for p in poses], (1.0, 0.0, 0.0, 0.0), atol=0.01)
