@@ -193,7 +193,7 @@ def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 
     temporary folder, removed afterwards (a 20 s trial logs ~8 MB). params: a RobotParams for the
     world and for PX4's airframe parameters; start_yaw_rad: the initial heading. Other world
     options (the emulated autopilot's) cannot apply to PX4: UserError. sitl_options: other
-    Px4SitlConfig fields (benchmarks and diagnostics: bridge, extra_params, imu_diagnostic, mocap).
+    Px4SitlConfig fields (benchmarks and diagnostics: bridge, extra_params, mocap, mocap_route).
     """
     if world_kw:
         raise UserError(f"{', '.join(sorted(world_kw))} cannot be used with --autopilot px4 (emulated autopilot only)")
