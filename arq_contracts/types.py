@@ -253,6 +253,9 @@ class CoreSignals:
     hall_impact_dir_nwu: Vec3 | None = field(default=None, metadata=components("dir", _XYZ_DIR))
     imu_impact_t_s: float | None = None
     imu_impact_dir_nwu: Vec3 | None = field(default=None, metadata=components("dir", _XYZ_DIR))
+    #: time since the last motion-capture pose the companion forwarded to PX4 (companion/mocap.py);
+    #: None without a motion-capture input or before its first pose
+    mocap_age_s: float | None = None
 
 
 @dataclass(frozen=True)

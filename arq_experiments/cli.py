@@ -77,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--gnss", choices=["on", "off"], default="on",
                     help="an emulated GNSS receiver, as PX4 SITL's (on, the default: GPS_RAW_INT, the GPS health bit "
                          "MAVSDK and QGC wait for); off: PX4 with motion capture only")
+    sv.add_argument("--mocap-out", metavar="URL", type=nonempty,
+                    help="with --autopilot px4: publish the motion capture as the UDP stream to udp://HOST:PORT "
+                         "for the companion to forward (arq-companion run --mocap udpin://...); default: straight to PX4")
     add_handler(sv, "sim_bridge.serve:cli_serve")
 
     e = sub.add_parser("experiment", help="flight experiments of Section V-B/V-C in lockstep")

@@ -18,6 +18,7 @@ FULL = CoreSignals(
     deflection_m=(0.0, 0.01, 0.02, 0.03), hall_fallback=True, detector_mode="imu", hall_health="bad",
     impacts_rejected=3, impact_count=2, t_autopilot_s=7.5,
     hall_impact_t_s=1.246, hall_impact_dir_nwu=(1.0, 0.0, 0.0), imu_impact_t_s=1.25, imu_impact_dir_nwu=(0.8, 0.6, 0.0),
+    mocap_age_s=0.005,
 )
 
 
