@@ -16,6 +16,10 @@ centre (where a flat ring's distributed load acts) as the ring lies flat. Becaus
 n . (material velocity of p_c), the elastic force is exactly conservative: no energy is gained as
 a tilted robot rocks on its cages (a force at a point that is not the gradient point would do so).
 
+Where on the ring the wall pushes is the robot's `cage_contact_point` (RobotParams): the extreme point
+above (the default), or one of two readings of the paper's eq. (13), which takes the ring point along
+the arm instead (`cage_contact_eq13_scalar`; `cage_contact_at` chooses by the packed P_CPOINT).
+
 Friction acts against the whole tangential velocity unless the wall has a `friction_axis_nwu`, which
 restricts it to that one direction (eq. 14 of the paper uses e_Z only, for its vertical wall).
 
@@ -132,6 +136,94 @@ def cage_contact(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall):
     return d, fn, np.array([f0, f1, f2]), np.array([q0, q1, q2]), np.array([r0b, r1b, r2b])
 
 
+# --- where on the cage the wall pushes (RobotParams.cage_contact_point; the ablation of issue 10) ------
+
+#: Packed-parameter index of the contact-point mode and its codes (params.CageContactPoint).
+P_CPOINT = 19
+CPOINT_RING_EXTREME, CPOINT_EQ13_MOTOR, CPOINT_EQ13_ARM = 0.0, 1.0, 2.0
+
+
+@kernel(inline="always")
+def cage_contact_eq13_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, veps, wall, at_motor_height):
+    """Eq. (13)'s contact of one cage with one plane, 11 floats as cage_contact_scalar.
+
+    Eq. (13) takes the ring point along arm j, q = c_j + r0 R e_j, and its depth d = n.q - offset (the
+    paper's delta = p_c.e_X - D); the rate d_dot = n.(material velocity of q) is eq. (13)'s v_c^n. Where the
+    force then acts is read two ways:
+    - at_motor_height False: at q itself, the point whose virtual displacement is grad d, which is what the
+      paper's contact power (eq. 12, 16: P = -f_n d_dot + ...) implies; conservative, like the ring kernel;
+    - at_motor_height True: at eq. (13)'s p_c = c_j + r0 ((R e_j).n) n written as a point: the motor's
+      height, offset along the normal (the reading measured in docs/results.md); not the gradient point,
+      so a rocking robot can gain or lose elastic energy.
+    Friction opposes the tangential material velocity of the body at the point where the force acts.
+    """
+    n0, n1, n2 = wall[0], wall[1], wall[2]
+    re0 = R[0, 0] * e_j[0] + R[0, 1] * e_j[1]
+    re1 = R[1, 0] * e_j[0] + R[1, 1] * e_j[1]
+    re2 = R[2, 0] * e_j[0] + R[2, 1] * e_j[1]
+    c0, c1, c2 = pos[0] + l_j * re0, pos[1] + l_j * re1, pos[2] + l_j * re2
+    ren = re0 * n0 + re1 * n1 + re2 * n2
+    d = n0 * c0 + n1 * c1 + n2 * c2 + r0 * ren - wall[3]
+    if d <= 0.0:
+        return d, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    # the ring point along the arm (material): its velocity gives d_dot
+    w0, w1, w2 = c0 + r0 * re0 - pos[0], c1 + r0 * re1 - pos[1], c2 + r0 * re2 - pos[2]
+    qb0 = R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2
+    qb1 = R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2
+    qb2 = R[0, 2] * w0 + R[1, 2] * w1 + R[2, 2] * w2
+    b0 = ldot_j * e_j[0] + omega_b[1] * qb2 - omega_b[2] * qb1
+    b1 = ldot_j * e_j[1] + omega_b[2] * qb0 - omega_b[0] * qb2
+    b2 = ldot_j * e_j[2] + omega_b[0] * qb1 - omega_b[1] * qb0
+    v0 = vel[0] + R[0, 0] * b0 + R[0, 1] * b1 + R[0, 2] * b2
+    v1 = vel[1] + R[1, 0] * b0 + R[1, 1] * b1 + R[1, 2] * b2
+    v2 = vel[2] + R[2, 0] * b0 + R[2, 1] * b1 + R[2, 2] * b2
+    ddot = n0 * v0 + n1 * v1 + n2 * v2
+    if at_motor_height:
+        q0, q1, q2 = c0 + r0 * ren * n0, c1 + r0 * ren * n1, c2 + r0 * ren * n2
+        w0, w1, w2 = q0 - pos[0], q1 - pos[1], q2 - pos[2]
+        r0b = R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2
+        r1b = R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2
+        r2b = R[0, 2] * w0 + R[1, 2] * w1 + R[2, 2] * w2
+        b0 = ldot_j * e_j[0] + omega_b[1] * r2b - omega_b[2] * r1b
+        b1 = ldot_j * e_j[1] + omega_b[2] * r0b - omega_b[0] * r2b
+        b2 = ldot_j * e_j[2] + omega_b[0] * r1b - omega_b[1] * r0b
+        v0 = vel[0] + R[0, 0] * b0 + R[0, 1] * b1 + R[0, 2] * b2
+        v1 = vel[1] + R[1, 0] * b0 + R[1, 1] * b1 + R[1, 2] * b2
+        v2 = vel[2] + R[2, 0] * b0 + R[2, 1] * b1 + R[2, 2] * b2
+    else:
+        q0, q1, q2 = w0 + pos[0], w1 + pos[1], w2 + pos[2]
+        r0b, r1b, r2b = qb0, qb1, qb2
+    fn = wall[4] * d ** wall[7] * (1.0 + 1.5 * wall[5] * ddot)
+    if fn < 0.0:
+        fn = 0.0
+    vn = n0 * v0 + n1 * v1 + n2 * v2
+    a0, a1, a2 = wall[8], wall[9], wall[10]
+    if a0 == 0.0 and a1 == 0.0 and a2 == 0.0:
+        t0, t1, t2 = v0 - vn * n0, v1 - vn * n1, v2 - vn * n2
+    else:
+        va = v0 * a0 + v1 * a1 + v2 * a2
+        t0, t1, t2 = va * a0, va * a1, va * a2
+    kf = wall[6] * fn / np.sqrt(t0 * t0 + t1 * t1 + t2 * t2 + veps * veps)
+    return d, fn, -fn * n0 - kf * t0, -fn * n1 - kf * t1, -fn * n2 - kf * t2, q0, q1, q2, r0b, r1b, r2b
+
+
+@kernel(inline="always")
+def cage_contact_at(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall, cpoint):
+    """The plane contact for the robot's contact-point mode `cpoint` (P[P_CPOINT]): the ring's extreme
+    point (cage_contact_scalar, the default) or one of eq. (13)'s readings (cage_contact_eq13_scalar)."""
+    if cpoint == CPOINT_RING_EXTREME:
+        return cage_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall)
+    return cage_contact_eq13_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, veps, wall, cpoint == CPOINT_EQ13_MOTOR)
+
+
+@kernel
+def cage_contact_point(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, wall, cpoint):
+    """cage_contact_at with arrays (d, f_n, force (3,), point (3,), lever_b (3,)): ground truth for any mode."""
+    d, fn, f0, f1, f2, q0, q1, q2, r0b, r1b, r2b = cage_contact_at(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps,
+                                                                   veps, wall, cpoint)
+    return d, fn, np.array([f0, f1, f2]), np.array([q0, q1, q2]), np.array([r0b, r1b, r2b])
+
+
 @kernel
 def contact_potential(d, wall):
     """Elastic energy stored in the wall at penetration d [J]: k_c d^(n+1) / (n+1)."""
@@ -147,8 +239,8 @@ def max_penetration(x, P, W):
     best = -1e300
     for j in range(4):
         for w in range(W.shape[0]):
-            d = cage_contact_scalar(x[0:3], x[3:6], R, x[10:13], x[13 + j], x[17 + j], ARM_DIRS[j],
-                                    P[P_R0], P[P_EPS], P[P_VEPS], W[w])[0]
+            d = cage_contact_at(x[0:3], x[3:6], R, x[10:13], x[13 + j], x[17 + j], ARM_DIRS[j],
+                                P[P_R0], P[P_EPS], P[P_VEPS], W[w], P[P_CPOINT])[0]
             if d > best:
                 best = d
     return best

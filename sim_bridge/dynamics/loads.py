@@ -9,7 +9,7 @@ import numpy as np
 from sim_bridge._jit import kernel
 from sim_bridge._jit_quat import quat_derivative
 
-from sim_bridge.dynamics.contact import ARM_DIRS, P_CTAU, P_EPS, P_R0, P_VEPS, YAW_SIGNS, cage_contact_scalar
+from sim_bridge.dynamics.contact import ARM_DIRS, P_CPOINT, P_CTAU, P_EPS, P_R0, P_VEPS, YAW_SIGNS, cage_contact_at
 
 
 @kernel(inline="always")
@@ -24,6 +24,7 @@ def external_loads(x, u, P, W, R, F, tau, Q):
     vel = x[3:6]
     om = x[10:13]
     ctau = P[P_CTAU]
+    cpoint = P[P_CPOINT]
     for j in range(4):
         e = ARM_DIRS[j]
         lj = x[13 + j]
@@ -36,8 +37,8 @@ def external_loads(x, u, P, W, R, F, tau, Q):
         tau[1] -= lj * e[0] * fj
         tau[2] += ctau * YAW_SIGNS[j] * fj
         for w in range(W.shape[0]):
-            d, fn, f0, f1, f2, _, _, _, r0, r1, r2 = cage_contact_scalar(pos, vel, R, om, lj, x[17 + j], e, P[P_R0],
-                                                                          P[P_EPS], P[P_VEPS], W[w])
+            d, fn, f0, f1, f2, _, _, _, r0, r1, r2 = cage_contact_at(pos, vel, R, om, lj, x[17 + j], e, P[P_R0],
+                                                                      P[P_EPS], P[P_VEPS], W[w], cpoint)
             if d > 0.0:
                 F[0] += f0
                 F[1] += f1

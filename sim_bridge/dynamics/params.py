@@ -12,6 +12,7 @@ Sources (docs/model.md has the full table and the reasoning):
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from enum import Enum
 
 import numpy as np
 
@@ -40,6 +41,22 @@ HC_EXPONENT = 1.5
 C_TAU_M = 0.016
 #: Assumption: battery as a uniform box centred on the body origin (a 4S ~3300 mAh LiPo), [m].
 BATTERY_BOX_M = (0.135, 0.043, 0.030)
+
+
+class CageContactPoint(str, Enum):
+    """Where on the cage ring a wall pushes (contact.py; the value is its name in files and switches)."""
+
+    #: the ring's extreme point towards the wall (the geometric truth for a rigid ring; the default)
+    RING_EXTREME = "ring_extreme"
+    #: eq. (13)'s p_c = c_j + r0 ((R e_j).n) n as a point: at the motor's height
+    EQ13_MOTOR_HEIGHT = "eq13_motor_height"
+    #: eq. (13)'s depth with the force at the ring point along the arm, c_j + r0 R e_j (its contact power)
+    EQ13_ARM_POINT = "eq13_arm_point"
+
+
+#: CageContactPoint -> its code in the packed parameters (contact.P_CPOINT, CPOINT_*)
+CAGE_CONTACT_CODES = {CageContactPoint.RING_EXTREME: 0.0, CageContactPoint.EQ13_MOTOR_HEIGHT: 1.0,
+                      CageContactPoint.EQ13_ARM_POINT: 2.0}
 
 
 def battery_mass_from_flight_times(
@@ -105,8 +122,15 @@ class RobotParams:
     #: Contact regularization (docs/model.md): ring-tilt scale and friction velocity scale.
     ring_eps: float = 0.01
     friction_v_eps_m_s: float = 0.01
+    #: where on the cage ring a wall pushes (CageContactPoint; a switch of the issue-10 ablation)
+    cage_contact_point: str = CageContactPoint.RING_EXTREME.value
 
     def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "cage_contact_point", CageContactPoint(self.cage_contact_point).value)
+        except ValueError:
+            raise UserError(f"{self.name}.cage_contact_point must be one of "
+                            f"{', '.join(c.value for c in CageContactPoint)}, got {self.cage_contact_point!r}") from None
         require_positive(f"{self.name}.body_mass_kg", self.body_mass_kg)
         require_positive(f"{self.name}.arm_mass_kg", self.arm_mass_kg)
         require_positive(f"{self.name}.arm_length_m", self.arm_length_m)
@@ -296,6 +320,7 @@ def pack_params(p: RobotParams) -> np.ndarray:
     out[16] = p.gravity_m_s2
     out[17] = p.ring_eps
     out[18] = p.friction_v_eps_m_s
+    out[19] = CAGE_CONTACT_CODES[CageContactPoint(p.cage_contact_point)]  # contact.P_CPOINT
     out[20:29] = p.inertia_kg_m2.ravel()
     out[29:38] = np.linalg.inv(p.inertia_kg_m2).ravel()
     return out

@@ -16,7 +16,8 @@ from arq_contracts.types import ARM_DIRS_FLU
 from sim_bridge.dynamics import integrate as _int
 from sim_bridge.dynamics.compliant import energy_compliant
 from sim_bridge.dynamics.contact import (
-    P_ATOL, P_EPS, P_HMAX, P_MODEL, P_R0, P_RTOL, P_VEPS, Contact, cage_contact, contact_potential, max_penetration,
+    P_ATOL, P_CPOINT, P_EPS, P_HMAX, P_MODEL, P_R0, P_RTOL, P_VEPS, Contact, cage_contact_point, contact_potential,
+    max_penetration,
 )
 from sim_bridge.dynamics.params import RobotParams, Wall, pack_params, pack_walls
 from sim_bridge.dynamics.state import ARM_LEN, ARM_RATE, N_STATE, OMEGA, POS, QUAT, VEL
@@ -232,9 +233,9 @@ class Robot:
         pos, vel, omega, lengths, rates = x[POS], x[VEL], x[OMEGA], x[ARM_LEN], x[ARM_RATE]
         for w in range(self._W.shape[0]):
             for j in range(4):
-                d, fn, fw, point, _ = cage_contact(pos, vel, R, omega, lengths[j], rates[j],
-                                                   np.ascontiguousarray(ARM_DIRS_FLU[j]), P[P_R0], P[P_EPS], P[P_VEPS],
-                                                   self._W[w])
+                d, fn, fw, point, _ = cage_contact_point(pos, vel, R, omega, lengths[j], rates[j],
+                                                         np.ascontiguousarray(ARM_DIRS_FLU[j]), P[P_R0], P[P_EPS],
+                                                         P[P_VEPS], self._W[w], P[P_CPOINT])
                 if d > 0.0:
                     out.append(Contact(w, j + 1, float(d), point.copy(), float(fn), fw.copy()))
         return out
