@@ -22,7 +22,8 @@ import numpy as np
 
 from arq_contracts.errors import UserError
 
-from .autopilot import Airframe, Autopilot, AutopilotConfig, ImuConfig, ImuModel, MocapConfig, MocapEstimator
+from .autopilot import Airframe, Autopilot, AutopilotConfig, ImuConfig, ImuModel, MocapConfig
+from .autopilot.estimator import EstimatorConfig, make_estimator
 from .autopilot.mixer import MotorModel
 from .dynamics.state import ARM_LEN, ARM_RATE, OMEGA, POS, QUAT, VEL
 from .mavlink_server import Px4Endpoint
@@ -71,6 +72,8 @@ class WorldConfig:
     autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
     imu: ImuConfig = field(default_factory=ImuConfig)
     mocap: MocapConfig = field(default_factory=MocapConfig)
+    #: the emulated autopilot's estimator (sim_bridge/autopilot/estimator.py; default: mocap-held)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     hall_noise_volts: float = 0.005
     #: while the arms are still, hand the Nano's frames over this often [s] (moving: every step)
     hall_idle_s: float = 0.01
@@ -130,7 +133,7 @@ class World:
         ss = np.random.SeedSequence(cfg.seed)
         r_imu, r_mocap, r_hall = (np.random.default_rng(s) for s in ss.spawn(3))
         self.imu = ImuModel(cfg.imu, r_imu)
-        self.estimator = MocapEstimator(cfg.mocap, r_mocap)
+        self.estimator = make_estimator(cfg.estimator, cfg.mocap, cfg.imu, r_mocap)
         self.motors = MotorModel(self.airframe.motor_time_constant_s, self.airframe.max_thrust_per_motor_N)
         self.endpoint = Px4Endpoint(self.autopilot, links=cfg.links, signing_key=cfg.signing_key,
                                     strict=cfg.strict_endpoint)
