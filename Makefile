@@ -53,6 +53,15 @@ validate: $(STAMP)
 envelope: $(STAMP)
 	$(VPY) -m arq_experiments.grid envelope --out docs/figures/envelope --workers 2
 
+# issue-10 ablation: which switch moves which Section V-B cell (docs/results.md; ~144 trials, 1-2 h here)
+.PHONY: ablation estimator-fidelity
+ablation: $(STAMP)
+	$(VPY) -m arq_experiments.ablation run --out docs/figures/ablation --workers 2 --seeds $(or $(SEEDS),3)
+
+# the emulator's two estimators against the real-PX4 measurements of docs/px4.md (~16 trials + hover + step)
+estimator-fidelity: $(STAMP)
+	$(VPY) -m arq_experiments.ablation fidelity --out docs/figures/ablation --workers 2
+
 firmware:
 	$(MAKE) -C firmware/arduino_hall
 

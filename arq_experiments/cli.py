@@ -18,6 +18,9 @@ def _autopilot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot", choices=["emulated", "px4"], default="emulated",
                    help="emulated PX4 (default) or real PX4 SITL in lockstep with the same world (docs/px4.md)")
     p.add_argument("--px4", metavar="DIR", type=nonempty, help="PX4 SITL build folder (bin/px4 + etc/; default $ARQ_PX4_DIR)")
+    p.add_argument("--estimator", choices=limits.ESTIMATORS, default=None,
+                   help="the emulated autopilot's estimator: ekf (default; IMU-propagated, as PX4's EKF2) or "
+                        "mocap (motion capture held: the emulator before issue 10)")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -151,7 +151,8 @@ def robot_overrides(robot: str, params: dict | None):
     if bad:
         raise UserError(f"unknown robot parameter {', '.join(bad)} (known: {', '.join(known)})")
     try:
-        changes = {k: tuple(float(x) for x in v) if isinstance(v, (list, tuple)) else float(v) for k, v in params.items()}
+        changes = {k: tuple(float(x) for x in v) if isinstance(v, (list, tuple)) else v if isinstance(v, str) else float(v)
+                   for k, v in params.items()}  # str: a named choice (e.g. cage_contact_point), RobotParams checks it
     except (TypeError, ValueError):
         raise UserError(f"robot parameters must be numbers, got {params!r}") from None
     p = base.with_(**changes)
@@ -390,8 +391,10 @@ def _settle_time(t_rel: np.ndarray, ok: np.ndarray) -> float | None:
 def collision_experiment(robot: str, speed: float, angle: float, trials: int, seed: int = 0,
                          keep_first_trace: bool = False, friction: str = "coulomb",
                          wall_mu: float | None = None, world: list | None = None, autopilot: str = "emulated",
-                         px4_dir: str | None = None) -> tuple[dict, list[Trial]]:
-    """`trials` seeded trials (seed, seed+1, ...) -> (DESIGN.md s.6 JSON summary + "friction", "wall_mu"; trials)."""
+                         px4_dir: str | None = None, estimator: str | None = None) -> tuple[dict, list[Trial]]:
+    """`trials` seeded trials (seed, seed+1, ...) -> (DESIGN.md s.6 JSON summary + "friction", "wall_mu"; trials).
+
+    estimator: the emulated autopilot's (limits.ESTIMATORS; None: the world's default)."""
     from sim_bridge.dynamics.params import MU  # Table II
 
     if not TRIALS[0] <= trials <= TRIALS[1]:
@@ -401,8 +404,10 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         from sim_bridge.px4sitl.locate import locate_px4
 
         locate_px4(px4_dir)  # a wrong PX4 folder: fail before the first trial too
+    world_kw = estimator_option(estimator, autopilot)
     results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
-                         friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir)
+                         friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir,
+                         **world_kw)
                for k in range(trials)]
     succ = sum(r.success for r in results)
     succ_strict = sum(r.success_strict for r in results)
@@ -420,6 +425,20 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         "autopilot": autopilot,
     }
     return summary, results
+
+
+def estimator_option(estimator: str | None, autopilot: str = "emulated") -> dict:
+    """--estimator as world options ({} for None: the world's default); refused with --autopilot px4."""
+    if estimator is None:
+        return {}
+    from arq_experiments.limits import ESTIMATORS
+    from sim_bridge.autopilot.estimator import EstimatorConfig, EstimatorKind
+
+    if estimator not in ESTIMATORS:
+        raise UserError(f"--estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+    if autopilot == "px4":
+        raise UserError("--estimator chooses the emulated autopilot's estimator: real PX4 runs its own EKF2")
+    return {"estimator": EstimatorConfig(kind=EstimatorKind(estimator))}
 
 
 def trial_detail(trial: Trial) -> dict:
@@ -519,7 +538,8 @@ def cli_collision(args) -> int:
     summary, results = collision_experiment(args.robot, args.speed, args.angle, args.trials, args.seed,
                                             keep_first_trace=bool(args.plots), friction=args.friction,
                                             wall_mu=args.wall_mu, world=collision_world(args.world),
-                                            autopilot=getattr(args, "autopilot", "emulated"), px4_dir=getattr(args, "px4", None))
+                                            autopilot=getattr(args, "autopilot", "emulated"), px4_dir=getattr(args, "px4", None),
+                                            estimator=getattr(args, "estimator", None))
     if args.plots:
         plot_trial(results[0], args.robot, args.speed, args.angle, args.plots, friction=args.friction,
                    wall_mu=args.wall_mu)

@@ -47,7 +47,8 @@ def rise_time_s(t: np.ndarray, y: np.ndarray, y0: float, t_step: float) -> float
 
 
 def _fly(robot: str, mission: str, seed: int, t_max_s: float, autopilot: str = "emulated",
-         px4_dir: str | None = None, **mission_over):
+         px4_dir: str | None = None, world_kw: dict | None = None, **mission_over):
+    """world_kw: the emulated world's options (sensitivity studies, e.g. estimator=...)."""
     cfg = default_config(robot, mission={"hover_s": 3.0, **mission_over})
 
     def stop(r) -> bool:
@@ -58,7 +59,7 @@ def _fly(robot: str, mission: str, seed: int, t_max_s: float, autopilot: str = "
 
         with open_px4_run(robot, mission, cfg, seed=seed, walls=_floor_only(), px4_dir=px4_dir) as run:
             return run, run.run(t_max_s, stop=stop)
-    run = LockstepRun(robot, mission, cfg, seed=seed, walls=_floor_only())
+    run = LockstepRun(robot, mission, cfg, seed=seed, walls=_floor_only(), **(world_kw or {}))
     res = run.run(t_max_s, stop=stop)
     return run, res
 
@@ -69,9 +70,11 @@ def _floor_only():
     return [floor()]
 
 
-def step_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_dir: str | None = None) -> dict:
-    """Table IV step response for one robot. Returns the JSON of DESIGN.md s.6 plus traces."""
-    run, res = _fly(robot, "step", seed, 60.0, autopilot, px4_dir)
+def step_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_dir: str | None = None,
+                    world_kw: dict | None = None) -> dict:
+    """Table IV step response for one robot. Returns the JSON of DESIGN.md s.6 plus traces.
+    world_kw: options of the emulated world (e.g. estimator=EstimatorConfig(...))."""
+    run, res = _fly(robot, "step", seed, 60.0, autopilot, px4_dir, world_kw)
     tr = res.trace
     core = run.core
     t = tr["t_s"]
@@ -92,9 +95,10 @@ def step_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_
     return out
 
 
-def circle_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_dir: str | None = None) -> dict:
+def circle_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_dir: str | None = None,
+                      world_kw: dict | None = None) -> dict:
     """Table IV planar circles for one robot (MSE x 1e-3)."""
-    run, res = _fly(robot, "circle", seed, 80.0, autopilot, px4_dir)
+    run, res = _fly(robot, "circle", seed, 80.0, autopilot, px4_dir, world_kw)
     tr = res.trace
     t, ph = tr["t_s"], tr["phase"]
     cfg = run.core.cfg.mission
@@ -173,13 +177,20 @@ def _plot_circle(robot: str, res: dict, plots: str) -> str:
     return path
 
 
+def _estimator_kw(args) -> dict:
+    from arq_experiments.collision import estimator_option
+
+    return estimator_option(getattr(args, "estimator", None), getattr(args, "autopilot", "emulated"))
+
+
 def cli_step(args) -> int:
     from arq_contracts.cli import print_json
     from arq_contracts.cli_checks import ensure_out_dir
 
     if args.plots:
         ensure_out_dir(args.plots, "--plots")  # before the flight, not after it
-    res = step_experiment(args.robot, args.seed, getattr(args, "autopilot", "emulated"), getattr(args, "px4", None))
+    res = step_experiment(args.robot, args.seed, getattr(args, "autopilot", "emulated"), getattr(args, "px4", None),
+                          _estimator_kw(args))
     if args.plots:
         _plot_step(args.robot, res, args.plots)
     pub = _public(res)
@@ -200,7 +211,8 @@ def cli_circle(args) -> int:
 
     if args.plots:
         ensure_out_dir(args.plots, "--plots")  # before the flight, not after it
-    res = circle_experiment(args.robot, args.seed, getattr(args, "autopilot", "emulated"), getattr(args, "px4", None))
+    res = circle_experiment(args.robot, args.seed, getattr(args, "autopilot", "emulated"), getattr(args, "px4", None),
+                            _estimator_kw(args))
     if args.plots:
         _plot_circle(args.robot, res, args.plots)
     pub = _public(res)

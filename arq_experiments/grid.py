@@ -139,11 +139,15 @@ def _error_row(spec: TrialSpec, exc: BaseException) -> dict:
 
 
 def run_grid(specs: Sequence[TrialSpec], workers: int = 1,
-             on_row: Callable[[dict], None] | None = None) -> list[dict]:
+             on_row: Callable[[dict], None] | None = None, unit: Callable[..., dict] | None = None) -> list[dict]:
     """Run every spec (serially, or in `workers` spawned processes); rows in the order of `specs`.
 
     on_row(row) is called in the parent as each trial finishes (progress, incremental writing).
+    unit: the unit of work, a picklable module-level function of one spec (default run_trial); its specs
+    need run_trial's `coords()`, `seed` and `trial_id()` for the error rows (arq_experiments.ablation's do).
     """
+    if unit is None:
+        unit = run_trial
     if not (isinstance(workers, int) and 1 <= workers <= WORKERS_MAX):
         raise UserError(f"--workers must be an integer in [1, {WORKERS_MAX}], got {workers!r}")
     rows: list[dict | None] = [None] * len(specs)
@@ -156,7 +160,7 @@ def run_grid(specs: Sequence[TrialSpec], workers: int = 1,
     if workers == 1:
         for i, spec in enumerate(specs):
             try:
-                row = run_trial(spec)
+                row = unit(spec)
             except Exception as exc:  # recorded, not lost: the grid goes on (as in the process pool)
                 row = _error_row(spec, exc)
             done(i, row)
@@ -165,7 +169,7 @@ def run_grid(specs: Sequence[TrialSpec], workers: int = 1,
 
     # spawn: a fresh interpreter per worker (no forked locks or numba threads); numba's cache is on disk
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(run_trial, spec): i for i, spec in enumerate(specs)}
+        futures = {pool.submit(unit, spec): i for i, spec in enumerate(specs)}
         for fut in as_completed(futures):
             i = futures[fut]
             try:

@@ -21,3 +21,7 @@ SWEEP_SPEED_M_S = (0.1, 10.0)
 SWEEP_MAX_SPEEDS = 50
 #: serve --wall-x [m]: the wall plane's offset; the arena of a real lab is far smaller.
 WALL_X_M = (-1000.0, 1000.0)
+#: --estimator: the emulated autopilot's state estimator (sim_bridge.autopilot.estimator.EstimatorKind values).
+#: "ekf" (the default): IMU-propagated, motion capture fused with delay and gating, as PX4's EKF2;
+#: "mocap": the emulator's earlier estimate, motion capture held between samples.
+ESTIMATORS = ("ekf", "mocap")

@@ -72,7 +72,7 @@ class WorldConfig:
     autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
     imu: ImuConfig = field(default_factory=ImuConfig)
     mocap: MocapConfig = field(default_factory=MocapConfig)
-    #: the emulated autopilot's estimator (sim_bridge/autopilot/estimator.py; default: mocap-held)
+    #: the emulated autopilot's estimator (sim_bridge/autopilot/estimator.py; default: the IMU-propagated EKF)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     hall_noise_volts: float = 0.005
     #: while the arms are still, hand the Nano's frames over this often [s] (moving: every step)

@@ -1,10 +1,10 @@
 """The emulated autopilot's state estimators: which one, and the IMU-propagated one (after PX4's EKF2).
 
-`EstimatorKind.MOCAP` (the default) is sensors.MocapEstimator: motion capture sampled at 200 Hz and
+`EstimatorKind.MOCAP` (the default until issue 10's ablation) is sensors.MocapEstimator: motion capture sampled at 200 Hz and
 held, body rates from the gyro. Attitude and velocity never pass through the accelerometer, so its
 16 g clipping corrupts nothing.
 
-`EstimatorKind.EKF` is `Ekf2LikeEstimator`, the structure PX4's EKF2 has when it is fed motion capture
+`EstimatorKind.EKF` (the default) is `Ekf2LikeEstimator`, the structure PX4's EKF2 has when it is fed motion capture
 as external vision (EKF2_EV_CTRL 15: position, velocity, yaw; no GNSS, baro or magnetometer):
 
 - an output predictor integrates every (clipped) gyro and accelerometer sample at the IMU rate into
@@ -120,9 +120,13 @@ class EkfConfig:
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """The emulated autopilot's estimator (a WorldConfig field; the default is today's mocap-held one)."""
+    """The emulated autopilot's estimator (a WorldConfig field).
 
-    kind: EstimatorKind = EstimatorKind.MOCAP
+    The default is the IMU-propagated EKF: measured against real PX4 SITL on the same trials (docs/results.md,
+    "Estimator realism") it reproduces PX4's post-impact recovery, which the mocap-held one does not; the
+    pip-only default must not be the optimistic one (issue 9). EstimatorKind.MOCAP is the emulator before."""
+
+    kind: EstimatorKind = EstimatorKind.EKF
     ekf: EkfConfig = field(default_factory=EkfConfig)
     #: low-pass cutoff [Hz] of the body rates the controllers get (PX4's IMU_GYRO_CUTOFF, default 40 Hz;
     #: a second-order Butterworth as PX4's); None: the raw gyro, as the emulator had it

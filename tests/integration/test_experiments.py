@@ -8,6 +8,11 @@ import pytest
 
 from arq_experiments.cli import main as sim_main
 from arq_experiments.collision import PAPER_LIKE, Criterion, _contact_count, _second_contact, _settle_time, run_trial
+from sim_bridge.autopilot.estimator import EstimatorConfig, EstimatorKind
+
+#: The emulator's estimator before issue 10 (motion capture held): the scoring tests below were written
+#: against its flights, and it is still a supported switch (--estimator mocap).
+MOCAP_HELD = EstimatorConfig(kind=EstimatorKind.MOCAP)
 
 
 @pytest.mark.slow
@@ -54,14 +59,16 @@ def test_paper_like_scoring_allows_a_second_touch_strict_does_not():
 
 
 def test_quad_at_minus_45_fails_both_scorings_on_the_floor():
-    tr = run_trial("quad", 2.0, -45.0, seed=0)
+    tr = run_trial("quad", 2.0, -45.0, seed=0, estimator=MOCAP_HELD)
     assert not tr.criteria[Criterion.P1_NO_FLOOR] and not tr.criteria[Criterion.S3_NO_FLOOR]
     assert not tr.success and not tr.success_strict
     assert tr.reasons[0].startswith("P1 touched the floor") and tr.min_height_m < 0.2
 
 
 def test_quad_detects_the_wall_with_the_imu():
-    tr = run_trial("quad", 2.0, 0.0, seed=3)
+    # with the mocap-held estimate: the eq. (17) check needs the detection point, which the EKF estimate
+    # (corrupted by the clipped impact, as PX4's) misplaces by ~1 cm
+    tr = run_trial("quad", 2.0, 0.0, seed=3, estimator=MOCAP_HELD)
     assert tr.detection_latency_ms is not None and tr.detection_latency_ms <= 50
     assert abs(tr.contact_speed_m_s - 2.0) < 0.2 and abs(tr.contact_pitch_deg) < 3
     # eq. (17): recovery setpoint 0.1 m back along -x from where the impact was detected
@@ -118,7 +125,7 @@ def test_scoring_helpers():
 @pytest.mark.slow
 def test_collision_human_output_and_plot_name_both_scorings(capsys, tmp_path):
     rc = sim_main(["experiment", "collision", "--robot", "quad", "--speed", "2", "--angle", "30", "--trials", "1",
-                   "--plots", str(tmp_path)])
+                   "--plots", str(tmp_path), "--estimator", "mocap"])
     out = capsys.readouterr().out.splitlines()
     assert rc == 0
     # +30 deg: a second touch of the wall -- allowed by the paper-like score, not by the strict one

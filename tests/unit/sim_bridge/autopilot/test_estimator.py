@@ -119,8 +119,9 @@ def test_an_outlier_frame_is_rejected_by_the_gate():
     assert abs(e.pos_nwu_m[0]) < 0.01 and est.resets == 0
 
 
-def test_default_kind_is_the_mocap_estimator_and_bad_config_is_refused():
+def test_default_kind_is_the_ekf_and_bad_config_is_refused():
     rng = np.random.default_rng(0)
+    assert EstimatorConfig().kind == EstimatorKind.EKF
     assert isinstance(make_estimator(EstimatorConfig(kind="mocap"), MocapConfig(), ImuConfig(), rng), MocapEstimator)
     assert isinstance(make_estimator(EstimatorConfig(kind=EstimatorKind.EKF), MocapConfig(), ImuConfig(), rng),
                       Ekf2LikeEstimator)
