@@ -486,10 +486,17 @@ def figure_trace(tr: dict, run: LockstepRun, t_contact_s: float) -> dict:
     out = dict(tr)
     out["t_contact_s"] = t_contact_s
     out["arm_rest_m"] = float(w.params.arm_length_m) if w.params.compliant else None
-    by_wall = {k: v for k, v in run.ls.truth.first_contact_by_wall_t_s.items() if k != "floor"}
-    first = min(by_wall, key=by_wall.get) if by_wall else None  # the floor is touched before take-off
-    normals = [wl.normal_nwu for wl in w.walls if wl.name == first]
-    out["wall_normal_nwu"] = tuple(normals[0]) if normals else None
+    floors = {wl.name for wl in w.walls if wl.floor}  # touched before take-off
+    by_wall = {k: v for k, v in run.ls.truth.first_contact_by_wall_t_s.items() if k not in floors}
+    first = min(by_wall, key=by_wall.get) if by_wall else None
+    # planes and finite walls have one normal; a pole's or a box's depends on where it was hit (None: not drawn)
+    hit = next((wl for wl in w.walls if wl.name == first), None)
+    n = getattr(hit, "normal_nwu", None)
+    out["wall_normal_nwu"] = tuple(n) if n is not None else None
+    out["wall_name"] = hit.describe() if hit is not None else None
+    # the x of the plane the robot flew at, when it is one (normal +x): drawn as the wall line
+    out["wall_x_m"] = (float(hit.offset_m) if n is not None and hasattr(hit, "offset_m")
+                       and np.allclose(n, (1.0, 0.0, 0.0)) else None)
     impacts = run.core.sup.impacts
     out["used_detector"] = impacts[0].source.value if impacts else None
     return out
@@ -564,7 +571,9 @@ def trial_figure(trial: Trial, robot: str, speed: float, angle: float, L_m: floa
         F.mark_events(a, dets, fc, t_offset_s=fc, t_range_s=win, legend_labels=a is ax[0])
         a.set_ylabel(ylab)
         a.grid(alpha=0.3)
-    ax[0].axhline(WALL_X_M, color="r", lw=0.8, label=f"{F.WALL} x = {WALL_X_M:g} m")
+    wall_x = tr.get("wall_x_m", WALL_X_M)
+    if wall_x is not None:
+        ax[0].axhline(wall_x, color="r", lw=0.8, label=f"{F.WALL} x = {wall_x:g} m")
     ax[0].set_xlim(*win)
     ax[-1].set_xlabel("t - t_contact [s] (simulation time)")
     ax[0].legend(loc="lower right", fontsize=7)
@@ -582,11 +591,11 @@ def trial_figure(trial: Trial, robot: str, speed: float, angle: float, L_m: floa
         arm.legend(loc="upper right", fontsize=7, ncol=2)
 
     sk = fig.add_subplot(gs[2:4, 1])
-    _orientation_sketch(sk, tr, t, L_m, arm_marks=True)
+    _orientation_sketch(sk, tr, t, L_m, arm_marks=True, wall_x_m=wall_x)
     sk.set_aspect("equal", adjustable="datalim")  # fill the panel whatever the motion's extent
     sk.set_xlabel("e_X [m] (world x, north)")
     sk.set_ylabel("e_Z [m] (world z, up)")
-    sk.set_title("orientation 0-1.5 s after contact (truth; red: wall)")
+    sk.set_title("orientation 0-1.5 s after contact (truth" + ("; red: wall)" if wall_x is not None else ")"))
     sm = plt.cm.ScalarMappable(cmap="viridis", norm=matplotlib.colors.Normalize(0.0, 1.5))
     fig.colorbar(sm, ax=sk, label="t - t_contact [s]", shrink=0.8)
 
@@ -596,6 +605,8 @@ def trial_figure(trial: Trial, robot: str, speed: float, angle: float, L_m: floa
     contact = (f"contact {trial.contact_speed_m_s:.2f} m/s at pitch {trial.contact_pitch_deg:+.0f} deg"
                if trial.contact_speed_m_s is not None else "no wall contact")
     wall = f"wall {friction} friction" + ("" if wall_mu is None else f", mu {wall_mu:g}")
+    if tr.get("wall_name") and wall_x != WALL_X_M:  # a walls file: say what was hit
+        wall += f"; first touched: {tr['wall_name']}"
     head = (f"{robot.upper()} at {speed:g} m/s into the wall, planned contact angle {angle:g} deg, "
             f"seed {trial.seed} (lockstep): {contact}; {wall}")
     score = [_scoring_line("paper-like scoring (P1-P4)", trial.success, trial.reasons),
@@ -652,7 +663,7 @@ def cli_collision(args) -> int:
     return 0
 
 
-def _orientation_sketch(sk, tr: dict, t, L_m: float, arm_marks: bool) -> None:
+def _orientation_sketch(sk, tr: dict, t, L_m: float, arm_marks: bool, wall_x_m: float | None = WALL_X_M) -> None:
     """Fig. 9b-like projection on the e_X-e_Z plane, 0-1.5 s after contact, colour = time.
 
     The arms are drawn with the constant projected length L* = L/sqrt2 (as the paper does), the
@@ -676,7 +687,8 @@ def _orientation_sketch(sk, tr: dict, t, L_m: float, arm_marks: bool) -> None:
             sk.plot(*a2, "o", ms=4, mfc="none", color=c)
         sk.plot(x, z, "o", ms=9 if arm_marks else 8, mfc="none", color=c)
         sk.plot([x, x + 0.06 * bz[0]], [z, z + 0.06 * bz[1]], "k-", lw=0.8)
-    sk.axvline(WALL_X_M, color="r", lw=1.5)
+    if wall_x_m is not None:  # None: not a plane normal to x (a walls file's pole, box, ...)
+        sk.axvline(wall_x_m, color="r", lw=1.5)
     sk.set_aspect("equal")
 
 

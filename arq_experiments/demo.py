@@ -187,7 +187,7 @@ def demo_figure(out: Path, summary: dict, robot: str = "arq", speed: float = 2.0
     sig_path = _signals_csv(summary)
     sig = {k: np.asarray(v) for k, v in _read_csv(sig_path).items()} if sig_path is not None else None
     params = ARQ if robot == "arq" else QUAD
-    wall = next(w for w in default_walls() if w.name != "floor")
+    wall = next(w for w in default_walls() if not w.floor)
     t_hit = _truth_time_of_impact(t, truth) if summary.get("impacts") else None
 
     fig = plt.figure(figsize=(15, 10), layout="constrained")
