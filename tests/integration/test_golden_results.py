@@ -1,7 +1,8 @@
 """Seeded golden numbers: the headline figures of docs/results.md cannot drift silently.
 
 Values recorded from the code of 2026-12-16 (before the issue-8 restructuring), which produced the
-tables of docs/results.md (Table III, the Section V-B matrix, Table IV). A change that moves one of them
+tables of docs/results.md (Table III, the Section V-B matrix, Table IV); the collision cells and Table IV
+re-pinned the same day for the EKF2-like default estimator of issue 10. A change that moves one of them
 must re-pin it here, with the reason in the commit message, and update docs/results.md.
 Tolerance: 3 significant digits (rel 1e-3), the precision the docs print.
 """
@@ -43,24 +44,30 @@ def test_validate_table_iii(capsys):
         assert _close(got["c_a"][surface], want), (surface, got["c_a"][surface])
 
 
+# Re-pinned 2026-12-16 (issue 10): the emulator's default estimator became the IMU-propagated EKF2-like one
+# (measured closer to real PX4, docs/results.md "Estimator realism"). ARQ at 2 m/s now settles in 2.7 s as on
+# PX4 (1.37 s before); Quad at 3.5 m/s now fails as in the paper and on PX4 (the clipped impact corrupts the
+# estimate until EKF2's reset), so its settle times are None and its a_max includes the crash.
 @pytest.mark.slow
-@pytest.mark.parametrize("robot, speed, angle, a_max, latency_ms, settle_s", [
-    ("arq", 2.0, 0.0, [337.57, 340.59], [4.0, 3.0], [1.376, 1.371]),
-    ("quad", 3.5, 0.0, [804.37, 809.43], [10.0, 10.0], [1.318, 1.314]),
+@pytest.mark.parametrize("robot, speed, angle, successes, a_max, latency_ms, settle_s", [
+    ("arq", 2.0, 0.0, 2, [334.20, 337.89], [3.0, 3.0], [2.743, 2.675]),
+    ("quad", 3.5, 0.0, 0, [1513.08, 1419.29], [10.0, 7.0], [None, None]),
 ])
-def test_collision_cells(capsys, robot, speed, angle, a_max, latency_ms, settle_s):
+def test_collision_cells(capsys, robot, speed, angle, successes, a_max, latency_ms, settle_s):
     got = _run_json(capsys, ["experiment", "collision", "--robot", robot, "--speed", str(speed), "--angle", str(angle),
                              "--trials", "2", "--seed", "1", "--json"])
-    assert got["successes"] == 2
+    assert got["successes"] == successes
     assert all(_close(g, w) for g, w in zip(got["a_max_m_s2"], a_max, strict=True)), got["a_max_m_s2"]
     assert all(_close(g, w) for g, w in zip(got["detection_latency_ms"], latency_ms, strict=True)), got["detection_latency_ms"]
-    assert all(_close(g, w) for g, w in zip(got["settle_time_s"], settle_s, strict=True)), got["settle_time_s"]
+    assert all(g == w if w is None else _close(g, w) for g, w in zip(got["settle_time_s"], settle_s, strict=True)), \
+        got["settle_time_s"]
 
 
 @pytest.mark.slow
 def test_step_table_iv(capsys):
     got = _run_json(capsys, ["experiment", "step", "--robot", "arq", "--json"])
-    for axis, want in {"x": 0.448, "y": 0.468, "z": 0.720}.items():
+    # re-pinned with the EKF2-like default estimator (issue 10): x 0.448 -> 0.460 s, z 0.720 -> 0.728 s
+    for axis, want in {"x": 0.460, "y": 0.468, "z": 0.728}.items():
         assert _close(got["rise_time_s"][axis], want), (axis, got["rise_time_s"])
-    for axis, want in {"x": 0.08809, "y": 0.08744, "z": 0.07662}.items():
+    for axis, want in {"x": 0.08801, "y": 0.08786, "z": 0.07690}.items():
         assert _close(got["mse_m"][axis], want), (axis, got["mse_m"])

@@ -60,15 +60,17 @@ def test_workers_are_checked():
 
 @pytest.mark.slow
 def test_two_cells_one_seed_in_worker_processes_equal_the_in_process_trial():
-    specs = Grid(robots=("quad",), speeds_m_s=(2.0,), pitches_deg=(0.0, 15.0), seeds=1).trials()
+    # ARQ since issue 10: with the EKF2-like default estimator Quad at 2 m/s settles after 3-4 s (as on real
+    # PX4), so it no longer passes the strict criterion these two cells are checked with
+    specs = Grid(robots=("arq",), speeds_m_s=(2.0,), pitches_deg=(0.0, 15.0), seeds=1).trials()
     assert len(specs) == 2
     seen = []
     rows = run_grid(specs, workers=2, on_row=seen.append)
     assert sorted(r["trial_id"] for r in seen) == sorted(s.trial_id() for s in specs)
-    assert [(r["robot"], r["pitch_deg"], r["seed"]) for r in rows] == [("quad", 0.0, 0), ("quad", 15.0, 0)]
+    assert [(r["robot"], r["pitch_deg"], r["seed"]) for r in rows] == [("arq", 0.0, 0), ("arq", 15.0, 0)]
     for r in rows:
         assert r["error"] is None and r["wall_s"] > 0
-        assert r["success"] and r["success_strict"] and r["detector"] == "imu"
+        assert r["success"] and r["success_strict"] and r["detector"] == "hall"
     # a worker process flies the very same trial as this process (deterministic, nothing global)
     here = run_trial(specs[1])
     strip = lambda d: {k: v for k, v in d.items() if k != "wall_s"}  # noqa: E731
