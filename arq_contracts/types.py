@@ -1,12 +1,12 @@
 """Typed values shared by the companion and the simulator.
 
-Conventions (DESIGN.md s.3-4):
+Conventions (docs/architecture.md s.4):
 - World frame NWU (x north, y west, z up); body frame FLU (x forward, y left, z up).
 - Arm j (1..4) points along e_j in FLU: e_1 = [1, 1, 0]/sqrt2, e_2 = [1, -1, 0]/sqrt2,
   e_3 = [-1, -1, 0]/sqrt2, e_4 = [-1, 1, 0]/sqrt2 (X configuration, eq. 2 of the paper).
 - Quaternions are w-first (`q_wxyz`) and rotate body vectors into the world frame.
 - SI units, named in the field (`_m`, `_m_s`, `_rad`, `_N`, `_s`, `_us`, `_volts`).
-- Every input sample carries the time it was taken (`t_s`, the owner clock of DESIGN.md s.5).
+- Every input sample carries the time it was taken (`t_s`, the owner clock of docs/architecture.md s.5).
 
 Only companion/mavlink/frames.py (the companion) and sim_bridge/ned.py (the simulator, its own) convert
 to NED/FRD, each at its MAVLink boundary.

@@ -1,4 +1,4 @@
-"""`arq-sim`: the simulator's commands (contracts in DESIGN.md s.6)."""
+"""`arq-sim`: the simulator's commands (contracts in docs/architecture.md s.6)."""
 from __future__ import annotations
 
 import argparse

@@ -397,7 +397,7 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
                          keep_first_trace: bool = False, friction: str = "coulomb",
                          wall_mu: float | None = None, world: list | None = None, autopilot: str = "emulated",
                          px4_dir: str | None = None, estimator: str | None = None) -> tuple[dict, list[Trial]]:
-    """`trials` seeded trials (seed, seed+1, ...) -> (DESIGN.md s.6 JSON summary + "friction", "wall_mu"; trials).
+    """`trials` seeded trials (seed, seed+1, ...) -> (docs/architecture.md s.6 JSON summary + "friction", "wall_mu"; trials).
 
     estimator: the emulated autopilot's (limits.ESTIMATORS; None: the world's default)."""
     from sim_bridge.dynamics.params import MU  # Table II
@@ -447,7 +447,7 @@ def estimator_option(estimator: str | None, autopilot: str = "emulated") -> dict
 
 
 def trial_detail(trial: Trial) -> dict:
-    """The trial's entry of "trials_detail" (DESIGN.md s.6; every field documented in docs/results.md)."""
+    """The trial's entry of "trials_detail" (docs/architecture.md s.6; every field documented in docs/results.md)."""
     return {
         "seed": trial.seed,
         "success": trial.success,

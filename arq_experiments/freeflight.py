@@ -72,7 +72,7 @@ def _floor_only():
 
 def step_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_dir: str | None = None,
                     world_kw: dict | None = None) -> dict:
-    """Table IV step response for one robot. Returns the JSON of DESIGN.md s.6 plus traces.
+    """Table IV step response for one robot. Returns the JSON of docs/architecture.md s.6 plus traces.
     world_kw: options of the emulated world (e.g. estimator=EstimatorConfig(...))."""
     run, res = _fly(robot, "step", seed, 60.0, autopilot, px4_dir, world_kw)
     tr = res.trace

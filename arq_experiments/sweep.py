@@ -15,7 +15,7 @@ on other machines, dask-jobqueue on SLURM: docs/sweeps.md). The driver
   and the scheduler runs its trial again (up to distributed.scheduler.allowed-failures = 3 deaths,
   then the trial is recorded as failed with KilledWorker);
 - shows a progress bar with ETA on stderr (tqdm; a log line every 30 s when stderr is not a
-  terminal) and ends with the summary (DESIGN.md s.6 keys + trials_per_s, startup_s, code_version).
+  terminal) and ends with the summary (docs/architecture.md s.6 keys + trials_per_s, startup_s, code_version).
 """
 from __future__ import annotations
 

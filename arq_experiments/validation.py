@@ -198,7 +198,7 @@ def hunt_crossley_cor(c_a: float, speed_m_s: float) -> float:
 
 
 def validate(plots_dir: str | None = None, arms_in_contact: int = 1) -> dict:
-    """Run Table III for both robots and surfaces; returns the DESIGN.md s.6 contract + runs."""
+    """Run Table III for both robots and surfaces; returns the docs/architecture.md s.6 contract + runs."""
     c_a = {name: calibrate_c_a(QUAD_SLIDER, surface(name, 0.1), PAPER["quad"]["phys"][name]["cor"],
                                arms_in_contact=arms_in_contact) for name in SURFACES}
     runs = {"quad": {}, "arq": {}}

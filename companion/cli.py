@@ -1,4 +1,4 @@
-"""`arq-companion`: the program on the Odroid (contracts in DESIGN.md s.6)."""
+"""`arq-companion`: the program on the Odroid (contracts in docs/architecture.md s.6)."""
 from __future__ import annotations
 
 import argparse

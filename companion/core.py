@@ -542,7 +542,7 @@ class CompanionCore:
         return not self.sup.timed_out
 
     def summary(self) -> dict:
-        """The DESIGN.md s.6 fields the core knows (the shell adds log_dir)."""
+        """The docs/architecture.md s.6 fields the core knows (the shell adds log_dir)."""
         pos = list(self.vehicle.pos_nwu_m) if self.vehicle is not None else [float("nan")] * 3
         return {
             "mission": self.mission_name,

@@ -1,6 +1,6 @@
 """In-process runner: the same World that `arq-sim serve` runs, stepped as fast as it goes.
 
-Lockstep owns time (DESIGN.md s.5): `advance(dt_s)` steps physics, the emulated PX4 and the
+Lockstep owns time (docs/architecture.md s.5): `advance(dt_s)` steps physics, the emulated PX4 and the
 emulated Nano; the caller (CompanionCore's lockstep shell, tests, sweeps) moves the bytes:
 
     ls = Lockstep(robot="arq", seed=0)

@@ -1,4 +1,4 @@
-"""`--world empty|wall|FILE`: the one way to choose the walls of a simulated world (DESIGN.md s.6).
+"""`--world empty|wall|FILE`: the one way to choose the walls of a simulated world (docs/architecture.md s.6).
 
 - `empty`: the floor only (what ordinary SITL scripts expect: nothing to fly into);
 - `wall`: the paper's case, the floor and a wall normal to +x at `--wall-x` (default 2.75 m);

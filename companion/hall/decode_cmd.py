@@ -1,6 +1,6 @@
 """`arq-companion hall-decode FILE [--json]`: decode a raw capture of the Nano's serial bytes.
 
-JSON contract (DESIGN.md s.6): {"frames": [{"seq", "t_us", "adc": [4 counts, arms 1-4]}...],
+JSON contract (docs/architecture.md s.6): {"frames": [{"seq", "t_us", "adc": [4 counts, arms 1-4]}...],
 "bad_frames": n, "bytes_skipped": n}. Bytes left over at the end of the file count as skipped.
 """
 from __future__ import annotations

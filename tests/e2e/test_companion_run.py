@@ -46,7 +46,7 @@ def test_wall_mission_over_sockets_matches_lockstep(tmp_path):
     assert any(",recover," in r for r in rows) and rows[-1].count(",") == rows[0].count(",")
     _check_one_time_base(log_dir, out / "truth.csv")
 
-    # DESIGN.md s.5: the same experiment in lockstep gives the same outcome
+    # docs/architecture.md s.5: the same experiment in lockstep gives the same outcome
     from companion.config import load_config
     from arq_experiments.runner import LockstepRun
 

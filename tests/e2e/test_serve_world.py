@@ -1,4 +1,4 @@
-"""`arq-sim serve --world empty|wall|FILE` (DESIGN.md s.6) and its aliases `--walls FILE`, `--wall-x X`."""
+"""`arq-sim serve --world empty|wall|FILE` (docs/architecture.md s.6) and its aliases `--walls FILE`, `--wall-x X`."""
 from __future__ import annotations
 
 import re

@@ -24,9 +24,9 @@ def test_collision_cli_json_contract_and_arq_recovers(capsys):
     d = json.loads(out)
     assert set(d) == {"robot", "speed_m_s", "angle_deg", "trials", "successes", "success_rate", "a_max_m_s2",
                       "detection_latency_ms", "settle_time_s", "friction", "wall_mu",
-                      "successes_strict", "success_rate_strict", "trials_detail",  # issue 10 (DESIGN.md s.6)
+                      "successes_strict", "success_rate_strict", "trials_detail",  # issue 10 (docs/architecture.md s.6)
                       "autopilot"}
-    assert d["autopilot"] == "emulated"  # DESIGN.md s.6: the experiment JSON names its autopilot
+    assert d["autopilot"] == "emulated"  # docs/architecture.md s.6: the experiment JSON names its autopilot
     assert d["friction"] == "coulomb" and d["wall_mu"] == 0.8  # the defaults: Table II's isotropic Coulomb wall
     assert d["robot"] == "arq" and d["trials"] == 1 and d["successes"] == 1 and d["success_rate"] == 1.0
     assert 0 <= d["detection_latency_ms"][0] <= 20  # Hall detection within a few frames of the contact
