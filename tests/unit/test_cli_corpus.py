@@ -38,6 +38,8 @@ BASELINES: dict[tuple[str, ...], list[str]] = {
     ("arq-sim", "experiment", "collision"): ["--robot=arq", "--speed=2", "--trials=1"],
     ("arq-sim", "experiment", "step"): ["--robot=quad"],
     ("arq-sim", "experiment", "circle"): ["--robot=quad"],
+    ("arq-sim", "sweep"): ["{tmp}/spec.toml", "--out={tmp}/sweep-out", "--workers=1"],
+    ("arq-sim", "sweep-report"): ["{tmp}"],
     ("arq-companion", "run"): ["--mavlink=udpin://127.0.0.1:0", "--hall=loop://"],
     ("arq-companion", "hall-decode"): ["{tmp}/capture.bin"],
     ("arq-companion", "hall-monitor"): ["--hall=loop://", "--duration=0.05"],
@@ -53,6 +55,8 @@ WORK_STARTS = [
     ("sim_bridge.serve.Server", "run"),  # serve: after sockets, pty, world and files are open
     ("companion.mavlink.link.MavlinkTransport", "wait_autopilot"),  # run, link-check
     ("companion.hall.link.HallLink", "poll"),  # hall-monitor, hall-calibrate (after the port opened)
+    ("arq_experiments.sweep", "run_sweep"),  # sweep: after the spec was loaded and checked
+    ("arq_experiments.sweep_report", "report"),  # sweep-report: after the folder was checked
 ]
 
 
@@ -122,6 +126,7 @@ def stubbed(monkeypatch, tmp_path):
         monkeypatch.setattr(owner, attr, stop)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "capture.bin").write_bytes(b"")
+    (tmp_path / "spec.toml").write_text('[grid]\nrobot = ["arq"]\nspeed_m_s = [2.0]\npitch_deg = [0.0]\nseeds = 1\n')
     return tmp_path
 
 
