@@ -134,8 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                                  "(summary.md, summary.csv) into DIR")
     sr.add_argument("--x", default="speed_m_s", metavar="COLUMN", help="grid axis along the heatmaps' x")
     sr.add_argument("--y", default="pitch_deg", metavar="COLUMN", help="grid axis along the heatmaps' y")
-    sr.add_argument("--where", action="append", default=[], metavar="COLUMN=VALUE",
-                    help="keep only these trials (repeatable), e.g. --where friction=paper --where param_k_l_N_m=5000")
+    sr.add_argument("--where", action="append", default=None, metavar="COLUMN=VALUE",
+                    help="keep only these trials (repeatable), e.g. --where friction=paper --where param_k_l_N_m=5000 (default: all trials)")
     sr.add_argument("--json", action="store_true", help=JSON_HELP)
     add_handler(sr, "arq_experiments.sweep_report:cli_sweep_report")
     add_verbosity(p)

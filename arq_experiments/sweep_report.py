@@ -297,8 +297,8 @@ def cli_sweep_report(args: argparse.Namespace) -> int:
     from arq_contracts.cli import print_json
 
     if not Path(args.dir).is_dir():
-        raise UserError(f"{args.dir!r} is not a folder (the --out of arq-sim sweep)")
-    rep = report(args.dir, args.x, args.y, args.where, args.plots)
+        raise UserError(f"DIR {args.dir!r} is not a folder (the --out of arq-sim sweep)")
+    rep = report(args.dir, args.x, args.y, args.where or (), args.plots)
     if args.json:
         print_json(rep)
         return 0

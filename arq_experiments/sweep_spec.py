@@ -140,7 +140,7 @@ def _worlds(names: list[str], spec_dir: Path, where: str) -> tuple:
 
 def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None) -> SweepSpec:
     """A parsed TOML document -> SweepSpec; UserError naming the spec file and the key on bad input."""
-    where = f"sweep spec {path}"
+    where = f"SPEC.toml {path}"
     unknown = sorted(set(doc) - {"grid", "params"})
     if unknown:
         raise UserError(f"{where}: unknown table or key {unknown[0]!r} (known: [grid], [params])")
@@ -218,7 +218,7 @@ def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None)
 
 def load_spec(path: str) -> SweepSpec:
     """Read, parse and check SPEC.toml (one-line UserError on any problem, before any trial is flown)."""
-    what = f"sweep spec {path!r}"
+    what = f"SPEC.toml {path!r}"
     try:
         raw = read_regular_file(path, what)
     except FileNotFoundError:
