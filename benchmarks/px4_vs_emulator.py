@@ -19,7 +19,8 @@ Sections (all lockstep, simulated time, so the machine's load does not change th
             velocity error -> mocap rejected, never a default).
 
     .venv/bin/python benchmarks/px4_vs_emulator.py [--px4 DIR] [--only hover,step,failsafe,impact]
-                                                   [--seeds 0,1,2] [--speed 2] [--robot arq] [--gate-sd 100] [--json FILE]
+                                                   [--seeds 0,1,2] [--speed 2] [--robot arq] [--gate-sd 100]
+                                                   [--estimator mocap|ekf] [--json FILE]
 
 Needs a PX4 SITL build (--px4 DIR or $ARQ_PX4_DIR); without one it says so and exits 0.
 """
@@ -63,12 +64,15 @@ def _hold_error(res) -> dict:
             "completed": bool(res.summary["completed"])}
 
 
+EMU_KW: dict = {}  # the emulated world's options (--estimator)
+
+
 def hover(robot: str, seed: int, px4_dir) -> dict:
     from arq_experiments.px4_lockstep import open_px4_run
     from arq_experiments.runner import LockstepRun
 
     cfg = _companion_cfg(robot)
-    emu = _hold_error(LockstepRun(robot, "hover", cfg, seed=seed).run(40.0))
+    emu = _hold_error(LockstepRun(robot, "hover", cfg, seed=seed, **EMU_KW).run(40.0))
     with open_px4_run(robot, "hover", cfg, seed=seed, px4_dir=px4_dir) as run:
         px4 = _hold_error(run.run(40.0))
     return {"emulated": emu, "px4": px4}
@@ -80,7 +84,7 @@ def step(robot: str, seed: int, px4_dir) -> dict:
 
     out = {}
     for ap in ("emulated", "px4"):
-        r = step_experiment(robot, seed, ap, px4_dir if ap == "px4" else None)
+        r = step_experiment(robot, seed, ap, px4_dir if ap == "px4" else None, world_kw=EMU_KW if ap == "emulated" else None)
         out[ap] = {"rise_time_s": r["rise_time_s"], "mse_m": r["mse_m"]}
     return out
 
@@ -114,7 +118,7 @@ def failsafe(robot: str, seed: int, px4_dir, after_s: float = 25.0) -> dict:
     cfg = _companion_cfg(robot)
     out = {}
     # emulated
-    run = LockstepRun(robot, "hover", cfg, seed=seed)
+    run = LockstepRun(robot, "hover", cfg, seed=seed, **EMU_KW)
     run.run(60.0, stop=_cut_when_hovering(2.0))
     ls, t_cut = run.ls, run.ls.t_s
     cmd = ls.world.autopilot.commander
@@ -308,7 +312,7 @@ def impact_trial(robot: str, speed: float, seed: int, px4_dir, variant: str, gat
     rec = _Recorder()
     t0 = time.monotonic()
     if variant == "emulated":
-        tr = run_trial(robot, speed, 0.0, seed, observe=rec)
+        tr = run_trial(robot, speed, 0.0, seed, observe=rec, **EMU_KW)
         ulog = None
     else:
         opts = {"bridge": BridgeConfig(), "extra_params": dict(LOG_ALL_ESTIMATOR)}
@@ -385,6 +389,8 @@ def main() -> int:
     ap.add_argument("--speed", type=float, default=2.0)
     ap.add_argument("--gate-sd", type=float, default=100.0, help="EKF2_EVV_GATE/EKF2_EVP_GATE of the diagnostic run")
     ap.add_argument("--json", help="also write the figures to this JSON file")
+    ap.add_argument("--estimator", choices=["mocap", "ekf"], default=None,
+                    help="the emulated autopilot's estimator (default: the world's; docs/px4.md's figures: mocap)")
     a = ap.parse_args()
     try:
         from sim_bridge.px4sitl.locate import locate_px4
@@ -399,6 +405,9 @@ def main() -> int:
         print(f"px4_vs_emulator: unknown section(s) {bad}; choose from {','.join(SECTIONS)}", file=sys.stderr)
         return 2
     seeds = [int(s) for s in a.seeds.split(",")]
+    from arq_experiments.collision import estimator_option
+
+    EMU_KW.update(estimator_option(a.estimator))
     res: dict = {}
     if "hover" in only:
         res["hover"] = h = retry_once(hover, a.robot, seeds[0], a.px4)
