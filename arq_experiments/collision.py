@@ -499,6 +499,11 @@ def figure_trace(tr: dict, run: LockstepRun, t_contact_s: float) -> dict:
                        and np.allclose(n, (1.0, 0.0, 0.0)) else None)
     impacts = run.core.sup.impacts
     out["used_detector"] = impacts[0].source.value if impacts else None
+    if type(w).__module__.startswith("sim_bridge.px4sitl"):
+        out["autopilot"] = "real PX4 SITL"
+    else:
+        est = getattr(getattr(w, "cfg", None), "estimator", None)
+        out["autopilot"] = "emulated PX4" + (f", {est.kind.value} estimator" if est is not None else "")
     return out
 
 
@@ -608,7 +613,7 @@ def trial_figure(trial: Trial, robot: str, speed: float, angle: float, L_m: floa
     if tr.get("wall_name") and wall_x != WALL_X_M:  # a walls file: say what was hit
         wall += f"; first touched: {tr['wall_name']}"
     head = (f"{robot.upper()} at {speed:g} m/s into the wall, planned contact angle {angle:g} deg, "
-            f"seed {trial.seed} (lockstep): {contact}; {wall}")
+            f"seed {trial.seed} (lockstep, {tr.get('autopilot', 'emulated PX4')}): {contact}; {wall}")
     score = [_scoring_line("paper-like scoring (P1-P4)", trial.success, trial.reasons),
              _scoring_line("strict scoring (S1-S5)", trial.success_strict, trial.reasons_strict)]
     fig.suptitle("\n".join([head] + [ln for s in score for ln in textwrap.wrap(s, 160)]), fontsize=11)

@@ -67,10 +67,15 @@ def _check_one_time_base(log_dir: Path, truth_csv: Path) -> None:
     t_ap = sig["t_autopilot_s"]
     ok = np.isfinite(t_ap)
     assert ok.mean() > 0.9
-    # the estimate at its autopilot time is the truth at that simulation time: through the whole flight,
-    # the 2 m/s approach and the impact included (10 ms off would be 2 cm there)
-    err = sig["x_nwu_m"][ok] - np.interp(t_ap[ok], truth["t_s"], truth["x_nwu_m"])
-    assert np.sqrt(np.mean(err ** 2)) < 0.005, np.sqrt(np.mean(err ** 2))
+    # the estimate at its autopilot time is the truth at that simulation time, from take-off through the
+    # 2 m/s approach to the wall (10 ms off would be 2 cm there; after the impact the EKF-like estimate
+    # is wrong for a while, a matter of the estimator, not of the clocks)
+    t_hit = truth["t_s"][int(np.argmin(np.diff(truth["vx_nwu_m_s"])))]
+    approach = ok & (t_ap < t_hit - 0.02)
+    err = sig["x_nwu_m"][approach] - np.interp(t_ap[approach], truth["t_s"], truth["x_nwu_m"])
+    fast = np.interp(t_ap[approach], truth["t_s"], truth["vx_nwu_m_s"]) > 1.5
+    assert fast.sum() > 50 and np.sqrt(np.mean(err ** 2)) < 0.005, np.sqrt(np.mean(err ** 2))
+    assert np.abs(err[fast]).max() < 0.015, np.abs(err[fast]).max()
     boot_ms: dict[str, set] = {"pose": set(), "setpoint": set()}
     m = mavutil.mavlink_connection(str(log_dir / "flight.tlog"))
     while (msg := m.recv_match(type=["LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "SET_ATTITUDE_TARGET"])) is not None:

@@ -86,10 +86,14 @@ def test_collision_figure_shows_truth_estimate_reference_arms_detections_and_dir
     sel = (t_rel >= -0.5) & (t_rel <= 3.0)
     assert np.array_equal(lines[F.TRUTH].get_ydata(), tr["pos"][sel, 0])
     assert np.array_equal(lines[F.REFERENCE].get_ydata(), tr["ref_pos"][sel, 0])
-    # the estimate is placed at the autopilot's time of the pose, and there it agrees with the truth
+    # the estimate is placed at the autopilot's time of the pose, and there it agrees with the truth in
+    # the 2 m/s approach (10 ms off would be 2 cm; after the impact the EKF-like estimate is allowed to
+    # be wrong: that is what the figure is there to show)
     est_t, est_x = lines[F.ESTIMATE].get_xdata(), lines[F.ESTIMATE].get_ydata()
     assert np.all(np.diff(est_t) >= 0) and len(est_t) > 500
-    assert np.nanmax(np.abs(est_x - np.interp(est_t, t_rel, tr["pos"][:, 0]))) < 0.03
+    before = est_t < 0.0
+    assert before.sum() > 100
+    assert np.nanmax(np.abs(est_x - np.interp(est_t, t_rel, tr["pos"][:, 0]))[before]) < 0.012
     for ylab in ("v_x [m/s] (NWU)", "pitch [deg] (+ nose down)", "height z [m] (NWU)"):
         assert {F.TRUTH, F.ESTIMATE} <= set(_lines(_axis(fig, ylab)))
     assert F.ATTITUDE_SP in _lines(_axis(fig, "pitch [deg] (+ nose down)"))
@@ -97,7 +101,8 @@ def test_collision_figure_shows_truth_estimate_reference_arms_detections_and_dir
     assert true_peak == pytest.approx(trial.arm_compression_mm, rel=0.1)
     assert _check_directions(fig) < 5.0  # the Hall direction is the wall's normal within a few degrees
     title = fig._suptitle.get_text()
-    for word in ("ARQ", "2 m/s", "contact angle 0 deg", "seed 0", "paper-like scoring (P1-P4): success",
+    for word in ("ARQ", "2 m/s", "contact angle 0 deg", "seed 0", "emulated PX4, ekf estimator",
+                 "paper-like scoring (P1-P4): success",
                  "strict scoring (S1-S5): success"):
         assert word in title, title
     _check_axis_labels(fig)
