@@ -13,6 +13,7 @@ import pytest
 pytestmark = pytest.mark.e2e
 
 from _serve_helpers import serve  # noqa: E402
+from sim_bridge.mavlink_server.parameters import PARAMS  # noqa: E402
 
 MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent)) or shutil.which("mavproxy.py")
 
@@ -112,7 +113,7 @@ def test_mavproxy_params_missions_fence_rally_and_modes_as_with_px4(tmp_path):
         mp = _Mavproxy(port, tmp_path)
         try:
             assert mp.wait_for("Mode POSCTL", 30), mp.out
-            assert mp.wait_for("Received 32 parameters", 30), mp.out
+            assert mp.wait_for(f"Received {len(PARAMS)} parameters", 30), mp.out  # all of them, none by FTP
             mark = mp.cmd("param show SYS_AUTOSTART")
             assert mp.wait_for("SYS_AUTOSTART    4001", after=mark), mp.out[mark:]
             mp.cmd("param set RTL_CONE_ANG 30")
