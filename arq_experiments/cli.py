@@ -78,8 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="global position of the world's origin (EKF2's origin: GLOBAL_POSITION_INT, missions), "
                          "degrees and m AMSL; default PX4 SITL's home")
     sv.add_argument("--gnss", choices=["on", "off"], default="on",
-                    help="an emulated GNSS receiver, as PX4 SITL's (on, the default: GPS_RAW_INT, the GPS health bit "
-                         "MAVSDK and QGC wait for); off: PX4 with motion capture only")
+                    help="an emulated GNSS receiver, as PX4 SITL's (on, the default: GPS_RAW_INT and the GPS health bit "
+                         "MAVSDK waits for); off: PX4 with motion capture only")
     sv.add_argument("--mocap-out", metavar="URL", type=nonempty,
                     help="with --autopilot px4: publish the motion capture as the UDP stream to udp://HOST:PORT "
                          "for the companion to forward (arq-companion run --mocap udpin://...); default: straight to PX4")

@@ -4,7 +4,7 @@ shows: a slowly wandering offset (first-order Gauss-Markov, `sigma_h_m` / `sigma
 time `tau_s`) plus millimetre white noise, so consecutive fixes differ by millimetres to centimetres and a track's length
 (pymavlink's mavsummarize, mavflighttime) is the distance flown, not the noise.
 
-Why the emulated PX4 has one: MAVSDK (and QGroundControl) judge a global position usable only when
+Why the emulated PX4 has one: MAVSDK judges a global position usable (health.is_global_position_ok) only when
 SYS_STATUS reports a present, enabled and healthy GPS, and PX4 sets that bit only while EKF2 fuses
 GNSS (commander estimatorCheck: `CS_GNSS_POS`). With motion capture alone PX4 publishes a global
 position about its origin but never that bit, so MAVSDK's examples wait for ever; PX4 SITL has a

@@ -76,7 +76,7 @@ def test_mavsdk_connects_arms_offboard_climbs_holds_attitude_lands(tmp_path):
         out = asyncio.run(asyncio.wait_for(_fly(port, "quad"), timeout=50))
     assert out["autopilot"] == Autopilot.PX4
     # serve has a GNSS receiver by default, as PX4 SITL (PX4 sets the GPS bit only while fusing GNSS; with
-    # --gnss off, mocap only, MAVSDK's global and local position health both stay false, as on PX4)
+    # --gnss off, mocap only, MAVSDK's global position health stays false, as on PX4)
     assert out["global_position_ok"] is True
     assert out["mode_after_start"] == FlightMode.OFFBOARD
     assert out["hold_err_m"] < 0.1, out
