@@ -89,8 +89,9 @@ RX_DATAGRAMS_PER_STEP = 4
 RX_BYTES_PER_STEP = 512
 #: Once that allowance is used up, up to this many more datagrams per step are read (~2.5 us each,
 #: not parsed): the partner's are kept for the next steps (at most RX_BACKLOG_MAX: 16 ms of
-#: allowance), a stranger's are dropped and counted. So a stranger's flood cannot crowd the partner's
-#: setpoints out of the kernel's buffer (a flood from the partner's own address still can, as in PX4).
+#: allowance), a stranger's are dropped and counted. So a stranger's flood of up to ~64k datagrams/s
+#: cannot crowd the partner's setpoints out of the kernel's buffer; a faster one overflows it, and the
+#: kernel drops the partner's too (as a flood from the partner's own address does, in PX4 as here).
 RX_DRAIN_PER_STEP = 64
 RX_BACKLOG_MAX = 64
 #: PX4 (POSIX) reads into `uint8_t buf[1600 * 5]`: the rest of a longer datagram is cut off.

@@ -359,6 +359,7 @@ class Ekf2LikeEstimator:
         self._acc_f = [0.0, 0.0, 0.0]
         self._acc_clip = [False, False, False]
         self._inhibit = np.zeros(_N)  # 1: the state's gain is zeroed (EKF2's inhibited accelerometer-bias axes)
+        self._ba_var_saved = [0.0, 0.0, 0.0]  # an inhibited axis's variance, reinstated on release
         self._dt_filter = cfg.predict_period_s
         self._ang_rate_filt = 0.0
         self._accel_mag_filt = 0.0
@@ -442,11 +443,28 @@ class Ekf2LikeEstimator:
         self.P = _ek.predict_covariance(self.P, R, f_mean_w, dt, (dt * cfg.gyro_noise_rad_s) ** 2, acc_var,
                                         (dt * cfg.gyro_bias_noise_rad_s2) ** 2, (dt * cfg.accel_bias_noise_m_s3) ** 2)
         hi = self._accel_mag_filt > cfg.abl_acc_lim_m_s2 or self._ang_rate_filt > cfg.abl_gyr_lim_rad_s
-        self._inhibit[12:15] = [1.0 if (c or hi) else 0.0 for c in self._acc_clip]
+        for i, c in enumerate(self._acc_clip):
+            self._inhibit_accel_bias(i, c or hi)
         self._dt_filter = dt
         self._acc_dt = 0.0
         self._acc_f = [0.0, 0.0, 0.0]
         self._acc_clip = [False, False, False]
+
+    def _inhibit_accel_bias(self, axis: int, inhibit: bool) -> None:
+        """EKF2's inhibitAccelBiasAxis / its release: an inhibited axis's bias is uncorrelated with every
+        other state and its variance held at zero (so no measurement moves it, and a zeroed gain cannot
+        leave P indefinite: P - K H P with an inhibited gain is not a covariance unless the row is zero);
+        the variance it had is reinstated when the axis is released."""
+        k = 12 + axis
+        if inhibit:
+            if not self._inhibit[k]:
+                self._ba_var_saved[axis] = float(self.P[k, k])
+            self.P[k, :] = 0.0
+            self.P[:, k] = 0.0
+            self._inhibit[k] = 1.0
+        elif self._inhibit[k]:
+            self.P[k, k] = self._ba_var_saved[axis]
+            self._inhibit[k] = 0.0
 
     # --- fusion --------------------------------------------------------------------------------
     def _fuse_ev(self) -> None:

@@ -233,6 +233,12 @@ def home_position(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_messa
                                     0.0, 0.0, 0.0, int(t_s * 1e6))
 
 
+def _cm_s_i16(v_m_s: float) -> int:
+    """A velocity [m/s] as the int16 cm/s of GLOBAL_POSITION_INT, saturated (a diverged estimate of
+    more than 327 m/s must not stop the emulator; PX4's C conversion would not raise either)."""
+    return max(-32768, min(32767, int(v_m_s * 100.0))) if math.isfinite(v_m_s) else 0
+
+
 def _e7(deg: float) -> int:
     return int(round(deg * 1e7))
 
@@ -255,7 +261,7 @@ def global_position_int(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink
     rel = alt - (home_alt if home_alt is not None else 0.0)
     hdg = _cdeg_heading(ned.heading_ned_from_nwu(qm.yaw_of(e.q_wxyz)))
     return mav.global_position_int_encode(_ms(t_s), _e7(lat), _e7(lon), int(alt * 1000.0), int(rel * 1000.0),
-                                          int(vel[0] * 100.0), int(vel[1] * 100.0), int(vel[2] * 100.0), hdg)
+                                          _cm_s_i16(vel[0]), _cm_s_i16(vel[1]), _cm_s_i16(vel[2]), hdg)
 
 
 def gps_global_origin(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:

@@ -48,10 +48,13 @@ def test_validate_table_iii(capsys):
 # (measured closer to real PX4, docs/results.md "Estimator realism"). ARQ at 2 m/s now settles in 2.7 s as on
 # PX4 (1.37 s before); Quad at 3.5 m/s now fails as in the paper and on PX4 (the clipped impact corrupts the
 # estimate until EKF2's reset), so its settle times are None and its a_max includes the crash.
+# Re-pinned again (session 3): an inhibited accelerometer-bias axis is now uncorrelated as in EKF2 (before, its
+# zeroed gain left P indefinite and the filter diverged on a touchdown); ARQ settles 2.743/2.675 -> 2.731/2.683 s,
+# Quad's crash a_max 1513/1419 -> 1517/1422 m/s^2; no outcome changed.
 @pytest.mark.slow
 @pytest.mark.parametrize("robot, speed, angle, successes, a_max, latency_ms, settle_s", [
-    ("arq", 2.0, 0.0, 2, [334.20, 337.89], [3.0, 3.0], [2.743, 2.675]),
-    ("quad", 3.5, 0.0, 0, [1513.08, 1419.29], [10.0, 7.0], [None, None]),
+    ("arq", 2.0, 0.0, 2, [334.20, 337.89], [3.0, 3.0], [2.731, 2.683]),
+    ("quad", 3.5, 0.0, 0, [1517.36, 1421.80], [10.0, 7.0], [None, None]),
 ])
 def test_collision_cells(capsys, robot, speed, angle, successes, a_max, latency_ms, settle_s):
     got = _run_json(capsys, ["experiment", "collision", "--robot", robot, "--speed", str(speed), "--angle", str(angle),
@@ -66,8 +69,9 @@ def test_collision_cells(capsys, robot, speed, angle, successes, a_max, latency_
 @pytest.mark.slow
 def test_step_table_iv(capsys):
     got = _run_json(capsys, ["experiment", "step", "--robot", "arq", "--json"])
-    # re-pinned with the EKF2-like default estimator (issue 10): x 0.448 -> 0.460 s, z 0.720 -> 0.728 s
+    # re-pinned with the EKF2-like default estimator (issue 10): x 0.448 -> 0.460 s, z 0.720 -> 0.728 s;
+    # MSE y 0.08786 -> 0.08830 with the inhibited-axis fix (session 3)
     for axis, want in {"x": 0.460, "y": 0.468, "z": 0.728}.items():
         assert _close(got["rise_time_s"][axis], want), (axis, got["rise_time_s"])
-    for axis, want in {"x": 0.08801, "y": 0.08786, "z": 0.07690}.items():
+    for axis, want in {"x": 0.08801, "y": 0.08830, "z": 0.07690}.items():
         assert _close(got["mse_m"][axis], want), (axis, got["mse_m"])

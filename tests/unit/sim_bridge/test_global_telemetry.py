@@ -47,6 +47,15 @@ def test_global_position_int_from_the_estimate_and_the_origin():
     assert m2.alt == 2000
 
 
+def test_global_position_int_saturates_a_diverged_velocity():
+    # int16 cm/s holds +-327 m/s; a diverged estimate beyond that is sent saturated and packs (it raised
+    # struct.error inside serve's step and killed the emulator mid-flight)
+    _, ep = vehicle(vel=(400.0, 1000.0, 5.0))  # NWU: 1000 m/s west is -1000 east
+    m = build(ep, telemetry.global_position_int)
+    assert (m.vx, m.vy, m.vz) == (32767, -32768, -500)
+    assert len(m.pack(M.MAVLink(None, 1, 1))) > 0
+
+
 def test_home_position_and_origin_carry_lat_lon_alt():
     ap, ep = vehicle()
     h = build(ep, telemetry.home_position)

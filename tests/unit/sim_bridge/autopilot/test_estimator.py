@@ -98,6 +98,31 @@ def test_the_same_impact_unclipped_is_fused():
     assert np.abs(r[after, 2] - r[after, 1]).max() < 0.05
 
 
+def test_inhibited_accelerometer_bias_keeps_the_covariance_a_covariance():
+    # short 4.5 g bumps, as a touchdown on the floor gives (above EKF2_ABL_ACCLIM, unclipped), inhibit
+    # accelerometer-bias learning for ~1 s each; the fusions meanwhile must not make P indefinite (they did,
+    # with the gain zeroed but the bias still correlated: P lost positive-definiteness, the attitude swung
+    # to 170 deg and the emulated PX4 flipped the landed robot). EKF2 uncorrelates an inhibited axis.
+    est = ekf()
+    bumps = lambda t: 45.0 if any(t0 <= t < t0 + 0.006 for t0 in (1.0, 1.6, 2.2, 2.8)) else 0.0  # noqa: E731
+    lowest, inhibited = [], []
+    v = np.zeros(3)
+    p = np.array([0.0, 0.0, 0.5])
+    for k in range(int(4.0 / DT)):
+        t = k * DT
+        a = np.array([0.0, 0.0, bumps(t)])
+        imu = ImuSample(t, (0.0, 0.0, GRAVITY_M_S2 + a[2]), (0.0, 0.0, 0.0))
+        e = est.update(t, tuple(p), tuple(v), (1.0, 0.0, 0.0, 0.0), imu)
+        lowest.append(np.linalg.eigvalsh(0.5 * (est.P + est.P.T)).min())
+        inhibited.append(bool(est._inhibit[14]))
+        p = p + v * DT + 0.5 * a * DT * DT
+        v = v + a * DT
+    assert 0.2 < np.mean(inhibited) < 0.9  # the bumps inhibit the vertical axis for a while, then release it
+    assert min(lowest) > -1e-12
+    assert abs(2 * math.asin(e.q_wxyz[1])) < math.radians(1.0) and abs(2 * math.asin(e.q_wxyz[2])) < math.radians(1.0)
+    assert abs(e.vel_nwu_m_s[2] - v[2]) < 0.05
+
+
 def test_without_resets_the_source_stops_and_restarts():
     est = ekf(resets_available=0)
     fly(est, 5.0, pulse(), v0=(2.0, 0.0, 0.0))
