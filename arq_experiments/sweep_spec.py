@@ -99,14 +99,26 @@ def _param_variants(table: dict, where: str) -> dict[str, list]:
         if not values:
             raise UserError(f"{where}: {k} is an empty list")
         for x in values:
-            ok = (isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)) or (
-                isinstance(x, list) and all(isinstance(y, (int, float)) and not isinstance(y, bool) for y in x))
-            if not ok:
-                raise UserError(f"{where}: {k} must be a number or a list of numbers, got {x!r}")
+            ok = (isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)) or isinstance(x, str) \
+                or (isinstance(x, list) and all(isinstance(y, (int, float)) and not isinstance(y, bool) for y in x))
+            if not ok:  # a string is a named choice (cage_contact_point); RobotParams checks its value
+                raise UserError(f"{where}: {k} must be a number, a name or a list of them, got {x!r}")
+        if any(isinstance(x, str) for x in values) and k not in _named_fields():
+            raise UserError(f"{where}: {k} must be a number or a list of numbers, got {values!r}")
         if len(set(map(str, values))) != len(values):
             raise UserError(f"{where}: {k} lists a value more than once")
-        out[k] = [tuple(float(y) for y in x) if isinstance(x, list) else float(x) for x in values]
+        out[k] = [tuple(float(y) for y in x) if isinstance(x, list) else x if isinstance(x, str) else float(x)
+                  for x in values]
     return out
+
+
+def _named_fields() -> set[str]:
+    """RobotParams fields that take a name (a str default, e.g. cage_contact_point)."""
+    import dataclasses
+
+    from sim_bridge.dynamics import ARQ
+
+    return {f.name for f in dataclasses.fields(ARQ) if isinstance(getattr(ARQ, f.name), str) and f.name != "name"}
 
 
 def _variants(common: dict[str, list], own: dict[str, list], robot: str, where: str) -> tuple[dict, ...]:

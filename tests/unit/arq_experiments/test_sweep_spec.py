@@ -47,6 +47,13 @@ def test_scalars_and_params_per_robot():
     assert len({t.trial_id() for t in s.trials}) == len(s.trials)
 
 
+def test_a_named_parameter_is_an_axis_too():
+    doc = {"grid": {"robot": "arq", "speed_m_s": 2.0, "pitch_deg": 0.0},
+           "params": {"cage_contact_point": ["ring_extreme", "eq13_motor_height"]}}
+    assert [t.params for t in parse_spec(doc).trials] == [(("cage_contact_point", "ring_extreme"),),
+                                                           (("cage_contact_point", "eq13_motor_height"),)]
+
+
 def test_a_walls_file_world_is_named_by_its_content(tmp_path):
     wall = "[[wall]]\nnormal_nwu = [1.0, 0.0, 0.0]\noffset_m = 2.75\n"
     _write(tmp_path, wall, "walls.toml")
@@ -83,7 +90,9 @@ def test_a_walls_file_world_is_named_by_its_content(tmp_path):
     (MINIMAL + "world = 'nope.toml'\n", "not found"),
     (MINIMAL + "[params]\nk_l = [1.0]\n", "unknown robot parameter k_l"),
     (MINIMAL + "[params.arq]\nk_l_N_m = [-1.0]\n", "k_l_N_m must be > 0"),
-    (MINIMAL + "[params.arq]\nk_l_N_m = ['stiff']\n", "k_l_N_m must be a number"),
+    (MINIMAL + "[params.arq]\nk_l_N_m = ['stiff']\n", "k_l_N_m must be a number or a list of numbers"),
+    (MINIMAL + "[params.arq]\nk_l_N_m = [true]\n", "k_l_N_m must be a number, a name"),
+    (MINIMAL + "[params]\ncage_contact_point = 'nowhere'\n", "cage_contact_point must be one of"),
     (MINIMAL + "[params]\nk_l_N_m = 1e3\n[params.arq]\nk_l_N_m = 2e3\n", "given in both"),
     (MINIMAL + "[params.hexa]\nk_l_N_m = 1e3\n", r"unknown table \[params.hexa\]"),
     ("[grid]\nrobot = 'quad'\nspeed_m_s = 2.0\npitch_deg = 0.0\n[params.arq]\nk_l_N_m = 1e3\n", "robot 'arq' is not in"),
