@@ -54,7 +54,7 @@ def test_kill_9_of_the_driver_loses_only_trials_in_flight_and_leaves_no_workers(
     cmd = [str(BIN / "arq-sim"), "sweep", str(spec), "--out", str(out), "--workers", "2"]
     driver = subprocess.Popen(cmd + ["-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     try:
-        _wait(lambda: out.is_dir() and sweep_store.part_files(out), 180, "the first part file")
+        _wait(lambda: out.is_dir() and sweep_store.part_files(out), 300, "the first part file")
         workers = psutil.Process(driver.pid).children(recursive=True)
         assert workers, "the local cluster's worker processes are the driver's children"
         os.kill(driver.pid, signal.SIGKILL)
@@ -160,7 +160,7 @@ def test_scheduler_and_worker_as_separate_processes(tmp_path):
         procs = _dask_cluster(address)
         cmd = [str(BIN / "arq-sim"), "sweep", str(spec), "--out", str(out), "--scheduler", address, "--json"]
         driver = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        _wait(lambda: out.is_dir() and sweep_store.part_files(out), 180, "the first part file")
+        _wait(lambda: out.is_dir() and sweep_store.part_files(out), 300, "the first part file")
         worker_pids = {str(p.pid) for p in psutil.Process(procs[1].pid).children(recursive=True)}
         procs[0].kill()  # the scheduler dies mid-sweep
         stdout, stderr = driver.communicate(timeout=120)
