@@ -264,7 +264,9 @@ def plot_heatmap(rows: list[dict], robots: Sequence[str], x: str, y: str, metric
     if where:
         sub.append("where " + " and ".join(where))
     fig.suptitle(f"{title}; red: Section V-B's cells" + (f"\n{'; '.join(sub)}" if sub else ""))
-    fig.tight_layout()
+    # a fixed layout: tight_layout draws the figure once more (a third of the report's time at 100 cells)
+    h = fig.get_figheight()
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.9 / h, top=1.0 - (1.0 if sub else 0.75) / h, wspace=0.3)
     path = str(Path(out_dir) / f"sweep_{stem}_{x}_vs_{y}.png")
     fig.savefig(path, dpi=100)
     plt.close(fig)
