@@ -219,7 +219,7 @@ def trials_relation(folder: str | os.PathLike, con=None):
 
     files = part_files(folder)
     if not files:
-        raise UserError(f"{str(folder)!r} has no sweep results (no {PART_GLOB} files)")
+        raise UserError(f"DIR {str(folder)!r} has no sweep results (no {PART_GLOB} files)")
     con = con or duckdb.connect()
     listing = ", ".join("'" + str(f).replace("'", "''") + "'" for f in files)
     sql = (f"(SELECT * FROM read_parquet([{listing}], union_by_name = true) "
