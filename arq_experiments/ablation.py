@@ -13,7 +13,7 @@ to PX4) and "estimator: mocap-held" is the emulator before.
     python -m arq_experiments.ablation fidelity     # both estimators against the real-PX4 measurements
 
 The unit of work is `run_ablation_trial(AblationSpec)`, flown by arq_experiments.grid.run_grid; rows go
-to ablation.json as they finish (a rerun with the same arguments starts again from nothing).
+to ablation.json as they finish (`--resume` keeps an interrupted run's trials and flies the rest).
 """
 from __future__ import annotations
 
@@ -248,26 +248,39 @@ def table_markdown(rows: Sequence[dict], cells: Sequence[tuple[str, float, float
     return "\n".join(lines)
 
 
-def ablation(out_dir: str, cells=CELLS, rows: Sequence[str] = tuple(ROWS), seeds: int = 3, workers: int = 2) -> dict:
-    """Fly every (row, cell, seed); write ablation.json (incrementally) and ablation.md into out_dir."""
+def ablation(out_dir: str, cells=CELLS, rows: Sequence[str] = tuple(ROWS), seeds: int = 3, workers: int = 2,
+             resume: bool = False) -> dict:
+    """Fly every (row, cell, seed); write ablation.json (incrementally) and ablation.md into out_dir.
+
+    resume: keep the error-free trials of an earlier ablation.json in out_dir (same trial_id) and fly the rest."""
     from arq_experiments.grid import run_grid
 
-    specs = specs_for(cells, rows, seeds)
+    all_specs = specs_for(cells, rows, seeds)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    done: list[dict] = []
+    kept: dict[str, dict] = {}
+    if resume and (out / "ablation.json").is_file():
+        try:
+            earlier = json.loads((out / "ablation.json").read_text())["rows"]
+        except (ValueError, KeyError) as exc:
+            raise UserError(f"--resume: {out / 'ablation.json'} is not an ablation result ({exc})") from None
+        wanted = {s.trial_id() for s in all_specs}
+        kept = {r["trial_id"]: r for r in earlier if not r.get("error") and r.get("trial_id") in wanted}
+    specs = [s for s in all_specs if s.trial_id() not in kept]
+    done: list[dict] = list(kept.values())
     t0 = time.perf_counter()
 
     def progress(row: dict) -> None:
         done.append(row)
         ok = "error: " + row["error"] if row.get("error") else \
             f"{'ok' if row['success'] else 'FAIL'}/{'ok' if row['success_strict'] else 'FAIL'}"
-        print(f"[{len(done)}/{len(specs)}] {row['row']}: {row['robot']} {row['speed_m_s']:g} m/s "
+        print(f"[{len(done)}/{len(all_specs)}] {row['row']}: {row['robot']} {row['speed_m_s']:g} m/s "
               f"{row['pitch_deg']:+g} deg seed {row['seed']}: {ok} ({time.perf_counter() - t0:.0f} s)", flush=True)
         (out / "ablation.json").write_text(json.dumps({"seeds": seeds, "cells": [list(c) for c in cells],
                                                        "rows_order": list(rows), "rows": done}, indent=1))
 
-    results = run_grid(specs, workers=workers, on_row=progress, unit=run_ablation_trial)
+    flown = {r["trial_id"]: r for r in run_grid(specs, workers=workers, on_row=progress, unit=run_ablation_trial)}
+    results = [kept.get(s.trial_id()) or flown[s.trial_id()] for s in all_specs]
     md = table_markdown(results, cells, rows)
     (out / "ablation.md").write_text(md + "\n")
     summary = {"seeds": seeds, "cells": [list(c) for c in cells], "rows_order": list(rows), "rows": results,
@@ -410,7 +423,7 @@ def cli(args: argparse.Namespace) -> int:
             raise UserError(f"--cells: robot must be arq or quad, got {robot!r}")
         if not (COLLISION_SPEED_M_S[0] <= v <= COLLISION_SPEED_M_S[1] and COLLISION_ANGLE_DEG[0] <= p <= COLLISION_ANGLE_DEG[1]):
             raise UserError(f"--cells: {robot}:{v:g}:{p:g} is outside the collision experiment's speed/pitch range")
-    s = ablation(args.out, args.cells, args.rows, args.seeds, args.workers)
+    s = ablation(args.out, args.cells, args.rows, args.seeds, args.workers, args.resume)
     errors = sum(1 for r in s["rows"] if r.get("error"))
     print(s["table"])
     print(f"{len(s['rows'])} trials in {s['wall_s']:.0f} s with {args.workers} worker(s), {errors} errors")
@@ -434,6 +447,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help=f"comma-separated rows (default: all: {', '.join(ROWS)})")
     r.add_argument("--seeds", type=int, default=3)
     r.add_argument("--workers", type=int, default=2)
+    r.add_argument("--resume", action="store_true", help="keep the trials of an earlier ablation.json in --out")
     add_handler(r, "arq_experiments.ablation:cli")
     f = sub.add_parser("fidelity", help="both estimators against the real-PX4 measurements (make estimator-fidelity)")
     f.add_argument("--out", default="docs/figures/ablation", metavar="DIR")
