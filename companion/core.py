@@ -377,7 +377,10 @@ class CompanionCore:
         end = m.ref.end_time()
         if isinstance(m.ref, WallApproach):
             end = m.ref.t_plan_s + mc.wall_timeout_s
-        if t_s >= end:
+        # A recovery in progress owns the vehicle: the mission ends when the supervisor has it hovering
+        # (step() then hovers at the recovery setpoint and lands there). Ending it here would hover and
+        # land at the mission's own end point, which for a wall approach lies beyond the wall.
+        if t_s >= end and self.sup.phase is Phase.NOMINAL:
             nxt = self._next_mission_ref(t_s, m.ref.update(t_s))
             if nxt is None:
                 if self.mission_name == "wall" and not self.sup.impacts:

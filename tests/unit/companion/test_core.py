@@ -131,6 +131,18 @@ def test_wall_mission_recovers_to_eq17_setpoint_and_lands():
     assert ev.t_s > 0
 
 
+def test_wall_timeout_during_a_recovery_lands_at_the_recovery_setpoint():
+    # the wall approach's timeout (0.5 s after its plan point) falls inside the recovery: the mission must
+    # wait for the supervisor's hover and land there, not hover and land at the approach's end point beyond
+    # the wall (seen on real PX4: a Quad whose recovery took three hits descended into the wall and stayed
+    # armed against it at 0.24 m)
+    core, plant, log, phases = fly("wall", wall_x=2.75, mission={"wall_timeout_s": 0.5})
+    assert core.done and core.completed, (core.failure, phases)
+    assert phases[phases.index("recover") + 1] == "hover_post", phases
+    assert abs(plant.pos[0] - core.sup.setpoint_nwu_m[0]) < 0.05 and plant.pos[0] < 2.75 - 0.244 - 0.05
+    assert plant.pos[2] < 0.01 and not plant.armed
+
+
 def test_refused_offboard_times_out_with_failure():
     cfg = default_config("arq", control={"arming_timeout_s": 2.0})
     plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N)
