@@ -74,8 +74,12 @@ def test_quad_wall_mission_with_imu_detection(px4_build, tmp_path):
         r = fly(sitl, "wall", cfg)
     s = r.summary
     assert s["completed"] is True and not r.failures
-    assert len(s["impacts"]) == 1  # from PX4's HIGHRES_IMU: the rigid robot has no Hall sensors
+    # from PX4's HIGHRES_IMU: the rigid robot has no Hall sensors. The first detection is the contact; on
+    # PX4 the Quad may touch the wall again while EKF2 rejects the mocap after the clipped impact (S4 in 7
+    # of 10 seeds of docs/results.md's PX4 matrix; PX4 runs are not bit-reproducible), and every further
+    # detection must then point at the wall too.
     imp = s["impacts"][0]
     assert imp["direction_nwu"][0] > 0.95 and 1.5 < imp["speed_m_s"] < 2.5
     assert 0.0 <= imp["t_s"] - r.first_contact_t_s < 0.05
+    assert all(i["direction_nwu"][0] > 0.8 for i in s["impacts"]), s["impacts"]
     assert s["final_pos_nwu_m"][2] < 0.1 and 1.5 < s["final_pos_nwu_m"][0] < 2.7
