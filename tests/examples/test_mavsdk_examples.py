@@ -9,7 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from mavsdk_examples import EXAMPLES, Autopilot, Status, examples_available, judge, run_example
+from mavsdk_examples import EXAMPLES, REPO, Autopilot, Status, examples_available, judge, px4_available, run_example
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -43,6 +43,19 @@ def results(tmp_path_factory):
 def test_example_runs_unmodified_against_serve(results, name):
     r = results[name]
     assert r.status is Status.PASS, f"{name}: {r.status.value} after {r.seconds} s, last line {r.last_line!r}; log {r.log}"
+
+
+@pytest.mark.px4
+def test_takeoff_and_land_runs_unmodified_against_real_px4_sitl():
+    """The same unmodified example against the real PX4 SITL (SIH, ../shared/px4-sitl or ARQ_PX4_DIR), in its own
+    network namespace and /tmp: what the table of docs/mavlink.md s.11 says of PX4 is checked in make test for
+    this example (`make examples AUTOPILOT=px4` runs them all)."""
+    why = examples_available() or px4_available()
+    if why:
+        pytest.skip(why)
+    # not under /tmp: the PX4 run mounts a private /tmp (PX4's lock files), which would hide the work folder
+    r = run_example("takeoff_and_land", Autopilot.PX4, out_dir=REPO / "out" / "test-examples-px4", timeout_s=120.0)
+    assert r.status is Status.PASS, f"takeoff_and_land on PX4: {r.status.value} after {r.seconds} s, last line {r.last_line!r}; log {r.log}"
 
 
 def test_the_verdict_needs_the_last_step_and_no_failure():
