@@ -69,6 +69,69 @@ def _select_mavlink2() -> None:
         mavutil.set_dialect("common")
 
 
+#: datagrams from other senders read and dropped per recv of one partner datagram: a stranger's flood
+#: cannot stall the autopilot's telemetry behind it, nor make one recv endless
+STRANGER_READS_MAX = 256
+
+
+class UdpinPartner:
+    """pymavlink's `udpin` link, held to one peer: the autopilot.
+
+    pymavlink answers every address that ever sent it a datagram, for ever (its `clients` set), so any
+    datagram, garbage included, from any local process makes the companion send its setpoints there
+    too, and a sender spraying from many ports multiplies every send. Here, as PX4 does with its
+    partner, the sender of the first autopilot HEARTBEAT becomes the partner (`latch`); from then on
+    only the partner is answered and other senders' datagrams are read and dropped unparsed (counted,
+    logged once per address). Before a partner exists pymavlink's behaviour is kept (answer every
+    sender), as the autopilot's first packets must get through. Installed over the connection's
+    `recv`, the hook pymavlink's own `recv_msg` reads datagrams through.
+    """
+
+    MAX_LOGGED = 16
+
+    def __init__(self, conn) -> None:
+        self.conn = conn
+        self.partner: tuple[str, int] | None = None
+        self.last_from: tuple[str, int] | None = None  # the sender of the datagram read last
+        self.dropped = 0
+        self._logged: set[tuple[str, int]] = set()
+        conn.recv = self.recv
+
+    def recv(self, n=None) -> bytes:
+        import errno
+        import socket
+
+        from pymavlink.mavutil import UDP_MAX_PACKET_LEN
+
+        for _ in range(STRANGER_READS_MAX + 1):
+            try:
+                data, addr = self.conn.port.recvfrom(UDP_MAX_PACKET_LEN)
+            except socket.error as e:
+                if e.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                    return b""
+                raise
+            addr = addr[:2]
+            if self.partner is None or addr == self.partner:
+                self.last_from = addr
+                if self.partner is None:  # pymavlink's own bookkeeping until the autopilot is known
+                    self.conn.clients.add(addr)
+                    self.conn.clients_last_alive[addr] = time.time()
+                return data
+            self.dropped += 1
+            if addr not in self._logged and len(self._logged) < self.MAX_LOGGED:
+                self._logged.add(addr)
+                log.warning("mavlink: dropped a datagram from %s:%d, not the autopilot at %s:%d",
+                            *addr, *self.partner)
+        return b""
+
+    def latch(self) -> None:
+        """The sender of the datagram read last is the partner: answer only it from now on."""
+        if self.partner is None and self.last_from is not None:
+            self.partner = self.last_from
+            self.conn.clients = {self.partner}
+            self.conn.clients_last_alive = {self.partner: time.time()}
+
+
 class MavlinkTransport:
     """A pymavlink connection plus the .tlog of both directions (a companion.transport.MavlinkPort)."""
 
@@ -93,6 +156,7 @@ class MavlinkTransport:
         except Exception as exc:  # socket.gaierror, OSError (port in use, refused), SerialException
             raise UserError(f"--mavlink: cannot open {url}: {exc}") from None
         self.mav = self.conn.mav
+        self.udp = UdpinPartner(self.conn) if self.url.kind == "udpin" else None
         if signing_key:
             self.conn.setup_signing(signing_key, sign_outgoing=True)
 
@@ -106,6 +170,8 @@ class MavlinkTransport:
 
     def recv(self, max_msgs: int = 200) -> list:
         """Every message waiting now (non-blocking)."""
+        from companion.mavlink.codec import is_autopilot_heartbeat
+
         out = []
         for _ in range(max_msgs):
             try:
@@ -116,6 +182,8 @@ class MavlinkTransport:
                 break
             if msg.get_type() == "BAD_DATA":
                 continue
+            if self.udp is not None and self.udp.partner is None and is_autopilot_heartbeat(msg):
+                self.udp.latch()  # pymavlink has just parsed it: the datagram read last is its sender's
             if self.tlog is not None:
                 self.tlog.write(time.time(), msg.get_msgbuf())
             out.append(msg)

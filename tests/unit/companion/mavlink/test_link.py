@@ -135,3 +135,50 @@ def test_integer_parameters_decode_from_px4_bytewise_and_from_a_c_cast():
     assert decode_param_value(mav.param_value_encode(b"COM_OBL_RC_ACT", bytewise, M.MAV_PARAM_TYPE_INT32, 1, 0)) == 4.0
     assert decode_param_value(mav.param_value_encode(b"COM_OBL_ACT", 1.0, M.MAV_PARAM_TYPE_INT32, 1, 0)) == 1.0
     assert decode_param_value(mav.param_value_encode(b"COM_OF_LOSS_T", 0.5, M.MAV_PARAM_TYPE_REAL32, 1, 0)) == 0.5
+
+
+def test_udpin_answers_only_the_autopilot_once_it_spoke():
+    # pymavlink's udpin answers every address that ever sent a datagram, for ever: a stranger's garbage
+    # made the companion send its setpoints there too. Once the autopilot's HEARTBEAT arrived, only the
+    # autopilot is answered, and a stranger's flood neither reaches the partner's place nor stalls its telemetry.
+    from pymavlink.dialects.v20 import common as M
+
+    tr = MavlinkTransport("udpin://127.0.0.1:0", 1, 191)
+    here = tr.conn.port.getsockname()
+    px4 = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for s in (px4, stranger):
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(0.2)
+    px4_mav = M.MAVLink(None, 1, 1)
+    hb = px4_mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, M.MAV_STATE_STANDBY).pack(px4_mav)
+    gcs_mav = M.MAVLink(None, 255, 190)
+    try:
+        stranger.sendto(b"\xfd\x09garbage", here)  # before the autopilot: pymavlink's behaviour (answered)
+        for _ in range(3):  # PX4 sends one a second; the parser may spend the first resynchronizing after the garbage
+            px4.sendto(hb, here)
+        assert tr.wait_autopilot(2.0).get_srcSystem() == 1
+        assert tr.udp.partner == px4.getsockname()
+        for _ in range(60):  # garbage and valid messages from a stranger (what fits the kernel's buffer), then the autopilot
+            stranger.sendto(b"\x00" * 20, here)
+            stranger.sendto(gcs_mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0).pack(gcs_mav), here)
+        px4.sendto(px4_mav.attitude_encode(5, 0.1, 0.2, 0.3, 0, 0, 0).pack(px4_mav), here)
+        got = []
+        deadline = time.monotonic() + 2.0
+        while not got and time.monotonic() < deadline:
+            got = [m for m in tr.recv() if m.get_type() == "ATTITUDE"]
+        assert got and got[0].roll == pytest.approx(0.1)
+        assert tr.udp.dropped == 120
+        while True:  # what the stranger got before the latch
+            try:
+                stranger.recv(2048)
+            except socket.timeout:
+                break
+        tr.send(tr.mav.heartbeat_encode(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0, 4))
+        assert px4.recv(2048)  # the autopilot gets it
+        with pytest.raises(socket.timeout):
+            stranger.recv(2048)  # the stranger does not
+    finally:
+        tr.close()
+        px4.close()
+        stranger.close()
