@@ -765,6 +765,61 @@ def paper_matrix(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq", "
     return out
 
 
+#: The paper's Section V-B outcome per (robot, speed, angle), as it states it (docs/results.md).
+PAPER_OUTCOME = {("arq", s, a): "10/10" for s, a in PAPER_CONDITIONS} | {
+    ("quad", 3.5, 0.0): "0/10", ("quad", 2.0, -45.0): "lower (not given)"} | {
+    ("quad", 2.0, a): '"fairly good" (not given)' for a in (0.0, -30.0, -15.0, 15.0, 30.0)}
+
+
+def _mean_sd(xs, fmt: str = "{:.2f}") -> str:
+    import numpy as np
+
+    v = [x for x in xs if x is not None and np.isfinite(x)]
+    if not v:
+        return "-"
+    return f"{fmt.format(float(np.mean(v)))} ± {fmt.format(float(np.std(v)))}"
+
+
+def _counted(items) -> str:
+    from collections import Counter
+
+    c = Counter(items)
+    return ", ".join(f"{k} x{n}" for k, n in sorted(c.items())) if c else "-"
+
+
+def matrix_markdown(matrix: dict) -> str:
+    """The Section V-B table of docs/results.md from paper_matrix's matrix.json (one line per cell).
+
+    `python -m arq_experiments.collision table MATRIX_JSON` prints it. Mean ± SD over the seeds; a_max the
+    mean peak; IMU saturated samples the fewest of any seed."""
+    import statistics
+
+    cols = ["robot", "speed [m/s]", "angle [deg]", "paper", "ours, paper-like (P1-P4)", "ours, strict (S1-S5)",
+            "contact speed [m/s]", "contact pitch [deg]", "a_max [m/s^2]", "detection [ms]", "settle [s]",
+            "pitch range after contact [deg]", "IMU saturated samples", "wall contacts",
+            "failed criteria: paper-like; strict"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for cell in matrix.values():
+        robot, v, a, n = cell["robot"], cell["speed_m_s"], cell["angle_deg"], cell["trials"]
+        det = cell["trials_detail"]
+        lo = min(d["pitch_range_deg"][0] for d in det)
+        hi = max(d["pitch_range_deg"][1] for d in det)
+        contacts = sorted({d["wall_contacts"] for d in det})
+        wall = str(contacts[0]) if len(contacts) == 1 else _counted(d["wall_contacts"] for d in det)
+        sat = min(d["imu_saturated_samples"] for d in det)
+        failed_p = _counted(r.split()[0] for rs in cell["failures"] for r in rs)
+        failed_s = _counted(r.split()[0] for rs in cell["failures_strict"] for r in rs)
+        failed = "-; -" if failed_p == "-" and failed_s == "-" else f"{failed_p}; {failed_s}"
+        a_max = statistics.fmean(cell["a_max_m_s2"])
+        lines.append("| " + " | ".join([
+            robot.upper(), f"{v:g}", f"{a:+g}", PAPER_OUTCOME.get((robot, v, a), "-"),
+            f"**{cell['successes']}/{n}**", f"{cell['successes_strict']}/{n}",
+            _mean_sd(cell["contact_speed_m_s"]), _mean_sd(cell["contact_pitch_deg"], "{:.1f}"), f"{a_max:.0f}",
+            _mean_sd(cell["detection_latency_ms"], "{:.1f}"), _mean_sd(cell["settle_time_s"]),
+            f"{lo:+.0f} .. {hi:+.0f}", str(sat), wall, failed]) + " |")
+    return "\n".join(lines)
+
+
 #: The wall-friction study (docs/results.md, "Sensitivity to the wall's friction law"):
 #: (friction law, wall mu or None for Table II's, speed m/s, contact angle deg).
 FRICTION_CONDITIONS = (
@@ -852,7 +907,11 @@ def plot_friction(trials: dict, out_dir: str) -> str:
 if __name__ == "__main__":
     import sys
 
-    if sys.argv[1] == "friction":
+    if sys.argv[1] == "table":
+        import json
+
+        print(matrix_markdown(json.loads(open(sys.argv[2]).read())))
+    elif sys.argv[1] == "friction":
         friction_study(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 10)
     else:
         paper_matrix(sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 10)
