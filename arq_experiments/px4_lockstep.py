@@ -26,7 +26,7 @@ import socket
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -35,10 +35,13 @@ from arq_contracts.px4 import PX4_COMPONENT_ID, PX4_SYSTEM_ID
 from arq_experiments.runner import LockstepRun
 from companion.config import CompanionConfig
 from companion.mocap import BytesMocapSource, MocapConfig, MocapRelay
+from sim_bridge.px4sitl.process import ThreadProbe
 from sim_bridge.px4sitl.session import MocapRoute, Px4Sitl, Px4SitlConfig
 
-QUIET_S = 0.0005  # telemetry drained once nothing arrived for this long after the step
+QUIET_S = 0.0005  # the quiet-window drain (no thread probe): drained once nothing arrived for this long
 DRAIN_MAX_S = 0.02
+SENDER_THREADS = "mavlink_if"  # PX4's MAVLink sender threads (mavlink_if0 GCS, if1 offboard, ...)
+_POLL_S = 0.0001
 
 
 def heartbeats(data: bytes) -> list[tuple[int, int, int, int]]:
@@ -67,21 +70,38 @@ def heartbeats(data: bytes) -> list[tuple[int, int, int, int]]:
     return out
 
 
-def drain_udp(sock: socket.socket, quiet_s: float = QUIET_S, max_s: float = DRAIN_MAX_S) -> bytes:
-    """Everything that arrives until the socket has been quiet for quiet_s (at most max_s)."""
+def take_queued(sock: socket.socket, buf: bytearray, out: bytearray) -> None:
+    """Append every datagram already queued on the (non-blocking) socket to `out`, through `buf`."""
+    view = memoryview(buf)
+    while True:
+        try:
+            n = sock.recv_into(buf)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            return
+        out += view[:n]
+
+
+def drain_udp(sock: socket.socket, quiet_s: float = QUIET_S, max_s: float = DRAIN_MAX_S,
+              sender_busy: Callable[[], bool] | None = None, buf: bytearray | None = None) -> bytes:
+    """PX4's telemetry for the instant. With `sender_busy` (whether a PX4 MAVLink sender thread is
+    still runnable): what is queued, plus what arrives while a sender runs. Without it: everything
+    that arrives until the socket has been quiet for quiet_s. At most max_s either way."""
+    buf = buf if buf is not None else bytearray(65536)
     out = bytearray()
     t_end = time.monotonic() + max_s
+    if sender_busy is not None:
+        take_queued(sock, buf, out)
+        while sender_busy() and time.monotonic() < t_end:
+            select.select([sock], [], [], _POLL_S)
+            take_queued(sock, buf, out)
+        return bytes(out)
     while True:
         r, _, _ = select.select([sock], [], [], quiet_s)
         if not r:
             return bytes(out)
-        while True:
-            try:
-                out += sock.recv(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                break
+        take_queued(sock, buf, out)
         if time.monotonic() > t_end:
             return bytes(out)
 
@@ -90,7 +110,10 @@ class Px4Lockstep:
     """sim_bridge.lockstep.Lockstep's interface over a started Px4Sitl: the companion's link is
     PX4's own offboard link (UDP 14540+i <- 14580+i), the Nano's bytes come from the world."""
 
-    def __init__(self, sitl: Px4Sitl, measure_telemetry_age: bool = False, mocap_route: MocapRoute | None = None):
+    def __init__(self, sitl: Px4Sitl, measure_telemetry_age: bool = False, mocap_route: MocapRoute | None = None,
+                 probe_senders: bool = True):
+        """probe_senders: drain the telemetry by watching PX4's MAVLink sender threads (/proc; the
+        quiet-window drain where there is none, or with False: the old path, for benchmarks)."""
         self.sitl = sitl
         self.world = sitl.world
         self.mocap_route = MocapRoute(mocap_route or sitl.cfg.mocap_route)
@@ -109,6 +132,9 @@ class Px4Lockstep:
         #: how old PX4's telemetry is when the companion gets it [ms] (benchmarks: measure_telemetry_age)
         self.telemetry_age_ms: list[float] = []
         self._age_parser = mavlink2.MAVLink(None) if measure_telemetry_age else None
+        probe = ThreadProbe(sitl.process.proc.pid, SENDER_THREADS) if probe_senders else None
+        self._senders = probe if probe else None
+        self._buf = bytearray(65536)
 
     @property
     def t_s(self) -> float:
@@ -126,7 +152,8 @@ class Px4Lockstep:
         self.world.advance(dt_s)
 
     def mavlink_out(self, link_id: str = "companion") -> bytes:
-        data = drain_udp(self.sock)
+        data = drain_udp(self.sock, sender_busy=self._senders.runnable if self._senders is not None else None,
+                         buf=self._buf)
         if data:  # PX4's flight mode for the world's commander view (the experiments' scoring reads it)
             for sysid, compid, custom_mode, base_mode in heartbeats(data):
                 if (sysid, compid) == (PX4_SYSTEM_ID, PX4_COMPONENT_ID):
@@ -159,7 +186,8 @@ class Px4Lockstep:
 
 
 def px4_lockstep_run(sitl: Px4Sitl, mission: str, config: CompanionConfig,
-                     measure_telemetry_age: bool = False, mocap_route: MocapRoute | None = None) -> LockstepRun:
+                     measure_telemetry_age: bool = False, mocap_route: MocapRoute | None = None,
+                     probe_senders: bool = True) -> LockstepRun:
     """A LockstepRun of `mission` on a started Px4Sitl (close `run.ls` when done).
 
     mocap_route (default: the Px4SitlConfig's): COMPANION gives the companion a motion-capture
@@ -169,7 +197,7 @@ def px4_lockstep_run(sitl: Px4Sitl, mission: str, config: CompanionConfig,
     if abs(1.0 / config.control.rate_hz - sitl.cfg.bridge.step_s) > 1e-9:
         raise UserError(f"the companion's rate {config.control.rate_hz:g} Hz must equal PX4's lockstep rate "
                         f"{1.0 / sitl.cfg.bridge.step_s:g} Hz")
-    ls = Px4Lockstep(sitl, measure_telemetry_age, mocap_route)
+    ls = Px4Lockstep(sitl, measure_telemetry_age, mocap_route, probe_senders)
     run = LockstepRun(sitl.cfg.robot, mission, config, physics_hz=sitl.cfg.physics_hz, lockstep=ls)
     if ls.mocap_route is MocapRoute.COMPANION:
         mc = sitl.cfg.mocap

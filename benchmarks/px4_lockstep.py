@@ -36,7 +36,9 @@ def main() -> int:
     ap.add_argument("--px4")
     ap.add_argument("--robot", choices=["arq", "quad"], default="arq")
     ap.add_argument("--mission", choices=["wall", "hover"], default="wall")
+    ap.add_argument("--instances", default="0-9", help="PX4 instance indices to choose from, FIRST-LAST")
     a = ap.parse_args()
+    first, last = (int(v) for v in a.instances.split("-"))
     try:
         build = locate_px4(a.px4)
     except UserError as exc:
@@ -48,7 +50,7 @@ def main() -> int:
     cfg = config_from_dict({"vehicle": {"robot": a.robot, "mass_kg": p.mass_kg,
                                         "max_total_thrust_N": 4 * p.max_thrust_per_motor_N}})
     work = Path(tempfile.mkdtemp(prefix="arq-px4-lockstep-"))
-    with Px4Sitl(build, Px4SitlConfig(robot=a.robot), work) as s:
+    with Px4Sitl(build, Px4SitlConfig(robot=a.robot, instances=(first, last)), work) as s:
         pid = s.process.proc.pid
         cpu_ours0, cpu_px4_0 = time.process_time(), _cpu_s(pid)
         run = px4_lockstep_run(s, a.mission, cfg, measure_telemetry_age=True)

@@ -44,8 +44,9 @@ class Px4Mode(Enum):
 
 
 def offboard_port(instance: int) -> int:
-    """UDP port PX4's offboard/API link sends to (where the companion listens)."""
-    return 14540 + instance
+    """UDP port PX4's offboard/API link sends to (where the companion listens): 14540+i, and 14549
+    for every instance past 9 (PX4's px4-rc.mavlink), so only one such instance can fly at a time."""
+    return 14540 + instance if instance <= 9 else 14549
 
 
 def simulator_port(instance: int) -> int:
@@ -150,6 +151,46 @@ def px4_environment(mode: Px4Mode, params: Mapping[str, float | int], bin_dir: P
             raise UserError(f"PX4 parameter name {name!r} is not a PX4 name (A-Z, 0-9, _; at most 16)")
         env[f"PX4_PARAM_{name}"] = f"{value:g}" if isinstance(value, float) else str(int(value))
     return env
+
+
+class ThreadProbe:
+    """Whether any of a process's threads with a given name prefix is runnable now (state R in
+    /proc/PID/task/TID/stat: running, or woken and waiting for a core). Linux only; 2 us a call."""
+
+    def __init__(self, pid: int, prefix: str):
+        self.fds: list[int] = []
+        self.names: list[str] = []
+        try:
+            tids = os.listdir(f"/proc/{pid}/task")
+        except OSError:
+            return
+        for tid in tids:
+            try:
+                with open(f"/proc/{pid}/task/{tid}/comm") as f:
+                    name = f.read().strip()
+                if name.startswith(prefix):
+                    self.fds.append(os.open(f"/proc/{pid}/task/{tid}/stat", os.O_RDONLY))
+                    self.names.append(name)
+            except OSError:
+                continue
+
+    def __bool__(self) -> bool:
+        return bool(self.fds)
+
+    def runnable(self) -> bool:
+        for fd in self.fds:
+            try:
+                st = os.pread(fd, 256, 0)
+            except OSError:  # the thread has exited
+                continue
+            if st[st.rindex(b")") + 2] == 0x52:  # b"R"
+                return True
+        return False
+
+    def close(self) -> None:
+        for fd in self.fds:
+            os.close(fd)
+        self.fds = []
 
 
 class Px4Process:

@@ -127,3 +127,9 @@ def test_stop_is_clean_and_collects_ulogs(tmp_path):
     assert [x.name for x in p.ulogs] == ["2026-01-01_10_00_00.ulg"]
     assert (tmp_path / "run" / "rootfs" / "bin" / "px4-commander").is_symlink()
     assert "PX4 Exiting" in p.log_text()
+
+
+def test_offboard_port_follows_px4s_rc_mavlink():
+    from sim_bridge.px4sitl.process import offboard_port
+
+    assert [offboard_port(i) for i in (0, 9, 10, 19)] == [14540, 14549, 14549, 14549]
