@@ -135,6 +135,8 @@ class Px4Lockstep:
         probe = ThreadProbe(sitl.process.proc.pid, SENDER_THREADS) if probe_senders else None
         self._senders = probe if probe else None
         self._buf = bytearray(65536)
+        #: how often a drain found a PX4 MAVLink sender still runnable and waited for it (0.1 ms polls)
+        self.sender_busy_polls = 0
 
     @property
     def t_s(self) -> float:
@@ -152,7 +154,7 @@ class Px4Lockstep:
         self.world.advance(dt_s)
 
     def mavlink_out(self, link_id: str = "companion") -> bytes:
-        data = drain_udp(self.sock, sender_busy=self._senders.runnable if self._senders is not None else None,
+        data = drain_udp(self.sock, sender_busy=self._sender_busy if self._senders is not None else None,
                          buf=self._buf)
         if data:  # PX4's flight mode for the world's commander view (the experiments' scoring reads it)
             for sysid, compid, custom_mode, base_mode in heartbeats(data):
@@ -164,6 +166,11 @@ class Px4Lockstep:
                 if getattr(m, "time_boot_ms", None) is not None:
                     self.telemetry_age_ms.append(t_ms - m.time_boot_ms)
         return data
+
+    def _sender_busy(self) -> bool:
+        busy = self._senders.runnable()
+        self.sender_busy_polls += busy
+        return busy
 
     def mavlink_in(self, data: bytes, link_id: str = "companion") -> None:
         if data:

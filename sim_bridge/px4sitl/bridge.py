@@ -57,6 +57,7 @@ class SimulatorLink:
         self._mav = mavlink2.MAVLink(self._sink, srcSystem=1, srcComponent=M.MAV_COMP_ID_SYSTEM_CONTROL + 1)
         self._parser = mavlink2.MAVLink(None)
         self._parser.robust_parsing = True
+        self._rx = bytearray()  # receive_answers: bytes of an incomplete frame
         self.closed_by_peer = False
 
     def accept(self, timeout_s: float, alive: Callable[[], None]) -> None:
@@ -73,8 +74,14 @@ class SimulatorLink:
                 raise Px4Error(f"PX4 did not connect to the simulator port tcp 127.0.0.1:{self.port} within {timeout_s:g} s")
 
     def send(self, msgs) -> None:
+        """Send pymavlink messages and hil_codec.Payloads (framed here, in the same sequence)."""
+        mav = self._mav
         for m in msgs:
-            self._mav.send(m)
+            if isinstance(m, hc.Payload):
+                self._sink.write(hc.frame_v2(m, mav.seq, mav.srcSystem, mav.srcComponent))
+                mav.seq = (mav.seq + 1) % 256
+            else:
+                mav.send(m)
         data = bytes(self._sink.buf)
         self._sink.buf.clear()
         try:
@@ -97,6 +104,32 @@ class SimulatorLink:
             return []
         return self._parser.parse_buffer(data) or []
 
+    def receive_answers(self, timeout_s: float) -> list[hc.ActuatorCommand]:
+        """The HIL_ACTUATOR_CONTROLS that arrive within timeout_s, decoded without pymavlink's parser
+        (hil_codec.take_frames / actuator_command_from_frame); PX4's other messages are skipped."""
+        r, _, _ = select.select([self.conn], [], [], max(0.0, timeout_s))
+        if not r:
+            return []
+        try:
+            data = self.conn.recv(65536)
+        except OSError:
+            data = b""
+        if not data:
+            self.closed_by_peer = True
+            return []
+        rx = self._rx
+        rx += data
+        out = []
+        for msg_id, frame in hc.take_frames(rx):
+            if msg_id == M.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS:
+                cmd = hc.actuator_command_from_frame(frame)
+                if cmd is not None:
+                    out.append(cmd)
+                else:  # MAVLink 1, signed, or damaged: pymavlink's verdict
+                    out += [hc.actuator_command(m) for m in self._parser.parse_buffer(frame) or ()
+                            if m.get_type() == "HIL_ACTUATOR_CONTROLS"]
+        return out
+
     def close(self) -> None:
         for s in (self.conn, self.server):
             if s is not None:
@@ -118,6 +151,9 @@ class BridgeConfig:
     baro_noise_hPa: float = 0.012
     answer_timeout_s: float = 3.0  # after PX4's first answer, per step
     max_missed_answers: int = 3  # consecutive timed-out steps before PX4 counts as stuck
+    #: HIL_SENSOR packed and HIL_ACTUATOR_CONTROLS decoded without pymavlink's message objects and
+    #: parser (the same bytes; hil_codec's fast path). False: pymavlink's, the reference
+    fast_codec: bool = True
     site: hc.Site = field(default_factory=hc.Site)
 
 
@@ -169,7 +205,8 @@ class Px4Bridge:
             b = hc.baro_at(float(x[POS][2]), c.site)
             baro = hc.Baro(b.abs_pressure_hPa + float(self.rng.normal(0.0, c.baro_noise_hPa)), b.pressure_alt_m,
                            b.temperature_degC)
-        msgs = [hc.hil_sensor(t_us, imu.accel_flu_m_s2, imu.gyro_flu_rad_s, mag, baro)]
+        sensor = hc.hil_sensor_payload if c.fast_codec else hc.hil_sensor
+        msgs = [sensor(t_us, imu.accel_flu_m_s2, imu.gyro_flu_rad_s, mag, baro)]
         mc = self.mocap.cfg
         for s in self.mocap.due(t_s):
             if self.mocap_sink is None:
@@ -217,13 +254,19 @@ class Px4Bridge:
         booting = self.last is None
         timeout = 0.002 if booting else self.cfg.answer_timeout_s
         deadline = time.monotonic() + timeout
+        fast = self.cfg.fast_codec
         while True:
-            for m in self.link.receive(max(0.0, deadline - time.monotonic())):
-                if m.get_type() == "HIL_ACTUATOR_CONTROLS":
-                    self.last = hc.actuator_command(m)
-                    if self.last.time_us >= t_us:
-                        self.stats.missed = 0
-                        return True
+            wait_s = max(0.0, deadline - time.monotonic())
+            if fast:
+                cmds = self.link.receive_answers(wait_s)
+            else:
+                cmds = [hc.actuator_command(m) for m in self.link.receive(wait_s)
+                        if m.get_type() == "HIL_ACTUATOR_CONTROLS"]
+            for cmd in cmds:
+                self.last = cmd
+                if cmd.time_us >= t_us:
+                    self.stats.missed = 0
+                    return True
             if self.link.closed_by_peer:
                 time.sleep(0.2)  # let an exit code appear
                 self.process.check_alive()

@@ -17,6 +17,7 @@ PX4 reads (src/modules/simulation/simulator_mavlink/SimulatorMavlink.cpp):
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -91,11 +92,9 @@ def baro_at(height_m: float, site: Site = Site()) -> Baro:
     return Baro(p, alt, _T1_K + _LAPSE_K_M * alt - 273.15)
 
 
-def hil_sensor(time_us: int, accel_flu_m_s2: Sequence[float], gyro_flu_rad_s: Sequence[float],
-               mag_frd_gauss: Sequence[float] | None = None, baro: Baro | None = None,
-               imu_id: int = 0) -> mavlink2.MAVLink_hil_sensor_message:
-    """HIL_SENSOR with the IMU always and the magnetometer / barometer when given (their bits set).
-    The IMU is clipped to PX4's +-16 g / +-2000 deg/s FIFO (ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S)."""
+def _hil_sensor_fields(time_us: int, accel_flu_m_s2: Sequence[float], gyro_flu_rad_s: Sequence[float],
+                       mag_frd_gauss: Sequence[float] | None, baro: Baro | None, imu_id: int) -> tuple:
+    """HIL_SENSOR's fields in pymavlink's constructor order (the same as its wire order)."""
     al, gl = ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S
     a = tuple(min(al, max(-al, c)) for c in frd_from_flu(accel_flu_m_s2))
     g = tuple(min(gl, max(-gl, c)) for c in frd_from_flu(gyro_flu_rad_s))
@@ -108,8 +107,106 @@ def hil_sensor(time_us: int, accel_flu_m_s2: Sequence[float], gyro_flu_rad_s: Se
     if baro is not None:
         p, alt, temp = baro.abs_pressure_hPa, baro.pressure_alt_m, baro.temperature_degC
         bits |= BARO_BITS
-    return M.MAVLink_hil_sensor_message(int(time_us), a[0], a[1], a[2], g[0], g[1], g[2], mx, my, mz,
-                                        p, 0.0, alt, temp, bits, imu_id)
+    return (int(time_us), a[0], a[1], a[2], g[0], g[1], g[2], mx, my, mz, p, 0.0, alt, temp, bits, imu_id)
+
+
+def hil_sensor(time_us: int, accel_flu_m_s2: Sequence[float], gyro_flu_rad_s: Sequence[float],
+               mag_frd_gauss: Sequence[float] | None = None, baro: Baro | None = None,
+               imu_id: int = 0) -> mavlink2.MAVLink_hil_sensor_message:
+    """HIL_SENSOR with the IMU always and the magnetometer / barometer when given (their bits set).
+    The IMU is clipped to PX4's +-16 g / +-2000 deg/s FIFO (ACCEL_LIMIT_M_S2, GYRO_LIMIT_RAD_S)."""
+    return M.MAVLink_hil_sensor_message(*_hil_sensor_fields(time_us, accel_flu_m_s2, gyro_flu_rad_s,
+                                                            mag_frd_gauss, baro, imu_id))
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A message as its packed payload, framed by the link (`frame_v2`): the per-step fast path
+    that skips pymavlink's message objects (tests check the bytes against pymavlink's)."""
+
+    msg_id: int
+    crc_extra: int
+    payload: bytes
+
+
+_HIL_SENSOR = M.MAVLink_hil_sensor_message
+assert _HIL_SENSOR.ordered_fieldnames == _HIL_SENSOR.fieldnames  # packed in constructor order below
+
+
+def hil_sensor_payload(time_us: int, accel_flu_m_s2: Sequence[float], gyro_flu_rad_s: Sequence[float],
+                       mag_frd_gauss: Sequence[float] | None = None, baro: Baro | None = None,
+                       imu_id: int = 0) -> Payload:
+    """`hil_sensor`'s message as a Payload (the same fields, packed with pymavlink's own struct)."""
+    return Payload(M.MAVLINK_MSG_ID_HIL_SENSOR, _HIL_SENSOR.crc_extra, _HIL_SENSOR.unpacker.pack(
+        *_hil_sensor_fields(time_us, accel_flu_m_s2, gyro_flu_rad_s, mag_frd_gauss, baro, imu_id)))
+
+
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+
+
+def frame_v2(p: Payload, seq: int, src_system: int, src_component: int) -> bytes:
+    """An unsigned MAVLink 2 frame as pymavlink's MAVLink_message._pack builds it (trailing zero
+    bytes of the payload cut, X.25 CRC over header, payload and the message's crc_extra)."""
+    payload = p.payload
+    n = len(payload)
+    while n > 1 and payload[n - 1] == 0:
+        n -= 1
+    buf = _V2_HEADER.pack(0xFD, n, 0, 0, seq, src_system, src_component, p.msg_id & 0xFFFF, p.msg_id >> 16) + payload[:n]
+    crc = M.x25crc(buf[1:])
+    crc.accumulate(bytes((p.crc_extra,)))
+    return buf + _CRC.pack(crc.crc)
+
+
+_ACT = M.MAVLink_hil_actuator_controls_message
+_ACT_ID = M.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
+_ACT_LEN = _ACT.unpacker.size
+assert _ACT.ordered_fieldnames == ["time_usec", "flags", "controls", "mode"]
+
+
+def take_frames(buf: bytearray) -> list[tuple[int, bytes]]:
+    """(msg_id, frame) of each complete MAVLink 1/2 frame at the front of `buf`, removed from it;
+    bytes that start no frame are dropped, an incomplete last frame stays for the next call.
+    CRCs are not checked here (`actuator_command_from_frame` checks its own)."""
+    out = []
+    i, n = 0, len(buf)
+    while i < n:
+        stx = buf[i]
+        if stx == 0xFD:
+            if i + 10 > n:
+                break
+            end = i + 12 + buf[i + 1] + (13 if buf[i + 2] & 0x01 else 0)
+            msg_id = buf[i + 7] | buf[i + 8] << 8 | buf[i + 9] << 16
+        elif stx == 0xFE:
+            if i + 6 > n:
+                break
+            end = i + 8 + buf[i + 1]
+            msg_id = buf[i + 5]
+        else:
+            i += 1
+            continue
+        if end > n:
+            break
+        out.append((msg_id, bytes(buf[i:end])))
+        i = end
+    del buf[:i]
+    return out
+
+
+def actuator_command_from_frame(frame: bytes, n_motors: int = 4) -> ActuatorCommand | None:
+    """`actuator_command` of a MAVLink 2 HIL_ACTUATOR_CONTROLS frame without pymavlink's parser;
+    None if it is not one or its CRC is wrong (pymavlink would drop it as BAD_DATA)."""
+    if len(frame) < 12 or frame[0] != 0xFD or frame[2] & ~0x01:
+        return None
+    ln = frame[1]
+    if (frame[7] | frame[8] << 8 | frame[9] << 16) != _ACT_ID or ln > _ACT_LEN:
+        return None
+    crc = M.x25crc(frame[1:10 + ln])
+    crc.accumulate(bytes((_ACT.crc_extra,)))
+    if _CRC.unpack_from(frame, 10 + ln)[0] != crc.crc:
+        return None
+    v = _ACT.unpacker.unpack(frame[10:10 + ln].ljust(_ACT_LEN, b"\0"))  # trailing zeros were cut on the wire
+    return _command(v[0], v[2:2 + n_motors], v[18], v[1])
 
 
 def odometry(time_us: int, pos_nwu_m: Sequence[float], q_nwu_flu: Sequence[float],
@@ -181,12 +278,15 @@ class ActuatorCommand:
 
 def actuator_command(msg, n_motors: int = 4) -> ActuatorCommand:
     """Decode a HIL_ACTUATOR_CONTROLS message (pymavlink object)."""
+    return _command(msg.time_usec, list(msg.controls)[:n_motors], msg.mode, msg.flags)
+
+
+def _command(time_usec, controls, mode, flags) -> ActuatorCommand:
     u = []
-    for c in list(msg.controls)[:n_motors]:
+    for c in controls:
         c = float(c)
         u.append(0.0 if not math.isfinite(c) else min(1.0, max(0.0, c)))
-    return ActuatorCommand(int(msg.time_usec), tuple(u), bool(int(msg.mode) & ARMED_FLAG),
-                           bool(int(msg.flags) & LOCKSTEP_FLAG))
+    return ActuatorCommand(int(time_usec), tuple(u), bool(int(mode) & ARMED_FLAG), bool(int(flags) & LOCKSTEP_FLAG))
 
 
 def motor_thrusts_N(cmd: ActuatorCommand, max_thrust_per_motor_N: float) -> list[float]:
