@@ -64,19 +64,17 @@ def main() -> int:
         tel.bind(("127.0.0.1", s.offboard_port))
         tel.setblocking(False)
         x, t, dt = w.state.x.copy(), w.t_s, b.cfg.step_s
-        sub = round(dt * w.physics_hz)
+        hz = w.cfg.physics_hz
+        sub = round(dt * hz)
         frames = []
         for k in range(a.steps):  # what the bridge would send for the robot at rest
             tk = t + k * dt
             for j in range(sub):
                 if (w.k + sub * k + j) % w._mocap_div == 0:
-                    b.mocap.capture(tk + j / w.physics_hz, x[POS].tolist(), x[VEL].tolist(), x[QUAT].tolist())
+                    b.mocap.capture(tk + j / hz, x[POS].tolist(), x[VEL].tolist(), x[QUAT].tolist())
             imu = w.imu.sample(tk, x[QUAT], np.zeros(3), x[OMEGA])
-            for m in b.sensor_messages(tk, imu, x, np.zeros(3)):
-                b.link._mav.send(m)
+            frames.append((int(round(tk * 1e6)), b.link.encode(b.sensor_messages(tk, imu, x, np.zeros(3)))))
             b._k += 1
-            frames.append((int(round(tk * 1e6)), bytes(b.link._sink.buf)))
-            b.link._sink.buf.clear()
         conn, parser, pid = b.link.conn, b.link._parser, s.process.proc.pid
         turn, tel_bytes = [], 0
         th0, c0, w0 = thread_cpu_s(pid), time.process_time(), time.monotonic()

@@ -73,8 +73,8 @@ class SimulatorLink:
             if time.monotonic() > deadline:
                 raise Px4Error(f"PX4 did not connect to the simulator port tcp 127.0.0.1:{self.port} within {timeout_s:g} s")
 
-    def send(self, msgs) -> None:
-        """Send pymavlink messages and hil_codec.Payloads (framed here, in the same sequence)."""
+    def encode(self, msgs) -> bytes:
+        """pymavlink messages and hil_codec.Payloads as the bytes of one write (one sequence)."""
         mav = self._mav
         for m in msgs:
             if isinstance(m, hc.Payload):
@@ -84,6 +84,11 @@ class SimulatorLink:
                 mav.send(m)
         data = bytes(self._sink.buf)
         self._sink.buf.clear()
+        return data
+
+    def send(self, msgs) -> None:
+        """Send pymavlink messages and hil_codec.Payloads in one write."""
+        data = self.encode(msgs)
         try:
             self.conn.sendall(data)
         except OSError as exc:
