@@ -5,9 +5,10 @@ over `Px4Lockstep`, a world with sim_bridge.lockstep.Lockstep's interface whose 
 (sim_bridge.px4sitl): PX4 is a process on UDP, as on the robot, and the world steps one PX4
 exchange per companion cycle (both 4 ms). Each cycle, at sim time t:
 
-  1. `mavlink_out()` drains PX4's telemetry for t: the companion's UDP socket is read until it is
-     quiet (PX4's MAVLink thread wakes when its clock moves, i.e. after our HIL_SENSOR, and sends
-     within a fraction of a ms);
+  1. `mavlink_out()` drains PX4's telemetry for t: what is queued on the companion's UDP socket,
+     and more while a PX4 MAVLink sender thread is still runnable (PX4's senders wake when its
+     clock moves, i.e. at our HIL_SENSOR, and run SCHED_FIFO above every ordinary process, so they
+     have almost always sent before the actuator answer is in; docs/px4.md section 5);
   2. the companion cycle steps (the Nano's bytes since the last cycle come from the world);
   3. `mavlink_in()` sends its bytes to PX4 (UDP 14580+i), which stamps them on its clock (= t);
   4. `advance(4 ms)`: one HIL_SENSOR -> PX4 -> HIL_ACTUATOR_CONTROLS exchange.
