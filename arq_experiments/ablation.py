@@ -89,17 +89,25 @@ SWITCHES: dict[str, Switch] = {s.key: s for s in (
 )}
 
 #: Rows of the table: a label and the switches on top of the emulator's default.
+TOGETHER = ("gyro_lpf", "eq14_friction", "eq13_motor_height", "rate_1800", "tw_payload_over_battery")
 ROWS: dict[str, tuple[str, ...]] = {
     "mocap_estimator": ("mocap_estimator",),
     "default": (),
     **{k: (k,) for k in SWITCHES if k != "mocap_estimator"},
-    "together": ("gyro_lpf", "eq14_friction", "eq13_motor_height", "rate_1800", "tw_payload_over_battery"),
-    "together_mocap": ("mocap_estimator", "gyro_lpf", "eq14_friction", "eq13_motor_height", "rate_1800",
-                       "tw_payload_over_battery"),
+    "together": TOGETHER,
+    "together_mocap": ("mocap_estimator", *TOGETHER),
+    # leave one out: which of the switches that act only together does the combination need?
+    **{f"together_but_{k}": tuple(x for x in TOGETHER if x != k) for k in TOGETHER},
+    # the switches the leave-one-out rows found necessary for ARQ at 3.5 m/s, without the others
+    "eq14_and_tw": ("eq14_friction", "tw_payload_over_battery"),
+    "physics": ("eq14_friction", "eq13_motor_height", "tw_payload_over_battery"),
 }
 ROW_LABELS = {"default": "default (EKF2-like estimator)",
               "together": "all switches (eq. 14, eq. 13 motor height, 40 Hz, 1800 deg/s, T/W) on the default",
               "together_mocap": "all switches with the mocap-held estimator",
+              **{f"together_but_{k}": f"all switches but: {SWITCHES[k].label}" for k in TOGETHER},
+              "eq14_and_tw": "eq. 14's wall friction and T/W with the payload on top of the battery",
+              "physics": "the three physics switches: eq. 14's friction, eq. 13's contact point, T/W",
               **{k: SWITCHES[k].label for k in SWITCHES}}
 
 #: The Section V-B cells (robot, speed m/s, contact pitch deg) that differ from the paper with either
