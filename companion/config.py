@@ -107,6 +107,10 @@ class MissionConfig:
     wall_accel_m_s2: float = _num(4.0, 0.5, 15.0, "m/s^2", "run-up acceleration")
     wall_lead_s: float = _num(0.3, 0.0, 1.0, "s", "contact acceleration blended in over this long before the plan point")
     wall_timeout_s: float = _num(4.0, 0.5, 60.0, "s", "after the plan point without impact: stop, hover, land")
+    wall_repeats: int = _num(1, 1, 100, "1", "wall approaches in one flight: after each recovery hover hover_s, "
+                             "fly back to the start point, hover settle_s, approach again (Fig. 10)")
+    wall_return_speed_m_s: float = _num(1.0, 0.1, 5.0, "m/s", "peak speed of the flight back to the start point "
+                                        "between wall approaches")
     step_interval_s: float = _num(5.0, 1.0, 60.0, "s", "Section V-C: setpoints every interval")
     circle_radius_m: float = _num(1.0, 0.1, 10.0, "m", "Section V-C circle radius")
     circle_periods_s: tuple = field(default=(2 * math.pi, math.pi), metadata={"doc": "periods flown in turn, s"})

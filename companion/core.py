@@ -8,7 +8,9 @@ lockstep) stamps the inputs and passes the time in. The core
    hysteresis) and lets the arbiter (estimation/arbiter.py) choose the event: Hall, Hall confirmed
    by the IMU, or the IMU alone when the stream is silent or bad; one warning per mode change;
 2. sequences the mission: wait for telemetry -> stream setpoints -> OFFBOARD + ARM -> take-off ->
-   hover -> mission (hover | wall | step | circle) -> hover -> land -> done;
+   hover -> mission (hover | wall | step | circle) -> hover -> land -> done; the wall mission with
+   `[mission].wall_repeats` = N > 1 flies N approaches in one flight (Fig. 10): after each recovery
+   it holds the recovery setpoint, flies back to the start point, settles and approaches again;
 3. overlays the recovery supervisor (NOMINAL -> IMPACT -> RECOVER -> HOVER, eq. 17) in flight;
 4. runs the SE(3) controller on the resulting reference and emits an AttitudeTarget (thrust in N;
    the MAVLink codec normalizes it), or a PositionTarget while on the ground before take-off;
@@ -159,6 +161,9 @@ class CompanionCore:
         self._cycle_detections: tuple[ImpactEvent | None, ImpactEvent | None] = (None, None)
         self.pose_stale = False  # the run ended because the pose stopped arriving in flight
         self.took_off = False  # this core armed the vehicle and flew it (so a run ending in the air is ours to land)
+        self.wall_approaches = 0  # wall approaches begun (the wall mission; > 1 with [mission].wall_repeats)
+        self.approaches_recovered = 0  # of those, ended by a recovery that did not time out
+        self._impacts_at_approach = 0  # len(sup.impacts) when the current approach began
         # one handler per stage: advance it (maybe into another) and return the nominal reference
         # (None: no attitude setpoint this cycle)
         self._stage_handlers: dict[Stage, Callable[[float, _Cycle], FlatOutput | None]] = {
@@ -254,6 +259,10 @@ class CompanionCore:
             self.m.queue = [_HoldFactory(mc.hover_s)]
         elif self.mission_name == "wall":
             self.m.queue = [_WallFactory(mc, tuple(here))]
+            for _ in range(mc.wall_repeats - 1):
+                # back to where the first approach started, settle, and again (each recovery hover: hover_s)
+                self.m.queue += [_ReturnFactory(tuple(hover_pt), mc.wall_return_speed_m_s), _HoldFactory(mc.settle_s),
+                                 _WallFactory(mc, tuple(hover_pt))]
         elif self.mission_name == "step":
             # Section V-C: from [0,0,1]: [0,0,2], [1,0,2], [1,1,2] at 5 s intervals (relative to the start).
             pts = tuple(tuple(o + np.array(p)) for p in ((0, 0, 1 + mc.takeoff_alt_m), (1, 0, 1 + mc.takeoff_alt_m),
@@ -284,11 +293,20 @@ class CompanionCore:
         if not self.m.queue:
             return None
         try:
-            return self.m.queue.pop(0).build(t_s, here_ref)
+            ref = self.m.queue.pop(0).build(t_s, here_ref)
         except UserError as exc:  # never raise in flight: skip the rest of the mission, hover and land
             self.m.failure = str(exc)
             self.m.queue = []
             return None
+        if isinstance(ref, WallApproach):
+            self.wall_approaches += 1
+            self._impacts_at_approach = len(self.sup.impacts)
+        return ref
+
+    @property
+    def repeating(self) -> bool:
+        """The wall mission flies more than one approach in this flight ([mission].wall_repeats > 1)."""
+        return self.mission_name == "wall" and self.cfg.mission.wall_repeats > 1
 
     def _mission_reference(self, t_s: float, cyc: _Cycle) -> FlatOutput | None:
         """Advance the mission stages and return the nominal reference (None: no setpoint this cycle)."""
@@ -375,12 +393,21 @@ class CompanionCore:
     def _on_mission(self, t_s: float, cyc: _Cycle) -> FlatOutput:
         m, mc = self.m, self.cfg.mission
         end = m.ref.end_time()
-        if isinstance(m.ref, WallApproach):
+        approach = isinstance(m.ref, WallApproach)
+        if approach:
             end = m.ref.t_plan_s + mc.wall_timeout_s
         # A recovery in progress owns the vehicle: the mission ends when the supervisor has it hovering
-        # (step() then hovers at the recovery setpoint and lands there). Ending it here would hover and
-        # land at the mission's own end point, which for a wall approach lies beyond the wall.
-        if t_s >= end and self.sup.phase is Phase.NOMINAL:
+        # (step() then hovers at the recovery setpoint and lands there, or flies the next approach of a
+        # repeated wall mission). Ending it here would hover and land at the mission's own end point,
+        # which for a wall approach lies beyond the wall.
+        over = t_s >= end and self.sup.phase is Phase.NOMINAL
+        if over and approach and self.repeating and len(self.sup.impacts) == self._impacts_at_approach:
+            # an approach of a repeated wall mission met nothing: do not fly on into the unknown
+            cyc.warnings.append(f"wall mission: no impact detected on approach {self.wall_approaches} of "
+                                f"{mc.wall_repeats}; hovering and landing")
+            m.queue = []
+            self._enter(Stage.HOVER_POST, t_s, self._hover_then(t_s, m.ref.update(t_s).pos_nwu_m, mc.hover_s))
+        elif over:
             nxt = self._next_mission_ref(t_s, m.ref.update(t_s))
             if nxt is None:
                 if self.mission_name == "wall" and not self.sup.impacts:
@@ -465,12 +492,27 @@ class CompanionCore:
             ref = nominal
         cyc.warnings.extend(self.sup.take_warnings())
         if self.sup.phase is Phase.HOVER and self.m.stage in (Stage.HOVER_PRE, Stage.MISSION):
-            # Recovered: the mission is over; hover at the recovery setpoint, then land.
             self._recovered_ok = not self.sup.timed_out
+            on_approach = self.m.stage is Stage.MISSION and isinstance(self.m.ref, WallApproach)
+            if on_approach and self._recovered_ok:
+                self.approaches_recovered += 1
             p_r = tuple(self.sup.setpoint_nwu_m)
             self.sup.reset()
-            self.m.queue = []
-            self._enter(Stage.HOVER_POST, t_s, _Timed(Hover(p_r, ref.yaw_rad), t_s, self.cfg.mission.hover_s))
+            hold = _Timed(Hover(p_r, ref.yaw_rad), t_s, self.cfg.mission.hover_s)
+            if on_approach and self._recovered_ok and self.m.queue:
+                # Recovered from one approach of a repeated wall mission: hold the recovery setpoint, then the
+                # queue flies back to the start, settles and approaches again (the detectors and the
+                # supervisor keep running: each re-arms by its own rules).
+                self.m.ref = hold
+            else:
+                # Recovered: the mission is over; hover at the recovery setpoint, then land.
+                if self.m.queue and self.repeating:
+                    cyc.warnings.append("wall mission: " + ("recovery timed out" if not self._recovered_ok else
+                                                            "impact away from a wall approach")
+                                        + f" after approach {self.wall_approaches} of "
+                                          f"{self.cfg.mission.wall_repeats}; hovering and landing")
+                self.m.queue = []
+                self._enter(Stage.HOVER_POST, t_s, hold)
             ref = self.m.ref.update(t_s)
 
         integrate = height > AIRBORNE_M and self.sup.phase is Phase.NOMINAL
@@ -541,6 +583,8 @@ class CompanionCore:
         if self.m.stage is not Stage.DONE or self.m.failure:
             return False
         if self.mission_name == "wall":
+            if self.repeating and self.approaches_recovered < self.cfg.mission.wall_repeats:
+                return False  # every approach must end in a recovery
             return bool(self.sup.impacts) and self._recovered_ok
         return not self.sup.timed_out
 
@@ -585,6 +629,17 @@ class _WallFactory:
         mc = self.mc
         return WallApproach(t_s, here_ref.pos_nwu_m, mc.wall_plan_x_m, mc.wall_speed_m_s, mc.wall_pitch_deg,
                             accel_m_s2=mc.wall_accel_m_s2, lead_s=mc.wall_lead_s, yaw_rad=here_ref.yaw_rad)
+
+
+@dataclass
+class _ReturnFactory:
+    """Back to `to_nwu_m` (the start of the wall approaches), rest to rest, peaking at `speed_m_s`."""
+
+    to_nwu_m: tuple
+    speed_m_s: float
+
+    def build(self, t_s, here_ref: FlatOutput):
+        return MinJerk.at_speed(t_s, here_ref.pos_nwu_m, self.to_nwu_m, self.speed_m_s, here_ref.yaw_rad)
 
 
 @dataclass

@@ -186,6 +186,10 @@ class World:
         self._first_contact: dict[int, float] = {}  # wall index -> first touch [s]
         self._first_wall_contact_t_s: float | None = None  # _first_contact_any(), kept up to date
         self._imu_sat = 0
+        # the hit tracker (consecutive collisions, arm_hit_tracker): off until armed, so a plain run is unchanged
+        self._hit_armed = False
+        self._hit_onset_t_s: float | None = None
+        self._hit_peak_m_s2 = 0.0
         self._wall_geom = [_reach_geometry(w, row) for w, row in zip(walls, pack_walls(walls))]
         self._floor_idx = frozenset(i for i, w in enumerate(walls) if w.floor)
         self._reach_m = float(params.arm_length_m) * 1.2 + float(params.cage_radius_m)
@@ -254,6 +258,8 @@ class World:
             self._track_contacts(s, xl)
         if self._first_wall_contact_t_s is not None and amag > self._max_acc_after:
             self._max_acc_after = amag
+        if self._hit_armed:
+            self._track_hit(s, xl, amag)
         for lid, data in self.endpoint.poll(t):
             self._mav_out[lid] += data
 
@@ -315,6 +321,36 @@ class World:
                     self._first_contact[c.wall_index] = self.t_s
             break
         self._first_wall_contact_t_s = self._first_contact_any()
+
+    def arm_hit_tracker(self) -> None:
+        """Watch for the next touch of any non-floor wall from now on: its time (`hit_onset_t_s`, physics-step
+        resolution, as `first_wall_contact_t_s`) and the peak |a| of the main body from then on
+        (`hit_peak_accel_m_s2`, as `max_body_accel_after_contact_m_s2`). Re-arming starts a new hit: one
+        flight, many collisions (arq_experiments.collision, --consecutive)."""
+        self._hit_armed = True
+        self._hit_onset_t_s = None
+        self._hit_peak_m_s2 = 0.0
+
+    @property
+    def hit_onset_t_s(self) -> float | None:
+        """Sim time [s] of the first non-floor wall touch since `arm_hit_tracker` (None: none yet, or never armed)."""
+        return self._hit_onset_t_s
+
+    @property
+    def hit_peak_accel_m_s2(self) -> float:
+        """Peak |a| of the main body [m/s^2] since `hit_onset_t_s` (0 before it)."""
+        return self._hit_peak_m_s2
+
+    def _track_hit(self, s, xl, amag: float) -> None:
+        if self._hit_onset_t_s is None:
+            px, py, pz = xl[POS]
+            near = any(i not in self._floor_idx and not _out_of_reach(g, px, py, pz, self._reach_m)
+                       for i, g in enumerate(self._wall_geom))
+            if not near or not any(c.wall_index not in self._floor_idx for c in self.robot.contacts(s)):
+                return
+            self._hit_onset_t_s = self.t_s
+        if amag > self._hit_peak_m_s2:
+            self._hit_peak_m_s2 = amag
 
     def _first_contact_any(self) -> float | None:
         ts = [t for i, t in self._first_contact.items() if i not in self._floor_idx]

@@ -2,7 +2,7 @@
 import pytest
 
 from companion.cli import main
-from companion.config import default_config, load_config
+from companion.config import config_from_dict, default_config, load_config
 from arq_contracts.errors import UserError
 
 
@@ -76,3 +76,12 @@ def test_every_key_is_documented():
     doc = (Path(__file__).parents[3] / "docs" / "companion.md").read_text()
     missing = [row[0] for row in describe() if f"`{row[0]}`" not in doc]
     assert missing == []
+
+
+@pytest.mark.parametrize("value, words", [(0, "out of range [1, 100]"), (2.5, "must be an integer"),
+                                          ("3", "must be a number")])
+def test_wall_repeats_is_a_bounded_integer(value, words):
+    with pytest.raises(UserError) as e:
+        config_from_dict({"mission": {"wall_repeats": value}})
+    assert "[mission].wall_repeats" in str(e.value) and words in str(e.value) and "\n" not in str(e.value)
+    assert config_from_dict({"mission": {"wall_repeats": 10}}).mission.wall_repeats == 10

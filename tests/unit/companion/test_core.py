@@ -253,3 +253,88 @@ def test_signals_before_any_pose_are_unknown_not_zero():
     assert signal_values(s) == {"t_s": 0.0, "phase": "wait", "hall_fallback": 1, "detector_mode": "imu",
                                 "hall_health": "good", "impacts_rejected": 0, "impact_count": 0}
     assert core.step(0.004, CoreInputs()).warnings == ()
+
+
+# ---- the repeated wall mission ([mission].wall_repeats, Fig. 10) -------------------------------------
+class RearmingHall(FakeHall):
+    """FakeHall that re-arms once the arms have been free for `rearm_s` (as the Hall detector does)."""
+
+    def __init__(self, plant, rearm_s=0.3):
+        super().__init__(plant)
+        self.rearm_s, self._free_since = rearm_s, None
+
+    def update(self, fr, q, *rest):
+        state, ev = super().update(fr, q, *rest)
+        if self.fired and max(state.deflection_m) == 0.0:
+            self._free_since = fr.t_s if self._free_since is None else self._free_since
+            if fr.t_s - self._free_since >= self.rearm_s:
+                self.fired, self._free_since = False, None
+        else:
+            self._free_since = None
+        return state, ev
+
+
+def fly_repeat(hall_cls, t_max=120.0, **over):
+    """The wall mission with over's config; returns (core, plant, log, phases, approach starts, warnings)."""
+    cfg = default_config("arq", **over)
+    plant = Plant(cfg.vehicle.mass_kg, cfg.vehicle.max_total_thrust_N, 2.75)
+    core = CompanionCore(cfg, "wall", hall_pipeline=hall_cls(plant), imu_detector=FakeImu())
+    t, log, phases, starts, warnings = 0.0, [], [], [], []
+    while t < t_max and not core.done:
+        n = core.wall_approaches
+        out = core.step(t, plant.inputs(t))
+        if core.wall_approaches > n:  # an approach began this cycle: where is the robot?
+            starts.append((t, plant.pos.copy(), plant.vel.copy()))
+        warnings += out.warnings
+        plant.apply(t, out)
+        if not phases or phases[-1] != out.phase:
+            phases.append(out.phase)
+        log.append((t, *plant.pos, *plant.vel))
+        t += DT
+    return core, plant, np.array(log), phases, starts, warnings
+
+
+def test_repeated_wall_mission_returns_to_start_and_hits_again():
+    core, plant, log, phases, starts, warnings = fly_repeat(RearmingHall, mission={"wall_repeats": 3, "hover_s": 1.0})
+    assert core.done and core.completed, (core.failure, warnings)
+    assert core.wall_approaches == 3 and core.approaches_recovered == 3 and len(core.sup.impacts) == 3
+    assert phases.count("impact") == 3 and phases.count("recover") == 3
+    assert phases.count("hover_post") == 1 and phases[-2:] == ["landing", "done"]  # one landing, after the last hit
+    # every approach starts at rest at the first one's start point (the hover point above the take-off spot)
+    p0 = starts[0][1]
+    assert abs(p0[2] - 1.0) < 0.05
+    for _, p, v in starts[1:]:
+        assert np.linalg.norm(p - p0) < 0.05 and np.linalg.norm(v) < 0.1
+    # between hits the robot was back near the start: the log's x drops below start + 0.1 m after each impact
+    t_imp = [e.t_s for e in core.sup.impacts]
+    for k in range(2):
+        between = log[(log[:, 0] > t_imp[k]) & (log[:, 0] < t_imp[k + 1])]
+        assert between[:, 1].min() < p0[0] + 0.1 and between[:, 1].max() < 2.75
+    # the same approach each time: hit k comes as long after approach k began for every k
+    assert np.ptp([ti - ts for ti, (ts, _, _) in zip(t_imp, starts)]) < 0.02
+    assert t_imp[0] < starts[1][0] < t_imp[1] < starts[2][0] < t_imp[2]
+    assert core.summary()["completed"] and len(core.summary()["impacts"]) == 3
+
+
+def test_one_approach_default_is_the_single_wall_mission():
+    core, _, _, phases, starts, warnings = fly_repeat(RearmingHall)
+    assert core.completed and core.wall_approaches == 1 and len(core.sup.impacts) == 1 and len(starts) == 1
+    assert not core.repeating and warnings == []
+
+
+def test_detector_that_never_rearms_ends_the_repeated_mission_after_the_silent_approach():
+    # FakeHall fires once only: the second approach meets the wall undetected; the mission must not fly a third
+    core, plant, _, phases, starts, warnings = fly_repeat(FakeHall, mission={"wall_repeats": 3, "hover_s": 1.0})
+    assert core.done and not core.completed and core.failure is None
+    assert core.wall_approaches == 2 and core.approaches_recovered == 1 and len(core.sup.impacts) == 1
+    assert any("no impact detected on approach 2 of 3" in w for w in warnings)
+    assert phases[-2:] == ["landing", "done"] and not plant.armed
+
+
+def test_timed_out_recovery_stops_repeating():
+    core, _, _, phases, starts, warnings = fly_repeat(
+        RearmingHall, mission={"wall_repeats": 3, "hover_s": 1.0},
+        recovery={"recover_timeout_s": 0.5, "settle_dwell_s": 10.0})
+    assert core.done and not core.completed
+    assert core.wall_approaches == 1 and core.approaches_recovered == 0
+    assert any("recovery timed out after approach 1 of 3" in w for w in warnings)
