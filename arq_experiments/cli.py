@@ -104,6 +104,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall friction coefficient (default: Table II's 0.8)")
     c.add_argument("--world", metavar="wall|FILE", type=nonempty,
                    help="wall (default): the paper's wall at x = 2.75 m; FILE: a walls TOML (the approach still flies +x to x = 2.75 m)")
+    c.add_argument("--consecutive", metavar="N", type=integer(*limits.CONSECUTIVE), default=1,
+                   help="collisions per flight (Fig. 10): each trial flies N approaches without landing, back to "
+                        "the start point between hits, scored per hit; a failed hit ends the flight (1: single collisions)")
+    c.add_argument("--keep-going", action="store_true",
+                   help="with --consecutive: fly on after a failed hit while the robot is in control")
     _autopilot_args(c)
     add_handler(c, "arq_experiments.collision:cli_collision")
     for name, helptext in (("step", "step-setpoint test (Table IV)"), ("circle", "circle tracking (Table IV)")):

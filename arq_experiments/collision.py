@@ -35,7 +35,9 @@ from companion.config import default_config
 from companion.control.trajectory import WallApproach
 from arq_contracts.errors import UserError
 from arq_contracts.types import GRAVITY_M_S2
-from arq_experiments.limits import COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S, FRICTION_LAWS, TRIALS, WALL_MU_MAX
+from arq_experiments.limits import (
+    COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S, CONSECUTIVE, FRICTION_LAWS, TRIALS, WALL_MU_MAX,
+)
 from arq_experiments.runner import LockstepRun
 
 WALL_X_M = 2.75
@@ -190,6 +192,31 @@ def trial_walls(friction: str = "coulomb", wall_mu: float | None = None, world: 
     return walls
 
 
+def _trial_setup(robot: str, speed: float, angle: float, friction: str, wall_mu: float | None, world: list | None,
+                 yaw_deg: float, params: dict | None, world_kw: dict, mission: dict | None = None):
+    """Checked inputs -> (walls, companion config, start x, world options) of a trial (run_trial's docstring);
+    mission: extra [mission] keys (the consecutive flight's wall_repeats)."""
+    (v_lo, v_hi), (a_lo, a_hi) = COLLISION_SPEED_M_S, COLLISION_ANGLE_DEG
+    if not v_lo <= speed <= v_hi:
+        raise UserError(f"--speed must be in [{v_lo:g}, {v_hi:g}] m/s, got {speed}")
+    if not a_lo <= angle <= a_hi:
+        raise UserError(f"--angle must be in [{a_lo:g}, {a_hi:g}] deg, got {angle}")
+    if not (math.isfinite(yaw_deg) and -180.0 <= yaw_deg <= 180.0):
+        raise UserError(f"yaw must be in [-180, 180] deg, got {yaw_deg}")
+    walls = trial_walls(friction, wall_mu, world)
+    robot_params, vehicle = robot_overrides(robot, params)
+    plan_x, start_x = plan_for(robot, speed, angle, yaw_deg=yaw_deg, robot_params=robot_params)
+    cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
+                                         "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x,
+                                         **(mission or {})},
+                         **({"vehicle": vehicle} if vehicle else {}))
+    if params:
+        world_kw["params"] = robot_params
+    if yaw_deg:
+        world_kw["start_yaw_rad"] = math.radians(yaw_deg)
+    return walls, cfg, start_x, world_kw
+
+
 def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False,
               friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
               yaw_deg: float = 0.0, params: dict | None = None, autopilot: str = "emulated",
@@ -206,23 +233,8 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     (arq_experiments.px4_lockstep.open_px4_run's sitl_options). observe(run): called after every
     control cycle (read only; benchmarks record what the trial does not keep).
     """
-    (v_lo, v_hi), (a_lo, a_hi) = COLLISION_SPEED_M_S, COLLISION_ANGLE_DEG
-    if not v_lo <= speed <= v_hi:
-        raise UserError(f"--speed must be in [{v_lo:g}, {v_hi:g}] m/s, got {speed}")
-    if not a_lo <= angle <= a_hi:
-        raise UserError(f"--angle must be in [{a_lo:g}, {a_hi:g}] deg, got {angle}")
-    if not (math.isfinite(yaw_deg) and -180.0 <= yaw_deg <= 180.0):
-        raise UserError(f"yaw must be in [-180, 180] deg, got {yaw_deg}")
-    walls = trial_walls(friction, wall_mu, world)
-    robot_params, vehicle = robot_overrides(robot, params)
-    plan_x, start_x = plan_for(robot, speed, angle, yaw_deg=yaw_deg, robot_params=robot_params)
-    cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
-                                         "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x},
-                         **({"vehicle": vehicle} if vehicle else {}))
-    if params:
-        world_kw["params"] = robot_params
-    if yaw_deg:
-        world_kw["start_yaw_rad"] = math.radians(yaw_deg)
+    walls, cfg, start_x, world_kw = _trial_setup(robot, speed, angle, friction, wall_mu, world, yaw_deg, params,
+                                                 world_kw)
     obs = _Observer()
 
     def stop(r: LockstepRun) -> bool:
@@ -245,10 +257,30 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         res = run.run(60.0, stop=stop)
     tr = res.trace
     trial = Trial(seed=seed, success=False)
-    companion_failed = bool(res.failures or run.core.failure)
-    if companion_failed:
-        trial.reasons_strict.append("companion: " + "; ".join(res.failures + ([run.core.failure] if run.core.failure else [])))
+    failures = res.failures + ([run.core.failure] if run.core.failure else [])
     fc = res.first_contact_t_s
+    score_window(trial, tr, fc, obs, failures, impacts=run.core.sup.impacts, p_r=run.core.sup.setpoint_nwu_m,
+                 a_max_m_s2=res.max_body_accel_after_contact_m_s2, imu_saturated=run.ls.truth.imu_saturated_count,
+                 compliant=run.ls.world.params.compliant)
+    if keep_trace and fc is not None:
+        trial.trace = figure_trace(tr, run, fc)
+    return trial
+
+
+def score_window(trial: Trial, tr: dict, fc: float | None, obs: "_Observer", failures: list[str], impacts: list,
+                 p_r, a_max_m_s2: float, imu_saturated: int, compliant: bool) -> Trial:
+    """Score one collision (P1-P4, S1-S5: the module docstring) into `trial`, in place, and return it.
+
+    tr: the run's trace arrays (runner.Trace), which may go on past the window; fc: the collision's first
+    wall contact (None: no contact); obs: the run's _Observer; failures: the companion's failures known by
+    the end of the window; impacts: the supervisor's impacts that belong to this collision (the first is
+    the detection); p_r: its recovery setpoint (eq. 17; None: none); a_max_m_s2: peak body acceleration
+    from the contact on; imu_saturated: IMU samples saturated; compliant: the robot has sprung arms.
+    One trial of run_trial is one window; a consecutive flight (run_flight) scores each hit with it.
+    """
+    companion_failed = bool(failures)
+    if companion_failed:
+        trial.reasons_strict.append("companion: " + "; ".join(failures))
     if fc is None:
         trial.reasons_strict.append("no wall contact")
         trial.reasons.append("no wall contact")
@@ -260,8 +292,8 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     trial.contact_t_s = fc
     trial.contact_speed_m_s = float(tr["vel"][i0, 0])
     trial.contact_pitch_deg = float(tr["pitch_deg"][i0])
-    trial.a_max_m_s2 = float(res.max_body_accel_after_contact_m_s2)
-    trial.imu_saturated_samples = int(run.ls.truth.imu_saturated_count)
+    trial.a_max_m_s2 = float(a_max_m_s2)
+    trial.imu_saturated_samples = int(imu_saturated)
     win = (t >= fc) & (t <= fc + WINDOW_S)
     trial.min_pitch_deg = float(tr["pitch_deg"][win].min())
     trial.max_pitch_deg = float(tr["pitch_deg"][win].max())
@@ -269,9 +301,8 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     trial.max_tilt_deg = float(tr["tilt_deg"][win].max())
     trial.max_body_rate_deg_s = obs.max_rate_deg_s(fc, fc + WINDOW_S)
     arms = tr["arm_length_m"]
-    if run.ls.world.params.compliant:  # the rigid robot's arm coordinates are constants
+    if compliant:  # the rigid robot's arm coordinates are constants
         trial.arm_compression_mm = float(1e3 * (arms[i0] - arms[win].min(axis=0)).max())
-    impacts = run.core.sup.impacts
     if impacts:
         trial.detection_latency_ms = 1e3 * (impacts[0].t_s - fc)
         trial.detector = impacts[0].source.value
@@ -298,7 +329,6 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         trial.reasons_strict.append("S4 second wall contact")
     if cut_short:
         trial.reasons_strict.append(f"window cut short at {t[-1] - fc:.1f} s")
-    p_r = run.core.sup.setpoint_nwu_m
     speed_w = np.linalg.norm(tr["vel"][win], axis=1)
     if p_r is not None:
         trial.setpoint_nwu_m = [float(v) for v in p_r]
@@ -334,8 +364,6 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         trial.reasons.append("P4 no stable hover at the end of the window" if trial.hover_time_s is None
                              else f"P4 stable hover only {trial.hover_time_s:.2f} s after the contact")
     trial.success = not trial.reasons
-    if keep_trace:
-        trial.trace = figure_trace(tr, run, fc)
     return trial
 
 
@@ -393,13 +421,224 @@ def _settle_time(t_rel: np.ndarray, ok: np.ndarray) -> float | None:
     return float(t_rel[0]) if len(bad) == 0 else float(t_rel[bad[-1] + 1])
 
 
+#: The settle before each approach over which the arm baselines are averaged [s] (the robot hovers at rest).
+BASELINE_S = 0.5
+
+
+@dataclass
+class Hit:
+    """One collision of a consecutive flight: its scoring (a Trial, as one single trial) and what only
+    repeated hits show: where the Hall chain's zero stands before the hit."""
+
+    index: int  # 1-based
+    trial: Trial
+    approach_t_s: float  # the companion began this approach
+    #: per arm, L - l_j averaged over the BASELINE_S before the approach [mm]: ground truth, and the
+    #: companion's filtered Hall measurement (the arm filter's zero); None for the rigid Quad
+    arm_baseline_true_mm: list | None = None
+    arm_baseline_measured_mm: list | None = None
+    #: the Hall detector's running offset S_base and threshold on S - S_base when the approach began [N]
+    hall_offset_N: float | None = None
+    hall_threshold_N: float | None = None
+
+
+@dataclass
+class Flight:
+    """One flight of `hits_asked` consecutive collisions (run_flight)."""
+
+    seed: int
+    hits_asked: int
+    hits: list = field(default_factory=list)  # Hit, in flight order
+    ended_by: str = ""  # why the flight ended, in words
+
+    @property
+    def success(self) -> bool:
+        return len(self.hits) == self.hits_asked and all(h.trial.success for h in self.hits)
+
+    @property
+    def success_strict(self) -> bool:
+        return len(self.hits) == self.hits_asked and all(h.trial.success_strict for h in self.hits)
+
+
+def _baselines(tr: dict, t0_s: float, t1_s: float, rest_m: float | None) -> tuple[list | None, list | None]:
+    """Mean L - l_j over [t0, t1] per arm [mm]: (truth, the companion's measurement); None for a rigid robot."""
+    if rest_m is None:
+        return None, None
+    sel = (tr["t_s"] >= t0_s) & (tr["t_s"] <= t1_s)
+    if not sel.any():
+        return None, None
+    true = 1e3 * (rest_m - tr["arm_length_m"][sel].mean(axis=0))
+    meas = 1e3 * np.nanmean(tr["defl_m"][sel], axis=0)
+    return [float(v) for v in true], [float(v) for v in meas]
+
+
+def run_flight(robot: str, speed: float, angle: float, seed: int, hits: int, keep_going: bool = False,
+               friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
+               autopilot: str = "emulated", px4_dir: str | None = None, **world_kw) -> Flight:
+    """`hits` consecutive collisions in one flight (Fig. 10): the companion's wall mission with
+    [mission].wall_repeats = hits, flown once; after each recovery it holds the setpoint WINDOW_S, flies
+    back to the start point, settles and approaches again, with the same detectors, filter and supervisor.
+
+    Each hit is scored by score_window over its own window (its first wall contact to WINDOW_S later),
+    exactly as a single trial. A hit that fails the paper-like criterion ends the flight unless
+    `keep_going`; the flight also ends when the companion ends its mission (a missed impact, a timed-out
+    recovery: docs/companion.md) or loses control. Arguments as run_trial's.
+    """
+    walls, cfg, start_x, world_kw = _trial_setup(robot, speed, angle, friction, wall_mu, world, 0.0, None, world_kw,
+                                                 mission={"wall_repeats": hits})
+    obs = _Observer()
+    flight = Flight(seed=seed, hits_asked=hits)
+    starts: list[tuple[float, float | None, float | None, int]] = []  # (t, offset, threshold, IMU sat.) per approach
+
+    def failures_now(r: LockstepRun) -> list[str]:
+        return list(r.session.failures) + ([r.link_lost] if r.link_lost else []) + \
+            ([r.core.failure] if r.core.failure else [])
+
+    def score(r: LockstepRun, fc: float | None) -> Hit:
+        w, core = r.ls.world, r.core
+        t_start, offset, thr, sat0 = starts[len(flight.hits)]
+        impacts = [e for e in core.sup.impacts if e.t_s >= t_start]
+        tr = r.trace.arrays()
+        trial = score_window(Trial(seed=seed, success=False), tr, fc, obs, failures_now(r), impacts,
+                             core.sup.setpoint_nwu_m if impacts else None, w.hit_peak_accel_m_s2,
+                             w.truth().imu_saturated_count - sat0, w.params.compliant)
+        rest = float(w.params.arm_length_m) if w.params.compliant else None
+        true, meas = _baselines(tr, t_start - BASELINE_S, t_start, rest)
+        hit = Hit(len(flight.hits) + 1, trial, t_start, true, meas, offset, thr)
+        flight.hits.append(hit)
+        return hit
+
+    def stop(r: LockstepRun) -> bool:
+        obs.sample(r)
+        w, core = r.ls.world, r.core
+        if core.wall_approaches > len(starts):  # an approach began in this cycle: watch for its hit
+            w.arm_hit_tracker()
+            det = getattr(core.hall, "detector", None)
+            starts.append((r.ls.t_s, getattr(det, "s_base_N", None), getattr(det, "threshold_N", None),
+                           w.truth().imu_saturated_count))
+        fc = w.hit_onset_t_s
+        if len(starts) > len(flight.hits) and fc is not None and r.ls.t_s > fc + WINDOW_S:
+            hit = score(r, fc)
+            if len(flight.hits) == hits:
+                flight.ended_by = f"all {hits} hits flown"
+                return True
+            if not hit.trial.success and not keep_going:
+                flight.ended_by = f"hit {hit.index} failed: {'; '.join(hit.trial.reasons)}"
+                return True
+            if not hit.trial.criteria.get(Criterion.P3_CONTROL, False):
+                flight.ended_by = f"hit {hit.index}: control lost"
+                return True
+        return core.m.stage in ("land", "landing", "done")
+
+    t_max_s = 30.0 + 40.0 * hits  # a hit takes ~16 s of flight (approach, recovery, hold, return, settle)
+    if autopilot == "px4":
+        from arq_experiments.px4_lockstep import open_px4_run
+
+        with open_px4_run(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0),
+                          px4_dir=px4_dir, **world_kw) as run:
+            run.run(t_max_s, stop=stop)
+    else:
+        run = LockstepRun(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
+        run.run(t_max_s, stop=stop)
+    if len(starts) > len(flight.hits):  # the flight ended inside an approach's window (or before its contact)
+        score(run, run.ls.world.hit_onset_t_s)
+    if not flight.ended_by:
+        why = "; ".join(w for _, w in run.warnings if w.startswith("wall mission"))
+        fails = failures_now(run)
+        flight.ended_by = (f"the companion ended the mission after {len(flight.hits)} of {hits} hits"
+                           + (f": {'; '.join(fails)}" if fails else "") + (f" ({why})" if why else ""))
+    return flight
+
+
+#: How a flight's entry in "trials_detail" sums up its hits (the contract's per-trial keys): the worst hit.
+_WORST = {"a_max_m_s2": max, "max_arm_compression_mm": max, "wall_contacts": max, "min_height_m": min,
+          "max_tilt_deg": max, "max_body_rate_deg_s": max, "settle_time_s": max, "hover_time_s": max,
+          "detection_latency_ms": max, "imu_saturated_samples": sum}
+
+
+def hit_detail(hit: Hit) -> dict:
+    """One entry of a flight's "hits": trial_detail of the hit's scoring plus the hit's own fields."""
+    return {"hit": hit.index, **trial_detail(hit.trial), "approach_t_s": hit.approach_t_s,
+            "arm_baseline_true_mm": hit.arm_baseline_true_mm, "arm_baseline_measured_mm": hit.arm_baseline_measured_mm,
+            "hall_offset_N": hit.hall_offset_N, "hall_threshold_N": hit.hall_threshold_N}
+
+
+def _mean_arms(v: list | None) -> float | None:
+    return float(np.mean(v)) if v is not None else None
+
+
+def flight_detail(flight: Flight) -> dict:
+    """A flight's entry of "trials_detail" with --consecutive N > 1 (docs/results.md, "Consecutive collisions")."""
+    hits = [hit_detail(h) for h in flight.hits]
+    out: dict = {"seed": flight.seed, "success": flight.success, "success_strict": flight.success_strict,
+                 "hits_asked": flight.hits_asked, "hits_flown": len(hits),
+                 "hits_succeeded": sum(h["success"] for h in hits),
+                 "hits_succeeded_strict": sum(h["success_strict"] for h in hits), "ended_by": flight.ended_by}
+    bad = next((h for h in hits if not h["success"]), None)
+    bad_s = next((h for h in hits if not h["success_strict"]), None)
+    short = None if len(hits) == flight.hits_asked else f"flew {len(hits)} of {flight.hits_asked} hits ({flight.ended_by})"
+    out["failure_reason"] = f"hit {bad['hit']}: {bad['failure_reason']}" if bad else short
+    out["failure_reason_strict"] = f"hit {bad_s['hit']}: {bad_s['failure_reason_strict']}" if bad_s else short
+    out["criteria"] = {c.value: bool(hits) and all(h["criteria"][c.value] for h in hits) for c in PAPER_LIKE + STRICT}
+    for key, agg in _WORST.items():
+        vals = [h[key] for h in hits]
+        out[key] = agg(vals) if vals and all(v is not None for v in vals) else None
+    first = hits[0] if hits else {}
+    for key in ("contact_t_s", "contact_speed_m_s", "contact_pitch_deg"):
+        out[key] = first.get(key)  # the flight's first collision
+    pr = [h["pitch_range_deg"] for h in hits if h["pitch_range_deg"][0] is not None]
+    out["pitch_range_deg"] = [min(p[0] for p in pr), max(p[1] for p in pr)] if pr else [None, None]
+    dets = {h["detector"] for h in hits}
+    out["detector"] = dets.pop() if len(dets) == 1 else "mixed"
+    # drift over the flight: last hit flown against the first
+    b = [_mean_arms(h["arm_baseline_measured_mm"]) for h in hits]
+    bt = [_mean_arms(h["arm_baseline_true_mm"]) for h in hits]
+    lat = [h["detection_latency_ms"] for h in hits]
+    out["drift"] = {
+        "arm_baseline_measured_mm": b[-1] - b[0] if b and None not in (b[0], b[-1]) else None,
+        "arm_baseline_true_mm": bt[-1] - bt[0] if bt and None not in (bt[0], bt[-1]) else None,
+        "arm_baseline_error_max_mm": max((abs(m - t) for m, t in zip(b, bt) if m is not None and t is not None),
+                                         default=None),
+        "detection_latency_ms": lat[-1] - lat[0] if lat and None not in (lat[0], lat[-1]) else None,
+    }
+    out["hits"] = hits
+    return out
+
+
+def per_hit_summary(flights: list[Flight], n: int) -> list[dict]:
+    """Aggregates by hit index over the flights: does hit k differ from hit 1? Lists are per flight (None: not flown)."""
+    rows = []
+    for k in range(n):
+        hs = [f.hits[k] if k < len(f.hits) else None for f in flights]
+        d = [hit_detail(h) if h is not None else None for h in hs]
+
+        def col(key, d=d):
+            return [x[key] if x is not None else None for x in d]
+
+        rows.append({"hit": k + 1, "flown": sum(h is not None for h in hs),
+                     "successes": sum(bool(x and x["success"]) for x in d),
+                     "successes_strict": sum(bool(x and x["success_strict"]) for x in d),
+                     "detection_latency_ms": col("detection_latency_ms"), "detector": col("detector"),
+                     "a_max_m_s2": col("a_max_m_s2"), "settle_time_s": col("settle_time_s"),
+                     "hover_time_s": col("hover_time_s"), "contact_pitch_deg": col("contact_pitch_deg"),
+                     "max_arm_compression_mm": col("max_arm_compression_mm"),
+                     "arm_baseline_true_mm": [_mean_arms(x["arm_baseline_true_mm"]) if x else None for x in d],
+                     "arm_baseline_measured_mm": [_mean_arms(x["arm_baseline_measured_mm"]) if x else None for x in d],
+                     "hall_offset_N": col("hall_offset_N"), "hall_threshold_N": col("hall_threshold_N")})
+    return rows
+
+
 def collision_experiment(robot: str, speed: float, angle: float, trials: int, seed: int = 0,
                          keep_first_trace: bool = False, friction: str = "coulomb",
                          wall_mu: float | None = None, world: list | None = None, autopilot: str = "emulated",
-                         px4_dir: str | None = None, estimator: str | None = None) -> tuple[dict, list[Trial]]:
+                         px4_dir: str | None = None, estimator: str | None = None, consecutive: int = 1,
+                         keep_going: bool = False) -> tuple[dict, list]:
     """`trials` seeded trials (seed, seed+1, ...) -> (docs/architecture.md s.6 JSON summary + "friction", "wall_mu"; trials).
 
-    estimator: the emulated autopilot's (limits.ESTIMATORS; None: the world's default)."""
+    estimator: the emulated autopilot's (limits.ESTIMATORS; None: the world's default).
+    consecutive > 1: each trial is one flight of that many collisions (run_flight; keep_going: score
+    every hit flown, not only up to the first failure); the results are Flights and the summary is
+    consecutive_summary's. 1: single collisions, exactly as ever."""
     from sim_bridge.dynamics.params import MU  # Table II
 
     if not TRIALS[0] <= trials <= TRIALS[1]:
@@ -410,6 +649,14 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
 
         locate_px4(px4_dir)  # a wrong PX4 folder: fail before the first trial too
     world_kw = estimator_option(estimator, autopilot)
+    if not CONSECUTIVE[0] <= consecutive <= CONSECUTIVE[1]:
+        raise UserError(f"--consecutive must be in [{CONSECUTIVE[0]}, {CONSECUTIVE[1]}], got {consecutive}")
+    if consecutive > 1:
+        flights = [run_flight(robot, speed, angle, seed + k, consecutive, keep_going=keep_going, friction=friction,
+                              wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir, **world_kw)
+                   for k in range(trials)]
+        return consecutive_summary(flights, robot, speed, angle, consecutive, keep_going, friction,
+                                   float(MU if wall_mu is None else wall_mu), autopilot), flights
     results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
                          friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir,
                          **world_kw)
@@ -430,6 +677,35 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         "autopilot": autopilot,
     }
     return summary, results
+
+
+def consecutive_summary(flights: list[Flight], robot: str, speed: float, angle: float, n: int, keep_going: bool,
+                        friction: str, wall_mu: float, autopilot: str) -> dict:
+    """The --consecutive N > 1 JSON: the single-trial keys, a trial being one flight (its values: the worst hit,
+    flight_detail), plus the hit counts, "per_hit" (per_hit_summary) and each flight's "hits"."""
+    details = [flight_detail(f) for f in flights]
+    trials = len(flights)
+    succ = sum(f.success for f in flights)
+    succ_strict = sum(f.success_strict for f in flights)
+    flown = sum(d["hits_flown"] for d in details)
+    hit_succ = sum(d["hits_succeeded"] for d in details)
+    hit_succ_strict = sum(d["hits_succeeded_strict"] for d in details)
+    return {
+        "robot": robot, "speed_m_s": speed, "angle_deg": angle, "trials": trials, "successes": succ,
+        "success_rate": succ / trials,
+        "a_max_m_s2": [d["a_max_m_s2"] for d in details],
+        "detection_latency_ms": [d["detection_latency_ms"] for d in details],
+        "settle_time_s": [d["settle_time_s"] for d in details],
+        "friction": friction, "wall_mu": wall_mu,
+        "successes_strict": succ_strict, "success_rate_strict": succ_strict / trials,
+        "trials_detail": details,
+        "autopilot": autopilot,
+        "consecutive": n, "keep_going": keep_going,
+        "hits_asked": n * trials, "hits_flown": flown,
+        "hit_successes": hit_succ, "hit_success_rate": hit_succ / (n * trials),
+        "hit_successes_strict": hit_succ_strict, "hit_success_rate_strict": hit_succ_strict / (n * trials),
+        "per_hit": per_hit_summary(flights, n),
+    }
 
 
 def estimator_option(estimator: str | None, autopilot: str = "emulated") -> dict:
@@ -639,11 +915,19 @@ def cli_collision(args) -> int:
 
     if args.plots:
         ensure_out_dir(args.plots, "--plots")  # before the trials, not after them
+    consecutive = getattr(args, "consecutive", 1)
+    if getattr(args, "keep_going", False) and consecutive == 1:
+        raise UserError("--keep-going needs --consecutive N with N > 1")
+    if args.plots and consecutive > 1:
+        raise UserError("--plots draws single collisions: use it with --consecutive 1")
     summary, results = collision_experiment(args.robot, args.speed, args.angle, args.trials, args.seed,
-                                            keep_first_trace=bool(args.plots), friction=args.friction,
+                                            keep_first_trace=bool(args.plots) and consecutive == 1, friction=args.friction,
                                             wall_mu=args.wall_mu, world=collision_world(args.world),
                                             autopilot=getattr(args, "autopilot", "emulated"), px4_dir=getattr(args, "px4", None),
-                                            estimator=getattr(args, "estimator", None))
+                                            estimator=getattr(args, "estimator", None), consecutive=consecutive,
+                                            keep_going=getattr(args, "keep_going", False))
+    if consecutive > 1:
+        return _print_consecutive(args, summary)
     if args.plots:
         plot_trial(results[0], args.robot, args.speed, args.angle, args.plots, friction=args.friction,
                    wall_mu=args.wall_mu)
@@ -665,6 +949,34 @@ def cli_collision(args) -> int:
         print(f"  seed {r.seed:3d} {'ok  ' if r.success else 'FAIL'} strict {'ok  ' if r.success_strict else 'FAIL'} "
               f"contact {cs} a_max {amax} m/s^2{arm} detect {lat} settle {st} hover {hv} "
               f"contacts {r.wall_contacts} pitch [{r.min_pitch_deg or 0:+.0f}, {r.max_pitch_deg or 0:+.0f}] {why}")
+    return 0
+
+
+def _print_consecutive(args, summary: dict) -> int:
+    from arq_contracts.cli import print_json
+
+    if args.json:
+        print_json(summary)
+        return 0
+    n = summary["consecutive"]
+    print(f"{args.robot} at {args.speed:g} m/s, {args.angle:g} deg, {n} consecutive collisions per flight: "
+          f"{summary['successes']}/{summary['trials']} flights all hits ok paper-like, "
+          f"{summary['hit_successes']}/{summary['hits_asked']} hits (of {summary['hits_flown']} flown), "
+          f"{summary['hit_successes_strict']} strict (paper: Fig. 10, ten recoveries in one flight at -45 deg)")
+    for f in summary["trials_detail"]:
+        print(f"  seed {f['seed']}: {f['hits_succeeded']}/{f['hits_asked']} hits ok ({f['hits_flown']} flown); "
+              f"{f['ended_by']}")
+        for h in f["hits"]:
+            lat = f"{h['detection_latency_ms']:5.1f} ms {h['detector']}" if h["detection_latency_ms"] is not None else "   -        "
+            st = f"{h['settle_time_s']:4.2f} s" if h["settle_time_s"] is not None else "  -   "
+            pc = f"{h['contact_pitch_deg']:+5.1f} deg" if h["contact_pitch_deg"] is not None else "    -    "
+            amax = f"{h['a_max_m_s2']:6.0f}" if h["a_max_m_s2"] is not None else "   -  "
+            arm = f" arm -{h['max_arm_compression_mm']:4.1f} mm" if h["max_arm_compression_mm"] is not None else ""
+            base = _mean_arms(h["arm_baseline_measured_mm"])
+            zero = f" zero {base:+5.2f} mm" if base is not None else ""
+            why = "; ".join(x for x in (h["failure_reason"], h["failure_reason_strict"]) if x)
+            print(f"    hit {h['hit']:2d} {'ok  ' if h['success'] else 'FAIL'} strict {'ok  ' if h['success_strict'] else 'FAIL'} "
+                  f"pitch {pc} a_max {amax} m/s^2{arm}{zero} detect {lat} settle {st} {why}")
     return 0
 
 

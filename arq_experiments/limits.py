@@ -10,6 +10,8 @@ COLLISION_SPEED_M_S = (0.1, 6.0)
 COLLISION_ANGLE_DEG = (-60.0, 60.0)
 #: experiment collision --trials.
 TRIALS = (1, 1000)
+#: experiment collision --consecutive: collisions per flight (the companion's [mission].wall_repeats bounds).
+CONSECUTIVE = (1, 100)
 #: --friction: the wall's friction law. "coulomb": isotropic Coulomb friction against the cage's full
 #: tangential velocity (the model's default); "paper": friction only along world e_Z, as eq. (14)
 #: writes it (sim_bridge.dynamics.paper_friction), so the cage slides sideways along the wall freely.
