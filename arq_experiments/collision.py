@@ -440,6 +440,32 @@ class Hit:
     #: the Hall detector's running offset S_base and threshold on S - S_base when the approach began [N]
     hall_offset_N: float | None = None
     hall_threshold_N: float | None = None
+    #: the emulated autopilot's EKF2-like estimator (None with another estimator): its accelerometer-bias
+    #: estimate when the approach began (body FLU), the fewest resets any aid source had left then (EKF2
+    #: stops fusing a source that runs out), and its resets and source stops from then to the end of the hit's window
+    ekf_accel_bias_flu_m_s2: list | None = None
+    ekf_resets_left: int | None = None
+    ekf_resets: int | None = None
+    ekf_sources_stopped: int | None = None
+
+
+@dataclass
+class _ApproachStart:
+    """What a consecutive flight notes when the companion begins an approach (run_flight)."""
+
+    t_s: float
+    imu_saturated: int
+    hall_offset_N: float | None
+    hall_threshold_N: float | None
+    ekf_accel_bias_flu_m_s2: list | None
+    ekf_resets_left: int | None
+    n_ekf_events: int | None
+
+
+def _estimator_of(world):
+    """The emulated autopilot's EKF2-like estimator, or None (mocap-held, real PX4)."""
+    est = getattr(world, "estimator", None)
+    return est if getattr(est, "accel_bias_flu_m_s2", None) is not None else None
 
 
 @dataclass
@@ -488,7 +514,7 @@ def run_flight(robot: str, speed: float, angle: float, seed: int, hits: int, kee
                                                  mission={"wall_repeats": hits})
     obs = _Observer()
     flight = Flight(seed=seed, hits_asked=hits)
-    starts: list[tuple[float, float | None, float | None, int]] = []  # (t, offset, threshold, IMU sat.) per approach
+    starts: list[_ApproachStart] = []
 
     def failures_now(r: LockstepRun) -> list[str]:
         return list(r.session.failures) + ([r.link_lost] if r.link_lost else []) + \
@@ -496,15 +522,21 @@ def run_flight(robot: str, speed: float, angle: float, seed: int, hits: int, kee
 
     def score(r: LockstepRun, fc: float | None) -> Hit:
         w, core = r.ls.world, r.core
-        t_start, offset, thr, sat0 = starts[len(flight.hits)]
-        impacts = [e for e in core.sup.impacts if e.t_s >= t_start]
+        st = starts[len(flight.hits)]
+        impacts = [e for e in core.sup.impacts if e.t_s >= st.t_s]
         tr = r.trace.arrays()
         trial = score_window(Trial(seed=seed, success=False), tr, fc, obs, failures_now(r), impacts,
                              core.sup.setpoint_nwu_m if impacts else None, w.hit_peak_accel_m_s2,
-                             w.truth().imu_saturated_count - sat0, w.params.compliant)
+                             w.truth().imu_saturated_count - st.imu_saturated, w.params.compliant)
         rest = float(w.params.arm_length_m) if w.params.compliant else None
-        true, meas = _baselines(tr, t_start - BASELINE_S, t_start, rest)
-        hit = Hit(len(flight.hits) + 1, trial, t_start, true, meas, offset, thr)
+        true, meas = _baselines(tr, st.t_s - BASELINE_S, st.t_s, rest)
+        hit = Hit(len(flight.hits) + 1, trial, st.t_s, true, meas, st.hall_offset_N, st.hall_threshold_N,
+                  st.ekf_accel_bias_flu_m_s2, st.ekf_resets_left)
+        est = _estimator_of(w)
+        if est is not None and st.n_ekf_events is not None:
+            new = est.events[st.n_ekf_events:]
+            hit.ekf_resets = sum(e.kind == "reset" for e in new)
+            hit.ekf_sources_stopped = sum(e.kind == "stopped" for e in new)
         flight.hits.append(hit)
         return hit
 
@@ -514,8 +546,13 @@ def run_flight(robot: str, speed: float, angle: float, seed: int, hits: int, kee
         if core.wall_approaches > len(starts):  # an approach began in this cycle: watch for its hit
             w.arm_hit_tracker()
             det = getattr(core.hall, "detector", None)
-            starts.append((r.ls.t_s, getattr(det, "s_base_N", None), getattr(det, "threshold_N", None),
-                           w.truth().imu_saturated_count))
+            est = _estimator_of(w)
+            starts.append(_ApproachStart(
+                r.ls.t_s, w.truth().imu_saturated_count, getattr(det, "s_base_N", None),
+                getattr(det, "threshold_N", None),
+                [float(b) for b in est.accel_bias_flu_m_s2] if est is not None else None,
+                min((s.resets_left for s in est.sources.values()), default=None) if est is not None else None,
+                len(est.events) if est is not None else None))
         fc = w.hit_onset_t_s
         if len(starts) > len(flight.hits) and fc is not None and r.ls.t_s > fc + WINDOW_S:
             hit = score(r, fc)
@@ -560,7 +597,9 @@ def hit_detail(hit: Hit) -> dict:
     """One entry of a flight's "hits": trial_detail of the hit's scoring plus the hit's own fields."""
     return {"hit": hit.index, **trial_detail(hit.trial), "approach_t_s": hit.approach_t_s,
             "arm_baseline_true_mm": hit.arm_baseline_true_mm, "arm_baseline_measured_mm": hit.arm_baseline_measured_mm,
-            "hall_offset_N": hit.hall_offset_N, "hall_threshold_N": hit.hall_threshold_N}
+            "hall_offset_N": hit.hall_offset_N, "hall_threshold_N": hit.hall_threshold_N,
+            "ekf_accel_bias_flu_m_s2": hit.ekf_accel_bias_flu_m_s2, "ekf_resets_left": hit.ekf_resets_left,
+            "ekf_resets": hit.ekf_resets, "ekf_sources_stopped": hit.ekf_sources_stopped}
 
 
 def _mean_arms(v: list | None) -> float | None:
@@ -624,7 +663,8 @@ def per_hit_summary(flights: list[Flight], n: int) -> list[dict]:
                      "max_arm_compression_mm": col("max_arm_compression_mm"),
                      "arm_baseline_true_mm": [_mean_arms(x["arm_baseline_true_mm"]) if x else None for x in d],
                      "arm_baseline_measured_mm": [_mean_arms(x["arm_baseline_measured_mm"]) if x else None for x in d],
-                     "hall_offset_N": col("hall_offset_N"), "hall_threshold_N": col("hall_threshold_N")})
+                     "hall_offset_N": col("hall_offset_N"), "hall_threshold_N": col("hall_threshold_N"),
+                     "ekf_resets": col("ekf_resets"), "ekf_resets_left": col("ekf_resets_left")})
     return rows
 
 

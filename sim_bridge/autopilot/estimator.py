@@ -286,6 +286,11 @@ class Ekf2LikeEstimator:
         self._dt_imu = 0.002
         self._acc_w = (0.0, 0.0, 0.0)
 
+    @property
+    def accel_bias_flu_m_s2(self) -> tuple[float, float, float] | None:
+        """The filter's accelerometer-bias estimate (body FLU, m/s^2; None before it is initialized)."""
+        return tuple(self._ba) if self.initialized else None  # type: ignore[return-value]
+
     # --- mocap ---------------------------------------------------------------------------------
     def _noise(self) -> list[float]:
         """Nine standard normals per frame, in blocks, exactly as MocapEstimator draws them."""
