@@ -65,6 +65,11 @@ px4-matrix: $(STAMP)
 envelope: $(STAMP)
 	$(VPY) -m arq_experiments.grid envelope --out docs/figures/envelope --workers 2
 
+# consecutive collisions in one flight (docs/results.md "Consecutive collisions"; ~12 min here, one core)
+.PHONY: consecutive
+consecutive: $(STAMP)
+	$(VPY) -m arq_experiments.collision consecutive docs/figures/experiments/consecutive $(or $(SEEDS),3)
+
 # collision sweeps (docs/sweeps.md): the design study of the arm's spring and damper (docs/design-study.md;
 # ~25 min here with 2 workers, resumable: run it again after an interruption) and a 1,000-trial sweep
 .PHONY: design-study sweep-1000

@@ -1256,6 +1256,31 @@ def plot_friction(trials: dict, out_dir: str) -> str:
     return path
 
 
+#: docs/results.md "Consecutive collisions": (robot, contact angle deg, estimator or None, keep going), 2 m/s, 10 hits.
+CONSECUTIVE_CONDITIONS = tuple((robot, angle, est, keep) for robot in ("arq", "quad") for angle, est, keep in (
+    (-45.0, None, False), (-45.0, None, True), (0.0, None, False), (0.0, "mocap", False)))
+
+
+def consecutive_study(out_dir: str, trials: int = 3, seed: int = 0, hits: int = 10) -> dict:
+    """CONSECUTIVE_CONDITIONS, `trials` flights of `hits` collisions each; one JSON per condition in out_dir.
+
+    `python -m arq_experiments.collision consecutive OUT_DIR [FLIGHTS]` (`make consecutive`)."""
+    import json
+    from pathlib import Path
+
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    out = {}
+    for robot, angle, est, keep in CONSECUTIVE_CONDITIONS:
+        summary, _ = collision_experiment(robot, 2.0, angle, trials, seed, estimator=est, consecutive=hits,
+                                          keep_going=keep)
+        name = f"{robot}_2ms_{angle:g}deg_n{hits}" + ("_keep_going" if keep else "") + (f"_{est}" if est else "")
+        (Path(out_dir) / f"{name}.json").write_text(json.dumps(summary, allow_nan=True))
+        out[name] = summary
+        print(f"{name}: {summary['hit_successes']}/{summary['hits_asked']} hits paper-like "
+              f"({summary['hits_flown']} flown), {summary['hit_successes_strict']} strict", flush=True)
+    return out
+
+
 if __name__ == "__main__":
     import sys
 
@@ -1263,6 +1288,8 @@ if __name__ == "__main__":
         import json
 
         print(matrix_markdown(json.loads(open(sys.argv[2]).read())))
+    elif sys.argv[1] == "consecutive":
+        consecutive_study(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 3)
     elif sys.argv[1] == "friction":
         friction_study(sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 10)
     else:
