@@ -76,3 +76,17 @@ def test_consecutive_bad_input_is_one_line(capsys):
                      "--keep-going"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "--consecutive" in err[0] and "--keep-going" in err[1]
+
+
+def test_human_output_lists_every_hit(capsys, flight):
+    import argparse
+
+    from arq_experiments.collision import _print_consecutive
+
+    summary, _ = flight
+    args = argparse.Namespace(json=False, robot="arq", speed=2.0, angle=0.0)
+    assert _print_consecutive(args, summary) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert "3/3 hits" in out[0] and "all 3 hits flown" in out[1]
+    hits = [ln for ln in out if ln.lstrip().startswith("hit ")]
+    assert len(hits) == 3 and all(" ok   strict ok " in ln and "hall" in ln for ln in hits)
