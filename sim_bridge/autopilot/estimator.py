@@ -518,12 +518,19 @@ class Ekf2LikeEstimator:
             ratio = max(ratio, nu * nu / (g2 * s))
         src.test_ratio = ratio
         if not src.active:
-            horizontal_off = not (self.sources["vel"].active or self.sources["pos"].active)
-            if not (ratio < 0.1 or (horizontal_off and reset is not None)):
+            # EKF2 (ev_pos/ev_vel/ev_hgt_control) starts a stopped vision source again at the next sample whose
+            # starting conditions pass (fresh, valid data: always, here), with its reset counter refilled to 5;
+            # position and height start with a reset to the measurement (no GNSS), velocity only when no other
+            # horizontal source is fused, else it is gated as usual. The heading (no reset) waits for a small
+            # innovation. Before, a source that had used its resets stayed stopped for good unless its innovation
+            # fell below 0.1 of the gate, which a position off by a metre never does: the estimate drifted.
+            other_horizontal = any(self.sources[n].active for n in ("vel", "pos") if n != src.name)
+            needs_reset = reset is not None and not (src.name == "vel" and other_horizontal)
+            if not (ratio < 0.1 or reset is not None):
                 return
             src.active, src.resets_left, src.last_fuse_t_s = True, self.cfg.resets_available, self._t_f
             self.events.append(EstimatorEvent(self._t_f, src.name, "restarted", 0.0))
-            if ratio >= 0.1:
+            if ratio >= 0.1 and needs_reset:
                 self._do_reset(src, reset, rows)
                 return
         if ratio <= 1.0:

@@ -130,6 +130,22 @@ def test_without_resets_the_source_stops_and_restarts():
     assert ("vel", "stopped") in kinds and ("vel", "restarted") in kinds
 
 
+def test_a_source_out_of_resets_starts_again_with_a_reset_as_ekf2_does():
+    # EKF2 stops a vision source whose resets are used up, and starts it again at the next sample with a reset
+    # to the measurement and its counter refilled; the estimate must come back to the truth, not drift (with no
+    # resets left the position source used to stay stopped for good while the position was off)
+    est = ekf(resets_available=0)
+    r = fly(est, 6.0, pulse(), v0=(2.0, 0.0, 0.0))
+    kinds = [(e.source, e.kind) for e in est.events]
+    assert ("pos", "stopped") in kinds and ("pos", "restarted") in kinds and ("pos", "reset") in kinds
+    # the position restarts with its reset (~1.4 m) at ~3.06 s; the velocity, restarted while the position was
+    # fused, is not reset but fused back (measured: 0.2 m/s off at 4.5 s). Before: the position stayed 1.36 m off.
+    late = r[:, 0] > 5.5
+    assert np.abs(r[late, 4] - r[late, 3]).max() < 0.06  # position
+    assert np.abs(r[late, 2] - r[late, 1]).max() < 0.06  # velocity
+    assert all(s.active for s in est.sources.values())
+
+
 def test_an_outlier_frame_is_rejected_by_the_gate():
     est = ekf()
     fly(est, 1.0, lambda t: 0.0)
