@@ -6,6 +6,11 @@ PX4 keeps a lock and a socket file per instance index in /tmp and binds UDP 1857
 4560+i. `InstanceLock` hands each concurrent run its own index: an flock of our own in /tmp
 (released by the kernel when the holder dies, so a crashed run never leaks an index), plus a check
 that PX4's own ports of that index are free (another PX4 not started by us).
+
+Stock PX4 sends every instance above 9 to one offboard port (14549, px4-rc.mavlink), where instance
+9's companion listens. Each run therefore gets its own px4-rc.mavlink, first on PX4's PATH (rcS
+sources it from there), without that rule: instance i always sends to 14540+i. That holds up to
+INSTANCE_MAX = 39 (14540+40 is instance 0's own offboard port 14580).
 """
 from __future__ import annotations
 
@@ -29,7 +34,12 @@ from arq_contracts.errors import UserError
 from .locate import Px4Build
 
 LOCK_DIR = Path(tempfile.gettempdir())
-MAX_INSTANCES = 10  # PX4 maps instances > 9 onto one offboard port (px4-rc.mavlink)
+#: the highest usable instance index: 14540+i (the companion's port) stays below 14580 (PX4's own, i = 0)
+INSTANCE_MAX = 39
+#: the index range of the stock PX4 layout (and the default of every caller that is not a sweep)
+STOCK_INSTANCES = (0, 9)
+#: px4-rc.mavlink's rule that sends instances > 9 to one shared offboard port
+_SHARED_OFFBOARD_RULE = re.compile(r"^.*-gt 9.*udp_offboard_port_remote=.*$\n?", flags=re.M)
 READY_MARKER = "Ready for takeoff"  # commander, once the preflight checks pass
 STARTUP_FAILED_MARKER = "Startup script returned with"  # PX4: rcS exited non-zero
 
@@ -44,9 +54,10 @@ class Px4Mode(Enum):
 
 
 def offboard_port(instance: int) -> int:
-    """UDP port PX4's offboard/API link sends to (where the companion listens): 14540+i, and 14549
-    for every instance past 9 (PX4's px4-rc.mavlink), so only one such instance can fly at a time."""
-    return 14540 + instance if instance <= 9 else 14549
+    """UDP port PX4's offboard/API link sends to (where the companion listens): 14540+i for every
+    instance up to INSTANCE_MAX, since each run's own px4-rc.mavlink drops stock PX4's rule that sends
+    every instance past 9 to 14549 (_lay_out_bin)."""
+    return 14540 + instance
 
 
 def simulator_port(instance: int) -> int:
@@ -79,9 +90,10 @@ def _tcp_free(port: int) -> bool:
 class InstanceLock:
     """Holds one PX4 instance index for this process (flock on /tmp/arq-px4-instance-<i>.lock)."""
 
-    def __init__(self, first: int = 0, last: int = MAX_INSTANCES - 1, lock_dir: Path = LOCK_DIR):
+    def __init__(self, first: int = STOCK_INSTANCES[0], last: int = STOCK_INSTANCES[1], lock_dir: Path = LOCK_DIR):
         self.index: int | None = None
         self._fd: int | None = None
+        check_instance_range(first, last)
         for i in range(first, last + 1):
             fd = os.open(lock_dir / f"arq-px4-instance-{i}.lock", os.O_RDWR | os.O_CREAT, 0o666)
             try:
@@ -89,8 +101,8 @@ class InstanceLock:
             except OSError:
                 os.close(fd)
                 continue
-            # ours now; is a PX4 we did not start using this index?
-            if all(_udp_free(p + i) for p in (18570, 14580, 19450)) and _tcp_free(simulator_port(i)):
+            # ours now; is a PX4 we did not start (or anything on the companion's port) using this index?
+            if all(_udp_free(p + i) for p in (18570, 14580, 19450, 14540)) and _tcp_free(simulator_port(i)):
                 self.index, self._fd = i, fd
                 return
             fcntl.flock(fd, fcntl.LOCK_UN)
@@ -110,6 +122,18 @@ class InstanceLock:
         self.release()
 
 
+def check_instance_range(first: int, last: int) -> None:
+    """UserError unless 0 <= first <= last <= INSTANCE_MAX (integers)."""
+    ok = all(isinstance(x, int) and not isinstance(x, bool) for x in (first, last)) and 0 <= first <= last <= INSTANCE_MAX
+    if not ok:
+        raise UserError(f"PX4 instance range must be integers 0 <= first <= last <= {INSTANCE_MAX}, got {first!r}..{last!r}")
+
+
+def own_offboard_rc(stock: str) -> str:
+    """px4-rc.mavlink without the rule that sends instances > 9 to one shared offboard port."""
+    return _SHARED_OFFBOARD_RULE.sub("", stock)
+
+
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
     """PR_SET_PDEATHSIG: the kernel kills PX4 if our process dies, even by SIGKILL."""
     try:
@@ -126,6 +150,9 @@ def _lay_out_bin(build: Px4Build, bin_dir: Path) -> None:
     alias = build.alias_script.read_text()
     names = re.findall(r"^alias ([A-Za-z0-9_]+)=", alias, flags=re.M)
     (bin_dir / "px4-alias.sh").write_text(alias)
+    rc = build.etc_dir / "init.d-posix" / "px4-rc.mavlink"
+    if rc.is_file():  # first on PATH: rcS's `. px4-rc.mavlink` finds this copy
+        (bin_dir / "px4-rc.mavlink").write_text(own_offboard_rc(rc.read_text()))
     for name in ["px4"] + [f"px4-{n}" for n in names]:
         link = bin_dir / name
         if link.is_symlink() or link.exists():

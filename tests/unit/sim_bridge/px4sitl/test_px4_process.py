@@ -129,7 +129,48 @@ def test_stop_is_clean_and_collects_ulogs(tmp_path):
     assert "PX4 Exiting" in p.log_text()
 
 
-def test_offboard_port_follows_px4s_rc_mavlink():
+def test_offboard_port_follows_the_runs_own_rc_mavlink():
     from sim_bridge.px4sitl.process import offboard_port
 
-    assert [offboard_port(i) for i in (0, 9, 10, 19)] == [14540, 14549, 14549, 14549]
+    # stock PX4 sends every instance past 9 to 14549; each run's own px4-rc.mavlink does not (below)
+    assert [offboard_port(i) for i in (0, 9, 10, 19, 39)] == [14540, 14549, 14550, 14559, 14579]
+
+
+def test_each_instance_above_9_gets_its_own_offboard_port():
+    from sim_bridge.px4sitl.process import own_offboard_rc
+
+    stock = ("udp_offboard_port_local=$((14580+px4_instance))\n"
+             "udp_offboard_port_remote=$((14540+px4_instance))\n"
+             '[ "$px4_instance" -gt 9 ] && udp_offboard_port_remote=14549 # use the same ports for more than 10\n'
+             "mavlink start -x -u $udp_offboard_port_local -m onboard -o $udp_offboard_port_remote\n")
+    own = own_offboard_rc(stock)
+    assert "14549" not in own and own == stock.replace(stock.splitlines(True)[2], "")
+    for i in (9, 30, 39):  # what sh computes from the copy: 14540 + i, never the shared 14549
+        out = subprocess.run(["sh", "-c", own.replace("mavlink start", "echo"), "sh"], capture_output=True, text=True,
+                             env={"px4_instance": str(i), "PATH": "/usr/bin:/bin"}).stdout
+        assert out.split()[-1] == str(14540 + i)
+
+
+def test_px4_finds_the_run_folders_rc_mavlink_first(tmp_path):
+    from sim_bridge.px4sitl.process import _lay_out_bin
+
+    root = fake_build(tmp_path, "exit 0")
+    (root / "etc" / "init.d-posix" / "px4-rc.mavlink").write_text(
+        '[ "$px4_instance" -gt 9 ] && udp_offboard_port_remote=14549\necho $udp_offboard_port_remote\n')
+    bin_dir = tmp_path / "run" / "bin"
+    _lay_out_bin(locate_px4(str(root), environ={}), bin_dir)
+    env = px4_environment(Px4Mode.EXTERNAL, {}, bin_dir, base={"PATH": "/usr/bin:/bin"})
+    # as rcS: PATH gets etc/init.d-posix appended, then `. px4-rc.mavlink`
+    out = subprocess.run(["sh", "-c", f'PATH="$PATH:{root}/etc/init.d-posix"; px4_instance=30; '
+                          'udp_offboard_port_remote=14570; . px4-rc.mavlink'], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "14570", out
+
+
+def test_instance_range_is_checked(tmp_path):
+    from sim_bridge.px4sitl.process import INSTANCE_MAX
+
+    with InstanceLock(30, INSTANCE_MAX, lock_dir=tmp_path) as lk:
+        assert 30 <= lk.index <= INSTANCE_MAX
+    for bad in ((5, 4), (-1, 3), (30, INSTANCE_MAX + 1), (1.5, 3)):
+        with pytest.raises(UserError, match="PX4 instance range"):
+            InstanceLock(*bad, lock_dir=tmp_path)
