@@ -7,7 +7,7 @@ from typing import Sequence
 from arq_contracts.cli import CliParser, add_handler, add_verbosity, run_cli
 from arq_contracts.cli_checks import integer, nonempty, number, number_list, out_dir, out_file, positive, seed
 from arq_experiments import limits
-from arq_experiments.grid import WORKERS_MAX
+from arq_experiments.grid import PX4_INSTANCES, WORKERS_MAX
 
 ROBOT_HELP = "which robot: arq (compliant arms, Hall sensors) or quad (its rigid twin)"
 SEED_HELP = "random seed (noise of the IMU, motion capture and Hall sensors), 0 .. 2**32-1"
@@ -125,6 +125,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="local worker processes (default: one per core)")
     where.add_argument("--scheduler", metavar="ADDRESS", type=nonempty,
                        help="a running Dask scheduler instead, e.g. tcp://10.0.0.5:8786 (its workers fly the trials)")
+    sw.add_argument("--px4", metavar="DIR", type=nonempty,
+                    help="with autopilot = \"px4\" in the spec: the PX4 SITL build folder (bin/px4 + etc/) on every "
+                         "worker, in place of the spec's px4_dir (default $ARQ_PX4_DIR)")
+    sw.add_argument("--px4-instances", metavar=("FIRST", "LAST"), nargs=2, type=integer(0),
+                    help="with autopilot = \"px4\": the PX4 instance indices the trials may take on each machine, "
+                         f"in place of the spec's px4_instances (default {PX4_INSTANCES[0]} {PX4_INSTANCES[1]})")
     sw.add_argument("--json", action="store_true", help=JSON_HELP)
     add_handler(sw, "arq_experiments.sweep:cli_sweep")
 

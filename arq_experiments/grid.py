@@ -42,6 +42,10 @@ WALL_ANGLE_DEG = (-45.0, 45.0)
 WORLD_WALL = "wall"
 WORKERS_MAX = 64
 SEEDS_MAX = 1000
+#: PX4 instance indices a grid's or a sweep's PX4 trials take (sim_bridge.px4sitl's lock hands each its own):
+#: clear of the tests' 1..9; not 10, whose companion port 14540+10 = 14550 is where every PX4's GCS link
+#: (and QGroundControl) talks
+PX4_INSTANCES = (11, 39)
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,9 @@ class TrialSpec:
     #: the PX4 SITL build folder on the machine that flies the trial (None: $ARQ_PX4_DIR there); a
     #: location, not a coordinate
     px4_dir: str | None = field(default=None, compare=False, repr=False)
+    #: the PX4 instance indices (first, last) this trial may take on its machine (None: PX4_INSTANCES); a
+    #: location too
+    px4_instances: tuple[int, int] | None = field(default=None, compare=False, repr=False)
 
     def coords(self) -> dict:
         """The cell's coordinates (JSON-ready; params as a dict; the walls are named by `world`)."""
@@ -130,6 +137,7 @@ class Grid:
     worlds: tuple[tuple[str, tuple | None], ...] = ((WORLD_WALL, None),)
     autopilots: tuple[str, ...] = ("emulated",)
     px4_dir: str | None = None
+    px4_instances: tuple[int, int] | None = None
 
     def trials(self) -> list[TrialSpec]:
         """Every trial of the grid, validated first (a bad grid fails here, before any trial is flown)."""
@@ -141,7 +149,8 @@ class Grid:
             for k in range(self.seeds):
                 out.append(TrialSpec(robot, float(v), float(pitch), self.seed0 + k, float(yaw), fr,
                                      None if mu is None else float(mu), tuple(sorted(prm.items())),
-                                     float(wa), wname, walls, ap, self.px4_dir if ap == "px4" else None))
+                                     float(wa), wname, walls, ap, self.px4_dir if ap == "px4" else None,
+                                     self.px4_instances if ap == "px4" else None))
         return out
 
     def validate(self) -> None:
@@ -160,8 +169,14 @@ class Grid:
                 raise UserError(f"grid: autopilot must be one of {', '.join(AUTOPILOTS)}, got {ap!r}")
         if "px4" in self.autopilots:
             from sim_bridge.px4sitl.locate import locate_px4
+            from sim_bridge.px4sitl.process import INSTANCE_MAX, check_instance_range
 
             locate_px4(self.px4_dir)  # no PX4 build here: one line before any trial
+            try:
+                check_instance_range(*(self.px4_instances or PX4_INSTANCES))
+            except (TypeError, UserError):
+                raise UserError(f"grid: px4_instances must be two integers 0 <= first <= last <= {INSTANCE_MAX}, "
+                                f"got {self.px4_instances!r}") from None
         _check_range("speed_m_s", self.speeds_m_s, *COLLISION_SPEED_M_S)
         _check_range("pitch_deg", self.pitches_deg, *COLLISION_ANGLE_DEG)
         _check_range("yaw_deg", self.yaws_deg, *YAW_DEG)
@@ -190,7 +205,9 @@ def run_trial(spec: TrialSpec) -> dict:
     trial = fly(spec.robot, spec.speed_m_s, spec.pitch_deg, spec.seed, friction=spec.friction,
                 wall_mu=spec.wall_mu, world=spec.trial_world(), yaw_deg=spec.yaw_deg,
                 params=dict(spec.params) or None,
-                **({"autopilot": "px4", "px4_dir": spec.px4_dir} if spec.autopilot == "px4" else {}))
+                **({"autopilot": "px4", "px4_dir": spec.px4_dir,
+                    "px4_options": {"instances": tuple(spec.px4_instances or PX4_INSTANCES)}}
+                   if spec.autopilot == "px4" else {}))
     row = {**spec.coords(), **trial_detail(trial)}
     row["trial_id"] = spec.trial_id()
     row["wall_s"] = time.perf_counter() - t0

@@ -29,6 +29,7 @@ import socket
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Sequence
 
 from arq_contracts.errors import UserError
@@ -314,7 +315,11 @@ def cli_sweep(args: argparse.Namespace) -> int:
     from arq_contracts.cli import print_json
     from arq_experiments.sweep_spec import load_spec
 
-    spec = load_spec(args.spec)  # a bad spec fails here, before a cluster starts
+    px4 = getattr(args, "px4", None)
+    inst = getattr(args, "px4_instances", None)
+    # a bad spec, PX4 folder or instance range fails here, before a cluster starts
+    spec = load_spec(args.spec, px4_dir=str(Path(px4).expanduser().absolute()) if px4 else None,
+                     px4_instances=tuple(inst) if inst else None)
     # for good in this process: the client's reconnect tracebacks can come after run_sweep returned (imported
     # first: importing distributed sets its loggers' levels from its config)
     import distributed  # noqa: F401

@@ -15,6 +15,7 @@ Format (docs/sweeps.md has the reference):
     world = "wall"                 # the paper's wall, or walls TOML files (paths relative to the spec)
     autopilot = "emulated"         # emulated | px4 (real PX4 SITL, one instance per trial), or both
     px4_dir = "/opt/px4-sitl"      # with px4: the build folder on every worker (default: $ARQ_PX4_DIR there)
+    px4_instances = [11, 39]       # with px4: the PX4 instance indices the trials may take on each machine
 
     [params]                       # robot-parameter overrides for every robot: RobotParams field = value(s)
     mass_kg = ...
@@ -37,7 +38,7 @@ from pathlib import Path
 
 from arq_contracts.cli_checks import SEED_MAX, parse_toml_bytes, read_regular_file
 from arq_contracts.errors import UserError
-from arq_experiments.grid import AUTOPILOTS, ROBOTS, SEEDS_MAX, WORLD_WALL, Grid, TrialSpec
+from arq_experiments.grid import AUTOPILOTS, PX4_INSTANCES, ROBOTS, SEEDS_MAX, WORLD_WALL, Grid, TrialSpec
 from arq_experiments.limits import FRICTION_LAWS, WALL_MU_MAX
 
 #: a sweep larger than this is a typo (a seeds or an axis too many)
@@ -47,7 +48,7 @@ GRID_KEYS = {
     "robot": ("str", True), "speed_m_s": ("num", True), "pitch_deg": ("num", True),
     "seeds": ("int", False), "seed0": ("int", False), "yaw_deg": ("num", False), "wall_angle_deg": ("num", False),
     "friction": ("str", False), "wall_mu": ("num", False), "world": ("str", False), "autopilot": ("str", False),
-    "px4_dir": ("str", False),
+    "px4_dir": ("str", False), "px4_instances": ("pair", False),
 }
 
 
@@ -150,8 +151,22 @@ def _worlds(names: list[str], spec_dir: Path, where: str) -> tuple:
     return tuple(out)
 
 
-def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None) -> SweepSpec:
-    """A parsed TOML document -> SweepSpec; UserError naming the spec file and the key on bad input."""
+def _instances(v, what: str) -> tuple[int, int]:
+    from sim_bridge.px4sitl.process import INSTANCE_MAX
+
+    if not (isinstance(v, (list, tuple)) and len(v) == 2 and all(isinstance(x, int) and not isinstance(x, bool)
+                                                                 for x in v) and 0 <= v[0] <= v[1] <= INSTANCE_MAX):
+        raise UserError(f"{what} must be two integers first <= last in [0, {INSTANCE_MAX}], got "
+                        f"{list(v) if isinstance(v, tuple) else v!r}")
+    return int(v[0]), int(v[1])
+
+
+def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None, px4_dir: str | None = None,
+               px4_instances: tuple[int, int] | None = None) -> SweepSpec:
+    """A parsed TOML document -> SweepSpec; UserError naming the spec file and the key on bad input.
+
+    px4_dir, px4_instances: the command line's --px4 DIR and --px4-instances FIRST LAST, which take
+    the place of the spec's px4_dir and px4_instances (they need a PX4 trial in the spec too)."""
     where = f"SPEC.toml {path}"
     unknown = sorted(set(doc) - {"grid", "params"})
     if unknown:
@@ -166,7 +181,8 @@ def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None)
     for k, (_, required) in GRID_KEYS.items():
         if required and k not in grid:
             raise UserError(f"{where_g}: needs {k}")
-    ax = {k: _axis(grid, k, kind, where_g) for k, (kind, _) in GRID_KEYS.items() if kind != "int" and k in grid}
+    ax = {k: _axis(grid, k, kind, where_g) for k, (kind, _) in GRID_KEYS.items()
+          if kind not in ("int", "pair") and k in grid}
     seeds = _int(grid, "seeds", 1, SEEDS_MAX, where_g) if "seeds" in grid else 1
     seed0 = _int(grid, "seed0", 0, SEED_MAX, where_g) if "seed0" in grid else 0
     if seed0 + seeds - 1 > SEED_MAX:
@@ -175,14 +191,22 @@ def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None)
     for ap in autopilots:
         if ap not in AUTOPILOTS:
             raise UserError(f"{where_g}: autopilot must be one of {', '.join(AUTOPILOTS)}, got {ap!r}")
-    px4_dir = ax.pop("px4_dir", [None])
-    if len(px4_dir) != 1:
+    spec_px4 = ax.pop("px4_dir", [None])
+    if len(spec_px4) != 1:
         raise UserError(f"{where_g}: px4_dir is one folder, got {grid['px4_dir']!r}")
-    px4_dir = px4_dir[0]
-    if px4_dir is not None and not Path(px4_dir).is_absolute():
-        px4_dir = str((spec_dir or Path(".")) / px4_dir)
-    if px4_dir is not None and "px4" not in autopilots:
+    spec_px4 = spec_px4[0]
+    if spec_px4 is not None and not Path(spec_px4).is_absolute():
+        spec_px4 = str((spec_dir or Path(".")) / spec_px4)
+    if spec_px4 is not None and "px4" not in autopilots:
         raise UserError(f"{where_g}: px4_dir goes with autopilot = \"px4\"")
+    spec_inst = _instances(grid["px4_instances"], f"{where_g}: px4_instances") if "px4_instances" in grid else None
+    if spec_inst is not None and "px4" not in autopilots:
+        raise UserError(f"{where_g}: px4_instances goes with autopilot = \"px4\"")
+    if (px4_dir is not None or px4_instances is not None) and "px4" not in autopilots:
+        raise UserError(f"{where_g}: --px4 and --px4-instances go with autopilot = \"px4\" in the spec")
+    px4_dir = px4_dir if px4_dir is not None else spec_px4
+    px4_instances = (_instances(px4_instances, "--px4-instances") if px4_instances is not None
+                     else spec_inst or PX4_INSTANCES)
     for r in ax["robot"]:
         if r not in ROBOTS:
             raise UserError(f"{where_g}: robot must be one of {', '.join(ROBOTS)}, got {r!r}")
@@ -212,7 +236,8 @@ def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None)
                  yaws_deg=tuple(ax.get("yaw_deg", [0.0])), frictions=tuple(ax.get("friction", ["coulomb"])),
                  wall_mus=tuple(ax.get("wall_mu", [None])), params=_variants(common, own, robot, where), seeds=seeds,
                  seed0=seed0, wall_angles_deg=tuple(ax.get("wall_angle_deg", [0.0])), worlds=worlds,
-                 autopilots=tuple(autopilots), px4_dir=px4_dir)
+                 autopilots=tuple(autopilots), px4_dir=px4_dir,
+                 px4_instances=px4_instances if "px4" in autopilots else None)
         n = math.prod(len(getattr(g, f)) for f in ("speeds_m_s", "pitches_deg", "yaws_deg", "frictions", "wall_mus",
                                                    "params", "wall_angles_deg", "worlds", "autopilots")) * seeds
         if len(trials) + n > MAX_TRIALS:
@@ -220,7 +245,8 @@ def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None)
         try:
             trials.extend(g.trials())
         except UserError as exc:
-            msg = str(exc).removeprefix("grid: ").replace("pass --px4 DIR or set", "give [grid] px4_dir or set")
+            msg = str(exc).removeprefix("grid: ").replace("pass --px4 DIR or set",
+                                                           "give [grid] px4_dir, pass --px4 DIR or set")
             raise UserError(f"{where}: {msg}") from None
     varying = {k: v for k, v in ax.items() if len(v) > 1}
     if seeds > 1:
@@ -228,8 +254,9 @@ def parse_spec(doc: dict, path: str = "SPEC.toml", spec_dir: Path | None = None)
     return SweepSpec(tuple(trials), path, "", varying)
 
 
-def load_spec(path: str) -> SweepSpec:
-    """Read, parse and check SPEC.toml (one-line UserError on any problem, before any trial is flown)."""
+def load_spec(path: str, px4_dir: str | None = None, px4_instances: tuple[int, int] | None = None) -> SweepSpec:
+    """Read, parse and check SPEC.toml (one-line UserError on any problem, before any trial is flown);
+    px4_dir and px4_instances: the command line's (parse_spec)."""
     what = f"SPEC.toml {path!r}"
     try:
         raw = read_regular_file(path, what)
@@ -237,5 +264,5 @@ def load_spec(path: str) -> SweepSpec:
         raise UserError(f"{what} not found") from None
     except OSError as exc:
         raise UserError(f"{what}: {exc.strerror or exc}") from None
-    spec = parse_spec(parse_toml_bytes(raw, what), path, Path(path).parent)
+    spec = parse_spec(parse_toml_bytes(raw, what), path, Path(path).parent, px4_dir, px4_instances)
     return SweepSpec(spec.trials, spec.path, hashlib.sha256(raw).hexdigest(), spec.axes, raw)

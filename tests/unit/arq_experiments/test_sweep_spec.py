@@ -86,6 +86,7 @@ def test_a_walls_file_world_is_named_by_its_content(tmp_path):
     (MINIMAL + "autopilot = ['emulated', 'px4']\npx4_dir = 'no-such-px4'\n", "PX4 folder .*no-such-px4' does not exist"),
     (MINIMAL + "px4_dir = '/opt/px4'\n", "px4_dir goes with autopilot"),
     (MINIMAL + "autopilot = 'ardupilot'\n", "autopilot must be one of emulated, px4"),
+    (MINIMAL + "px4_instances = [30, 39]\n", "px4_instances goes with autopilot"),
     (MINIMAL + "world = 'empty'\n", "need a wall"),
     (MINIMAL + "world = 'nope.toml'\n", "not found"),
     (MINIMAL + "[params]\nk_l = [1.0]\n", "unknown robot parameter k_l"),
@@ -106,7 +107,7 @@ def test_a_bad_spec_fails_with_one_line_naming_the_cause(tmp_path, text, words):
 
 def test_px4_without_a_build_says_where_to_give_one(tmp_path, monkeypatch):
     monkeypatch.delenv("ARQ_PX4_DIR", raising=False)
-    with pytest.raises(UserError, match=r"no PX4 SITL build given: give \[grid\] px4_dir or set ARQ_PX4_DIR"):
+    with pytest.raises(UserError, match=r"no PX4 SITL build given: give \[grid\] px4_dir, pass --px4 DIR or set ARQ_PX4_DIR"):
         load_spec(_write(tmp_path, MINIMAL + "autopilot = 'px4'\n"))
 
 
@@ -124,6 +125,53 @@ def test_the_autopilot_is_an_axis_and_enters_the_identity_only_when_px4(tmp_path
     assert len(emu) == len(px4) == 16 and {t.px4_dir for t in px4} == {str(build)} and {t.px4_dir for t in emu} == {None}
     assert emu[0].trial_id() == TrialSpec("arq", 2.0, 0.0, 0).trial_id()  # as before the axis existed
     assert {t.trial_id() for t in emu}.isdisjoint(t.trial_id() for t in px4)
+
+
+def _fake_px4(root):
+    (root / "bin").mkdir(parents=True)
+    (root / "etc" / "init.d-posix").mkdir(parents=True)
+    (root / "etc" / "init.d-posix" / "rcS").write_text("")
+    (root / "bin" / "px4-alias.sh").write_text("")
+    (root / "bin" / "px4").write_text("#!/bin/sh\n")
+    (root / "bin" / "px4").chmod(0o755)
+    return root
+
+
+PX4_SPEC = "[grid]\nrobot = 'arq'\nspeed_m_s = 2.0\npitch_deg = 0.0\nseeds = 2\nautopilot = 'px4'\n"
+
+
+def test_px4_trials_take_instances_clear_of_the_tests_and_the_gcs_port(tmp_path, monkeypatch):
+    monkeypatch.setenv("ARQ_PX4_DIR", str(_fake_px4(tmp_path / "env-px4")))
+    s = load_spec(_write(tmp_path, PX4_SPEC))
+    assert [(t.autopilot, t.px4_dir, t.px4_instances) for t in s.trials] == [("px4", None, (11, 39))] * 2
+    lo, hi = s.trials[0].px4_instances
+    assert lo > 9 and not lo <= 10 <= hi  # the tests' 1..9; 10's companion port is 14550 (every PX4's GCS link)
+    s = load_spec(_write(tmp_path, PX4_SPEC + "px4_instances = [30, 31]\n"))
+    assert {t.px4_instances for t in s.trials} == {(30, 31)}
+    # the instances are a location, not a coordinate: the identity stays
+    assert s.trials[0].trial_id() == load_spec(_write(tmp_path, PX4_SPEC)).trials[0].trial_id()
+
+
+def test_the_command_line_px4_options_take_the_spec_keys_place(tmp_path, monkeypatch):
+    monkeypatch.delenv("ARQ_PX4_DIR", raising=False)
+    cli_build = _fake_px4(tmp_path / "cli-px4")
+    spec = _write(tmp_path, PX4_SPEC + "px4_dir = 'no-such-px4'\npx4_instances = [30, 31]\n")
+    s = load_spec(spec, px4_dir=str(cli_build), px4_instances=(32, 39))  # the spec's folder is never looked at
+    assert {(t.px4_dir, t.px4_instances) for t in s.trials} == {(str(cli_build), (32, 39))}
+    with pytest.raises(UserError, match="PX4 folder .*no-such-px4' does not exist"):
+        load_spec(spec)
+    with pytest.raises(UserError, match=r"--px4 and --px4-instances go with autopilot = \"px4\""):
+        load_spec(_write(tmp_path, MINIMAL, "emu.toml"), px4_dir=str(cli_build))
+
+
+@pytest.mark.parametrize("bad", ["[30]", "[31, 30]", "[30, 40]", "[-1, 3]", "['a', 'b']", "[1.0, 2.0]", "30"])
+def test_a_bad_px4_instance_range_is_one_line(tmp_path, monkeypatch, bad):
+    monkeypatch.setenv("ARQ_PX4_DIR", str(_fake_px4(tmp_path / "px4")))
+    with pytest.raises(UserError, match=r"px4_instances must be two integers first <= last in \[0, 39\]") as err:
+        load_spec(_write(tmp_path, PX4_SPEC + f"px4_instances = {bad}\n"))
+    assert "\n" not in str(err.value)
+    with pytest.raises(UserError, match=r"--px4-instances must be two integers first <= last in \[0, 39\], got \[5, 4\]"):
+        load_spec(_write(tmp_path, PX4_SPEC), px4_instances=(5, 4))
 
 
 def test_a_missing_or_binary_spec_file(tmp_path):
