@@ -1,10 +1,15 @@
-"""`arq-sim sweep` with `autopilot = "px4"`: a trial on real PX4 SITL (its own instance on the worker), and
-no PX4 or worker process left after a kill -9 of the driver mid-trial."""
+"""`arq-sim sweep` with `autopilot = "px4"`: a trial on real PX4 SITL (its own instance on the worker), two
+workers each with its own PX4, a PX4 killed mid-trial recorded as that trial's error, and no PX4 or worker
+process left after the sweep or after a kill -9 of the driver mid-trial.
+
+The PX4s take instance indices 30..39 (px4_instances): clear of the other PX4 tests' 1..9, and of other users
+of this machine."""
 import json
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -17,10 +22,105 @@ pytestmark = [pytest.mark.px4, pytest.mark.slow]
 BIN = Path(sys.executable).parent
 
 
-def _spec(tmp_path: Path, px4_root: Path) -> Path:
+INSTANCES = range(30, 40)
+
+
+def _spec(tmp_path: Path, px4_root: Path, robot: str = "quad", seeds: int = 1) -> Path:
     p = tmp_path / "spec.toml"
-    p.write_text(f'[grid]\nrobot = "quad"\nspeed_m_s = 2.0\npitch_deg = 0.0\nautopilot = "px4"\npx4_dir = "{px4_root}"\n')
+    p.write_text(f'[grid]\nrobot = "{robot}"\nspeed_m_s = 2.0\npitch_deg = 0.0\nseeds = {seeds}\nautopilot = "px4"\n'
+                 f'px4_dir = "{px4_root}"\npx4_instances = [{INSTANCES[0]}, {INSTANCES[-1]}]\n')
     return p
+
+
+def _instance(p: psutil.Process) -> int | None:
+    """The -i argument of a px4 command line (None: gone, or not PX4)."""
+    try:
+        cmd = p.cmdline()
+    except psutil.Error:
+        return None
+    return int(cmd[cmd.index("-i") + 1]) if "-i" in cmd[:-1] else None
+
+
+def _our_px4s() -> list[psutil.Process]:
+    """Every running PX4 with an instance index of ours (any parent: a PX4 left behind has lost its own)."""
+    out = []
+    for p in psutil.process_iter(["name"]):
+        try:
+            if p.info["name"] == "px4" and p.status() != psutil.STATUS_ZOMBIE and _instance(p) in INSTANCES:
+                out.append(p)
+        except psutil.Error:
+            pass
+    return out
+
+
+class _Px4Watch:
+    """Samples the driver's px4 descendants while it runs: {pid: instance} and the most seen alive at once."""
+
+    def __init__(self, driver_pid: int):
+        self.seen: dict[int, int | None] = {}
+        self.most_at_once = 0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, args=(driver_pid,), daemon=True)
+        self._t.start()
+
+    def _run(self, pid: int) -> None:
+        while not self._stop.is_set():
+            try:
+                kids = [k for k in psutil.Process(pid).children(recursive=True) if k.name() == "px4"]
+            except psutil.Error:
+                return
+            alive = {k.pid: _instance(k) for k in kids}
+            self.seen.update({k: i for k, i in alive.items() if i is not None})
+            self.most_at_once = max(self.most_at_once, len(alive))
+            time.sleep(0.2)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._t.join(5)
+
+
+def test_two_workers_fly_on_their_own_px4_and_leave_none(px4_build, tmp_path):
+    """ARQ 2 m/s 0 deg, seeds 0-1, on 2 workers: each trial on a PX4 of its own, rows complete, no PX4 left."""
+    out = tmp_path / "out"
+    driver = subprocess.Popen([str(BIN / "arq-sim"), "sweep", str(_spec(tmp_path, px4_build.root, "arq", seeds=2)),
+                               "--out", str(out), "--workers", "2", "--json", "-q"], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, start_new_session=True)
+    watch = _Px4Watch(driver.pid)
+    try:
+        stdout, stderr = driver.communicate(timeout=300)
+    finally:
+        watch.stop()
+        if driver.poll() is None:
+            driver.kill()
+    assert driver.returncode == 0, stderr
+    summary = json.loads(stdout)
+    assert (summary["trials_done"], summary["trials_failed"], summary["workers"]) == (2, 0, 2)
+    rows = sorted(sweep_store.iter_rows(out), key=lambda r: r["seed"])
+    assert [(r["robot"], r["speed_m_s"], r["pitch_deg"], r["seed"]) for r in rows] == [("arq", 2.0, 0.0, 0),
+                                                                                      ("arq", 2.0, 0.0, 1)]
+    for r in rows:
+        assert r["autopilot"] == "px4" and r["error"] is None, r["error"]
+        assert isinstance(r["success"], bool) and isinstance(r["success_strict"], bool)
+        assert set(r["criteria"]) and all(isinstance(v, bool) for v in r["criteria"].values())
+        assert r["detector"] == "hall" and r["contact_speed_m_s"] > 1.0 and r["a_max_m_s2"] > 0
+    # a PX4 identity of its own: never an emulated trial's
+    assert len({r["trial_id"] for r in rows}) == 2
+    assert len(watch.seen) >= 2 and set(watch.seen.values()) <= set(INSTANCES), watch.seen
+    if watch.most_at_once >= 2:  # side by side (the usual case): the lock gave them different indices
+        assert len(set(watch.seen.values())) >= 2, watch.seen
+    assert not _still_running(watch.seen) and not _our_px4s(), _our_px4s()
+
+
+def _still_running(pids) -> list[int]:
+    """The pids that still run (a zombie has exited: its parent, gone, cannot reap it yet)."""
+    left = []
+    for pid in pids:
+        try:
+            if psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
+                left.append(pid)
+        except psutil.NoSuchProcess:
+            pass
+    return left
 
 
 def test_a_sweep_trial_on_px4(px4_build, tmp_path):
