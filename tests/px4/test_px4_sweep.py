@@ -156,3 +156,30 @@ def test_kill_9_of_the_driver_leaves_no_px4(px4_build, tmp_path):
     while any(k.is_running() and k.status() != psutil.STATUS_ZOMBIE for k in kids):
         assert time.monotonic() - t0 < 30, [k for k in kids if k.is_running()]
         time.sleep(0.3)
+
+
+def test_a_px4_killed_mid_trial_is_that_trials_error_and_the_sweep_goes_on(px4_build, tmp_path):
+    out = tmp_path / "out"
+    driver = subprocess.Popen([str(BIN / "arq-sim"), "sweep", str(_spec(tmp_path, px4_build.root, "quad", seeds=2)),
+                               "--out", str(out), "--workers", "1", "--json", "-q"], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        t0, px4 = time.monotonic(), []
+        while not px4:
+            assert time.monotonic() - t0 < 180, "no PX4 process started"
+            time.sleep(0.2)
+            px4 = [k for k in psutil.Process(driver.pid).children(recursive=True) if k.name() == "px4"]
+        time.sleep(3.0)  # booted (about 1-2 s) and flying
+        px4[0].kill()
+        stdout, stderr = driver.communicate(timeout=300)
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+    assert driver.returncode == 1, stderr  # the sweep finished, with a failed trial
+    summary = json.loads(stdout)
+    assert (summary["trials_done"], summary["trials_failed"]) == (1, 1)
+    failed, flown = sorted(sweep_store.iter_rows(out), key=lambda r: r["error"] is None)
+    assert failed["autopilot"] == "px4" and failed["error"].startswith("Px4Error: PX4 (instance 3"), failed["error"]
+    assert "\n" not in failed["error"] and failed["success"] is None
+    assert flown["error"] is None and flown["seed"] != failed["seed"] and isinstance(flown["success"], bool)
+    assert not _our_px4s(), _our_px4s()
