@@ -6,6 +6,7 @@ The PX4s take instance indices 30..39 (px4_instances): clear of the other PX4 te
 of this machine."""
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -156,6 +157,7 @@ def test_kill_9_of_the_driver_leaves_no_px4(px4_build, tmp_path):
     while any(k.is_running() and k.status() != psutil.STATUS_ZOMBIE for k in kids):
         assert time.monotonic() - t0 < 30, [k for k in kids if k.is_running()]
         time.sleep(0.3)
+    assert not _our_px4s(), _our_px4s()
 
 
 def test_a_px4_killed_mid_trial_is_that_trials_error_and_the_sweep_goes_on(px4_build, tmp_path):
@@ -179,7 +181,7 @@ def test_a_px4_killed_mid_trial_is_that_trials_error_and_the_sweep_goes_on(px4_b
     summary = json.loads(stdout)
     assert (summary["trials_done"], summary["trials_failed"]) == (1, 1)
     failed, flown = sorted(sweep_store.iter_rows(out), key=lambda r: r["error"] is None)
-    assert failed["autopilot"] == "px4" and failed["error"].startswith("Px4Error: PX4 (instance 3"), failed["error"]
+    assert failed["autopilot"] == "px4" and re.match(r"Px4Error: PX4 \(instance 3\d, ", failed["error"]), failed["error"]
     assert "\n" not in failed["error"] and failed["success"] is None
     assert flown["error"] is None and flown["seed"] != failed["seed"] and isinstance(flown["success"], bool)
     assert not _our_px4s(), _our_px4s()
