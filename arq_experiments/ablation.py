@@ -57,6 +57,8 @@ class Switch:
     rate_max_deg_s: float | None = None
     #: max thrust per motor from "maximum payload" read as carried on top of the battery (per robot)
     payload_over_battery: bool = False
+    #: the companion's state source (collision.run_trial's companion_state; None: the default, the autopilot's)
+    companion_state: str | None = None
 
 
 SWITCHES: dict[str, Switch] = {s.key: s for s in (
@@ -86,6 +88,11 @@ SWITCHES: dict[str, Switch] = {s.key: s for s in (
            "Table I's maximum payload read as carried in addition to the battery: f_max = (m + battery + "
            "payload) g / 4 (ARQ T/W 1.98, Quad 2.35; the default reading counts the battery in the payload)",
            payload_over_battery=True),
+    Switch("companion_on_mocap", "estimator realism", "companion's controller on motion capture (p, v, yaw)",
+           "the paper (Section IV: the controller \"reads estimated current states (p, v, psi)\"; Section V: \"the "
+           "project relies on motion capture for state estimation\"): the 200 Hz mocap stream, 5 ms latency, fed "
+           "to the companion's controller and recovery; tilt and rates from the autopilot",
+           companion_state="mocap"),
 )}
 
 #: Rows of the table: a label and the switches on top of the emulator's default.
@@ -132,6 +139,8 @@ def switch_config(robot: str, keys: Sequence[str]) -> dict:
             kw["friction"] = s.friction
         if s.wall_mu is not None:
             kw["wall_mu"] = s.wall_mu
+        if s.companion_state is not None:
+            kw["companion_state"] = s.companion_state
         est_kind = s.estimator or est_kind
         cutoff = s.gyro_cutoff_hz or cutoff
         rate = s.rate_max_deg_s or rate

@@ -104,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall friction coefficient (default: Table II's 0.8)")
     c.add_argument("--world", metavar="wall|FILE", type=nonempty,
                    help="wall (default): the paper's wall at x = 2.75 m; FILE: a walls TOML (the approach still flies +x to x = 2.75 m)")
+    c.add_argument("--companion-state", choices=limits.COMPANION_STATES, default="autopilot",
+                   help="where the companion's controller and recovery take position, velocity and yaw from: the "
+                        "autopilot's estimate (default) or the motion-capture stream ([estimation].state_source)")
     _autopilot_args(c)
     add_handler(c, "arq_experiments.collision:cli_collision")
     for name, helptext in (("step", "step-setpoint test (Table IV)"), ("circle", "circle tracking (Table IV)")):

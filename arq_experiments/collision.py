@@ -35,7 +35,8 @@ from companion.config import default_config
 from companion.control.trajectory import WallApproach
 from arq_contracts.errors import UserError
 from arq_contracts.types import GRAVITY_M_S2
-from arq_experiments.limits import COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S, FRICTION_LAWS, TRIALS, WALL_MU_MAX
+from arq_experiments.limits import (COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S, COMPANION_STATES, FRICTION_LAWS, TRIALS,
+                                    WALL_MU_MAX)
 from arq_experiments.runner import LockstepRun
 
 WALL_X_M = 2.75
@@ -194,8 +195,13 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
               friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
               yaw_deg: float = 0.0, params: dict | None = None, autopilot: str = "emulated",
               px4_dir: str | None = None, observe=None, px4_run_dir: str | None = None,
-              px4_options: dict | None = None, **world_kw) -> Trial:
+              px4_options: dict | None = None, companion_state: str = "autopilot", **world_kw) -> Trial:
     """One trial against the wall with `friction` law and `wall_mu` (None: Table II's 0.8).
+
+    companion_state: where the companion's controller and recovery take their state from
+    (limits.COMPANION_STATES, the companion's [estimation].state_source): "autopilot" (its estimate) or
+    "mocap" (the motion-capture stream: on the emulated autopilot the world publishes it, on PX4 the
+    companion's relay forwards it).
 
     yaw_deg: the robot's heading relative to the wall's normal (0: two cages meet the wall, as in the
     paper). params: robot-parameter overrides, RobotParams field -> value (e.g. {"k_l_N_m": 3e3});
@@ -213,12 +219,17 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         raise UserError(f"--angle must be in [{a_lo:g}, {a_hi:g}] deg, got {angle}")
     if not (math.isfinite(yaw_deg) and -180.0 <= yaw_deg <= 180.0):
         raise UserError(f"yaw must be in [-180, 180] deg, got {yaw_deg}")
+    if companion_state not in COMPANION_STATES:
+        raise UserError(f"--companion-state must be one of {', '.join(COMPANION_STATES)}, got {companion_state!r}")
     walls = trial_walls(friction, wall_mu, world)
     robot_params, vehicle = robot_overrides(robot, params)
     plan_x, start_x = plan_for(robot, speed, angle, yaw_deg=yaw_deg, robot_params=robot_params)
+    sections = {"vehicle": vehicle} if vehicle else {}
+    if companion_state != "autopilot":
+        sections["estimation"] = {"state_source": companion_state}
     cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
                                          "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x},
-                         **({"vehicle": vehicle} if vehicle else {}))
+                         **sections)
     if params:
         world_kw["params"] = robot_params
     if yaw_deg:
@@ -396,15 +407,19 @@ def _settle_time(t_rel: np.ndarray, ok: np.ndarray) -> float | None:
 def collision_experiment(robot: str, speed: float, angle: float, trials: int, seed: int = 0,
                          keep_first_trace: bool = False, friction: str = "coulomb",
                          wall_mu: float | None = None, world: list | None = None, autopilot: str = "emulated",
-                         px4_dir: str | None = None, estimator: str | None = None) -> tuple[dict, list[Trial]]:
+                         px4_dir: str | None = None, estimator: str | None = None,
+                         companion_state: str = "autopilot") -> tuple[dict, list[Trial]]:
     """`trials` seeded trials (seed, seed+1, ...) -> (docs/architecture.md s.6 JSON summary + "friction", "wall_mu"; trials).
 
-    estimator: the emulated autopilot's (limits.ESTIMATORS; None: the world's default)."""
+    estimator: the emulated autopilot's (limits.ESTIMATORS; None: the world's default).
+    companion_state: the companion's state source (run_trial)."""
     from sim_bridge.dynamics.params import MU  # Table II
 
     if not TRIALS[0] <= trials <= TRIALS[1]:
         raise UserError(f"--trials must be in [{TRIALS[0]}, {TRIALS[1]}], got {trials}")
     trial_walls(friction, wall_mu, world)  # bad --friction/--wall-mu: fail before the first trial is flown
+    if companion_state not in COMPANION_STATES:
+        raise UserError(f"--companion-state must be one of {', '.join(COMPANION_STATES)}, got {companion_state!r}")
     if autopilot == "px4":
         from sim_bridge.px4sitl.locate import locate_px4
 
@@ -412,7 +427,7 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
     world_kw = estimator_option(estimator, autopilot)
     results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
                          friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir,
-                         **world_kw)
+                         companion_state=companion_state, **world_kw)
                for k in range(trials)]
     succ = sum(r.success for r in results)
     succ_strict = sum(r.success_strict for r in results)
@@ -428,6 +443,7 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         "success_rate_strict": succ_strict / trials,
         "trials_detail": [trial_detail(r) for r in results],
         "autopilot": autopilot,
+        "companion_state": companion_state,
     }
     return summary, results
 
@@ -643,7 +659,8 @@ def cli_collision(args) -> int:
                                             keep_first_trace=bool(args.plots), friction=args.friction,
                                             wall_mu=args.wall_mu, world=collision_world(args.world),
                                             autopilot=getattr(args, "autopilot", "emulated"), px4_dir=getattr(args, "px4", None),
-                                            estimator=getattr(args, "estimator", None))
+                                            estimator=getattr(args, "estimator", None),
+                                            companion_state=getattr(args, "companion_state", "autopilot"))
     if args.plots:
         plot_trial(results[0], args.robot, args.speed, args.angle, args.plots, friction=args.friction,
                    wall_mu=args.wall_mu)

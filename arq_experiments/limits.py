@@ -25,3 +25,5 @@ WALL_X_M = (-1000.0, 1000.0)
 #: "ekf" (the default): IMU-propagated, motion capture fused with delay and gating, as PX4's EKF2;
 #: "mocap": the emulator's earlier estimate, motion capture held between samples.
 ESTIMATORS = ("ekf", "mocap")
+#: --companion-state: where the companion's controller takes its state from ([estimation].state_source)
+COMPANION_STATES = ("autopilot", "mocap")

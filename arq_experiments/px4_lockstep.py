@@ -33,9 +33,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from arq_contracts.errors import UserError
 from arq_contracts.px4 import PX4_COMPONENT_ID, PX4_SYSTEM_ID
-from arq_experiments.runner import LockstepRun
+from arq_experiments.runner import LockstepRun, mocap_relay
 from companion.config import CompanionConfig
-from companion.mocap import BytesMocapSource, MocapConfig, MocapRelay
 from sim_bridge.px4sitl.process import ThreadProbe
 from sim_bridge.px4sitl.session import MocapRoute, Px4Sitl, Px4SitlConfig
 
@@ -208,10 +207,7 @@ def px4_lockstep_run(sitl: Px4Sitl, mission: str, config: CompanionConfig,
     ls = Px4Lockstep(sitl, measure_telemetry_age, mocap_route, probe_senders)
     run = LockstepRun(sitl.cfg.robot, mission, config, physics_hz=sitl.cfg.physics_hz, lockstep=ls)
     if ls.mocap_route is MocapRoute.COMPANION:
-        mc = sitl.cfg.mocap
-        run.companion.mocap = MocapRelay(BytesMocapSource(ls.mocap_out, lambda: ls.t_s, same_clock=True),
-                                         MocapConfig(pos_std_m=mc.pos_noise_m, att_std_rad=mc.att_noise_rad,
-                                                     vel_std_m_s=mc.vel_noise_m_s))
+        run.companion.mocap = mocap_relay(ls, sitl.cfg.mocap)
     return run
 
 

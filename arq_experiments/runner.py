@@ -26,6 +26,7 @@ from companion.core import CompanionCore
 from companion.cycle import CompanionCycle, CycleResult
 from companion.hall.link import HallBytesPort
 from companion.mavlink.session import OffboardSession
+from companion.mocap import BytesMocapSource, MocapConfig, MocapRelay
 from companion.outcome import link_lost_reason
 from sim_bridge.dynamics.state import ARM_LEN, POS, QUAT, VEL
 from companion.safe_landing import LandingReport, airborne
@@ -181,12 +182,20 @@ class LockstepRun:
         self.hall_fault_s = hall_fault_s
         self.land_if_airborne = land_if_airborne
         self.warnings: list[tuple[float, str]] = []  # (t_s, text): every warning the core emitted
+        on_mocap = config.estimation.state_source == "mocap"
+        if on_mocap and lockstep is None:
+            # the companion flies on motion capture: the world publishes the UDP stream PX4 SITL's bridge would
+            from sim_bridge.px4sitl.mocap import MocapStreamConfig
+
+            world_kw.setdefault("mocap_stream", MocapStreamConfig())
         self.ls = lockstep if lockstep is not None else Lockstep(
             robot=robot, walls=walls, seed=seed, physics_hz=physics_hz, start_pos_nwu_m=start_pos_nwu_m, **world_kw)
         self.mavlink = LockstepMavlink(self.ls, config.link.system_id, config.link.component_id)
         self.hall = HallBytesPort(self._hall_bytes, lambda: self.ls.t_s)
         self.companion = CompanionCycle(CompanionCore(config, mission), OffboardSession(self.mavlink.mav, config),
                                         self.mavlink, self.hall)
+        if on_mocap and lockstep is None:
+            self.companion.mocap = mocap_relay(self.ls, self.ls.mocap.cfg)
         self.trace = Trace()
         self.companion_s: list[float] | None = None  # set to [] to time the companion side of each cycle
         self.link_lost: str | None = None  # why the run stopped on link loss (never with the emulated PX4)
@@ -267,6 +276,14 @@ class LockstepRun:
         failures = list(self.session.failures) + ([self.link_lost] if self.link_lost else [])
         return RunResult(self.trace.arrays(), self.core, self.core.summary(), truth.first_contact_t_s,
                          truth.max_body_accel_after_contact_m_s2, failures, landing)
+
+
+def mocap_relay(ls, stream_cfg) -> MocapRelay:
+    """The companion's motion-capture input on a lockstep world's stream (`ls.mocap_out()`, simulated time),
+    its ODOMETRY variances those of the stream's noise (as companion/mocap.py sends them to PX4)."""
+    return MocapRelay(BytesMocapSource(ls.mocap_out, lambda: ls.t_s, same_clock=True),
+                      MocapConfig(pos_std_m=stream_cfg.pos_noise_m, att_std_rad=stream_cfg.att_noise_rad,
+                                  vel_std_m_s=stream_cfg.vel_noise_m_s))
 
 
 class _LockstepClock:

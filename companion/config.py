@@ -131,6 +131,27 @@ class LinkConfig:
 
 
 @dataclass(frozen=True)
+class EstimationConfig:
+    """Where the position controller and the recovery supervisor take their state from (companion/state_source.py).
+
+    autopilot: the autopilot's estimate (LOCAL_POSITION_NED + ATTITUDE_QUATERNION), as before.
+    mocap: position, velocity and yaw from the companion's motion-capture input (`--mocap`), tilt and body
+    rates from the autopilot (the paper: the controller "reads estimated current states (p, v, psi)" and
+    "the project relies on motion capture for state estimation"); falls back to the autopilot's estimate,
+    with a warning, while no pose has arrived for mocap_stale_s.
+    """
+
+    state_source: str = _choice("autopilot", ("autopilot", "mocap"),
+                                "autopilot: PX4's estimate; mocap: p, v, yaw from the motion-capture input")
+    mocap_velocity: str = _choice("stream", ("stream", "difference"),
+                                  "stream: the pose's own velocity where it carries one (else the difference); "
+                                  "difference: always the low-passed difference of successive poses")
+    mocap_vel_cutoff_hz: float = _num(20.0, 1.0, 100.0, "Hz", "first-order low-pass of the differenced velocity")
+    mocap_stale_s: float = _num(0.2, 0.01, 5.0, "s", "no pose for this long -> the autopilot's estimate (warning); "
+                                "PX4 EKF2's EV_MAX_INTERVAL")
+
+
+@dataclass(frozen=True)
 class LogConfig:
     flush_s: float = _num(0.5, 0.05, 1.0, "s", "flush the CSV and .tlog at least this often")
 
@@ -143,6 +164,7 @@ class CompanionConfig:
     mission: MissionConfig = field(default_factory=MissionConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
     log: LogConfig = field(default_factory=LogConfig)
+    estimation: EstimationConfig = field(default_factory=EstimationConfig)
 
     @property
     def detector(self) -> str:
@@ -162,7 +184,7 @@ ROBOT_DEFAULTS: dict[str, dict[str, float]] = {
 
 _SECTION_TYPES = {
     "vehicle": VehicleConfig, "control": ControlConfig, "recovery": RecoveryConfig,
-    "mission": MissionConfig, "link": LinkConfig, "log": LogConfig,
+    "mission": MissionConfig, "link": LinkConfig, "log": LogConfig, "estimation": EstimationConfig,
 }
 
 

@@ -11,6 +11,8 @@ Each step, at the time t_s the caller's clock gives it (companion/clock.py):
     with a motion-capture input (companion/mocap.py), its fresh poses are forwarded to PX4 as
     ODOMETRY, and a pose gone for EKF2_NOAID_TOUT withholds the autopilot's pose from the core
     (so the core's stale-pose rule acts); its warnings and `mocap_age_s` join the step's outputs;
+    with `[estimation].state_source = "mocap"` the core gets its position, velocity and yaw from
+    those poses instead (companion/state_source.py);
  3. if the autopilot has been silent for link_loss_s the step stops here (`link_lost`): no setpoint
     goes out, so PX4's offboard-loss failsafe takes over;
  4. CompanionCore.step(t_s, inputs) decides; its setpoint, its requests and the session's due
@@ -30,7 +32,9 @@ from arq_contracts.types import CoreOutputs, HallLinkCounts, Request, StampedHal
 from companion.clock import Clock
 from companion.core import CompanionCore
 from companion.mavlink.session import OffboardSession
+from arq_contracts.errors import UserError
 from companion.safe_landing import LandingReport, SafeLanding, SafeLandingConfig
+from companion.state_source import MocapStateSelector, StateSource
 from companion.transport import HallPort, MavlinkPort
 
 
@@ -58,10 +62,16 @@ class CompanionCycle:
         self.mavlink = mavlink
         self.hall = hall
         self.mocap = mocap  # a companion.mocap.MocapRelay, or None (the autopilot gets its pose elsewhere)
+        # [estimation].state_source = "mocap": the core flies on the mocap input's state (companion/state_source.py)
+        self.state = None
+        if core.cfg.estimation.state_source == StateSource.MOCAP.value:
+            self.state = MocapStateSelector(core.cfg.estimation)
 
     def open(self, t_s: float, heartbeat=None) -> None:
         """Start the session: fold in the autopilot's first `heartbeat` (if the shell waited for one)
         and request the telemetry streams."""
+        if self.state is not None and self.mocap is None:
+            raise UserError('config [estimation].state_source = "mocap" needs a motion-capture input (--mocap URL)')
         if heartbeat is not None:
             self.session.receive(t_s, heartbeat)
         for m in self.session.stream_requests():
@@ -89,6 +99,10 @@ class CompanionCycle:
         inputs = session.inputs(frames, counts)
         if self.mocap is not None and self.mocap.pose_stale:
             inputs = dataclasses.replace(inputs, vehicle=None)  # PX4 dead-reckoned too long: not a pose
+        if self.state is not None:
+            vehicle, state_warnings = self.state.select(t_s, self.mocap.fresh, inputs.vehicle)
+            inputs = dataclasses.replace(inputs, vehicle=vehicle)
+            mocap_warnings += state_warnings
         t0 = time.perf_counter()
         out = self.core.step(t_s, inputs)
         compute_s = time.perf_counter() - t0

@@ -275,7 +275,8 @@ def encode_odometry(mav, pose: MocapPose, cfg: MocapConfig):
 
 
 class MocapRelay:
-    """Each cycle: `step(t_s, mav)` -> (ODOMETRY messages to send, warnings); `age_s(t_s)`, `pose_stale`."""
+    """Each cycle: `step(t_s, mav)` -> (ODOMETRY messages to send, warnings); `age_s(t_s)`, `pose_stale`;
+    `fresh`: the poses that step forwarded (the state source `[estimation].state_source = "mocap"` reads them)."""
 
     def __init__(self, source: MocapSource, cfg: MocapConfig = MocapConfig()):
         self.source = source
@@ -288,6 +289,7 @@ class MocapRelay:
         self._min_delay_s: float | None = None  # fastest arrival - capture seen (the clocks' offset + latency)
         self._last_seq: int | None = None
         self._t_warn_late = -math.inf
+        self.fresh: list[MocapPose] = []  # the poses the last step forwarded (oldest first)
 
     def age_s(self, t_s: float) -> float | None:
         return None if self.t_last_s is None else t_s - self.t_last_s
@@ -327,8 +329,10 @@ class MocapRelay:
         poses = self.source.poll()
         caps = [p.t_capture_s for p in poses if p.t_capture_s is not None]
         newest = max(caps) if caps else None
+        self.fresh = []
         for p in poses:
             if self._fresh(p, newest, warnings):
+                self.fresh.append(p)
                 msgs.append(encode_odometry(mav, p, self.cfg))
                 self.forwarded += 1
                 self.t_last_s = p.t_s
