@@ -443,7 +443,6 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         "success_rate_strict": succ_strict / trials,
         "trials_detail": [trial_detail(r) for r in results],
         "autopilot": autopilot,
-        "companion_state": companion_state,
     }
     return summary, results
 
