@@ -59,6 +59,8 @@ class Switch:
     payload_over_battery: bool = False
     #: the companion's state source (collision.run_trial's companion_state; None: the default, the autopilot's)
     companion_state: str | None = None
+    #: with companion_state "mocap": where its velocity comes from ([estimation].mocap_velocity)
+    companion_mocap_velocity: str = "stream"
 
 
 SWITCHES: dict[str, Switch] = {s.key: s for s in (
@@ -93,6 +95,11 @@ SWITCHES: dict[str, Switch] = {s.key: s for s in (
            "project relies on motion capture for state estimation\"): the 200 Hz mocap stream, 5 ms latency, fed "
            "to the companion's controller and recovery; tilt and rates from the autopilot",
            companion_state="mocap"),
+    Switch("companion_on_mocap_diff", "estimator realism",
+           "companion's controller on motion capture, velocity differenced from the poses",
+           "as companion_on_mocap, but the velocity a Vicon pose stream gives (none: the companion differences the "
+           "200 Hz poses, low-passed at 20 Hz; docs/companion.md) instead of the stream's own",
+           companion_state="mocap", companion_mocap_velocity="difference"),
 )}
 
 #: Rows of the table: a label and the switches on top of the emulator's default.
@@ -140,7 +147,10 @@ def switch_config(robot: str, keys: Sequence[str]) -> dict:
         if s.wall_mu is not None:
             kw["wall_mu"] = s.wall_mu
         if s.companion_state is not None:
+            if "companion_state" in kw:
+                raise UserError(f"ablation switches {keys} set the companion's state source twice")
             kw["companion_state"] = s.companion_state
+            kw["companion_mocap_velocity"] = s.companion_mocap_velocity
         est_kind = s.estimator or est_kind
         cutoff = s.gyro_cutoff_hz or cutoff
         rate = s.rate_max_deg_s or rate

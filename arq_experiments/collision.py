@@ -195,13 +195,15 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
               friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
               yaw_deg: float = 0.0, params: dict | None = None, autopilot: str = "emulated",
               px4_dir: str | None = None, observe=None, px4_run_dir: str | None = None,
-              px4_options: dict | None = None, companion_state: str = "autopilot", **world_kw) -> Trial:
+              px4_options: dict | None = None, companion_state: str = "autopilot",
+              companion_mocap_velocity: str = "stream", **world_kw) -> Trial:
     """One trial against the wall with `friction` law and `wall_mu` (None: Table II's 0.8).
 
     companion_state: where the companion's controller and recovery take their state from
     (limits.COMPANION_STATES, the companion's [estimation].state_source): "autopilot" (its estimate) or
     "mocap" (the motion-capture stream: on the emulated autopilot the world publishes it, on PX4 the
-    companion's relay forwards it).
+    companion's relay forwards it). companion_mocap_velocity: its [estimation].mocap_velocity ("stream":
+    the stream's own velocity; "difference": the low-passed difference of the poses).
 
     yaw_deg: the robot's heading relative to the wall's normal (0: two cages meet the wall, as in the
     paper). params: robot-parameter overrides, RobotParams field -> value (e.g. {"k_l_N_m": 3e3});
@@ -226,7 +228,7 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     plan_x, start_x = plan_for(robot, speed, angle, yaw_deg=yaw_deg, robot_params=robot_params)
     sections = {"vehicle": vehicle} if vehicle else {}
     if companion_state != "autopilot":
-        sections["estimation"] = {"state_source": companion_state}
+        sections["estimation"] = {"state_source": companion_state, "mocap_velocity": companion_mocap_velocity}
     cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
                                          "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x},
                          **sections)

@@ -26,7 +26,8 @@ def main() -> int:
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--instances", default="20,29", help="PX4 instance index range lo,hi")
     p.add_argument("--cells", default="arq:3.5:0,quad:3.5:0")
-    p.add_argument("--states", default="autopilot,mocap")
+    p.add_argument("--states", default="autopilot,mocap",
+                   help="autopilot, mocap (the stream's velocity), mocap-diff (velocity differenced from the poses)")
     p.add_argument("--out", default="out/px4-companion-state.json")
     a = p.parse_args()
     lo, hi = (int(x) for x in a.instances.split(","))
@@ -43,7 +44,9 @@ def main() -> int:
                     continue
                 t0 = time.perf_counter()
                 try:
-                    tr = run_trial(robot, float(v), float(ang), seed, autopilot="px4", companion_state=state,
+                    tr = run_trial(robot, float(v), float(ang), seed, autopilot="px4",
+                                   companion_state="mocap" if state.startswith("mocap") else state,
+                                   companion_mocap_velocity="difference" if state == "mocap-diff" else "stream",
                                    px4_options={"instances": (lo, hi)})
                     row = {**trial_detail(tr), "error": None}
                 except Exception as exc:  # noqa: BLE001 - a PX4 boot failure is recorded, not fatal
