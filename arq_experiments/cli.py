@@ -109,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "the start point between hits, scored per hit; a failed hit ends the flight (1: single collisions)")
     c.add_argument("--keep-going", action="store_true",
                    help="with --consecutive: fly on after a failed hit while the robot is in control")
+    c.add_argument("--companion-state", choices=limits.COMPANION_STATES, default="autopilot",
+                   help="where the companion's controller and recovery take position, velocity and yaw from: the "
+                        "autopilot's estimate (default) or the motion-capture stream ([estimation].state_source)")
     _autopilot_args(c)
     add_handler(c, "arq_experiments.collision:cli_collision")
     for name, helptext in (("step", "step-setpoint test (Table IV)"), ("circle", "circle tracking (Table IV)")):

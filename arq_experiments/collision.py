@@ -36,7 +36,7 @@ from companion.control.trajectory import WallApproach
 from arq_contracts.errors import UserError
 from arq_contracts.types import GRAVITY_M_S2
 from arq_experiments.limits import (
-    COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S, CONSECUTIVE, FRICTION_LAWS, TRIALS, WALL_MU_MAX,
+    COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S, COMPANION_STATES, CONSECUTIVE, FRICTION_LAWS, TRIALS, WALL_MU_MAX,
 )
 from arq_experiments.runner import LockstepRun
 
@@ -193,7 +193,8 @@ def trial_walls(friction: str = "coulomb", wall_mu: float | None = None, world: 
 
 
 def _trial_setup(robot: str, speed: float, angle: float, friction: str, wall_mu: float | None, world: list | None,
-                 yaw_deg: float, params: dict | None, world_kw: dict, mission: dict | None = None):
+                 yaw_deg: float, params: dict | None, world_kw: dict, mission: dict | None = None,
+                 companion_state: str = "autopilot", companion_mocap_velocity: str = "stream"):
     """Checked inputs -> (walls, companion config, start x, world options) of a trial (run_trial's docstring);
     mission: extra [mission] keys (the consecutive flight's wall_repeats)."""
     (v_lo, v_hi), (a_lo, a_hi) = COLLISION_SPEED_M_S, COLLISION_ANGLE_DEG
@@ -203,13 +204,18 @@ def _trial_setup(robot: str, speed: float, angle: float, friction: str, wall_mu:
         raise UserError(f"--angle must be in [{a_lo:g}, {a_hi:g}] deg, got {angle}")
     if not (math.isfinite(yaw_deg) and -180.0 <= yaw_deg <= 180.0):
         raise UserError(f"yaw must be in [-180, 180] deg, got {yaw_deg}")
+    if companion_state not in COMPANION_STATES:
+        raise UserError(f"--companion-state must be one of {', '.join(COMPANION_STATES)}, got {companion_state!r}")
     walls = trial_walls(friction, wall_mu, world)
     robot_params, vehicle = robot_overrides(robot, params)
     plan_x, start_x = plan_for(robot, speed, angle, yaw_deg=yaw_deg, robot_params=robot_params)
+    sections = {"vehicle": vehicle} if vehicle else {}
+    if companion_state != "autopilot":
+        sections["estimation"] = {"state_source": companion_state, "mocap_velocity": companion_mocap_velocity}
     cfg = default_config(robot, mission={"settle_s": 1.5, "takeoff_speed_m_s": 1.0, "hover_s": WINDOW_S,
                                          "wall_speed_m_s": speed, "wall_pitch_deg": angle, "wall_plan_x_m": plan_x,
                                          **(mission or {})},
-                         **({"vehicle": vehicle} if vehicle else {}))
+                         **sections)
     if params:
         world_kw["params"] = robot_params
     if yaw_deg:
@@ -221,8 +227,15 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
               friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
               yaw_deg: float = 0.0, params: dict | None = None, autopilot: str = "emulated",
               px4_dir: str | None = None, observe=None, px4_run_dir: str | None = None,
-              px4_options: dict | None = None, **world_kw) -> Trial:
+              px4_options: dict | None = None, companion_state: str = "autopilot",
+              companion_mocap_velocity: str = "stream", **world_kw) -> Trial:
     """One trial against the wall with `friction` law and `wall_mu` (None: Table II's 0.8).
+
+    companion_state: where the companion's controller and recovery take their state from
+    (limits.COMPANION_STATES, the companion's [estimation].state_source): "autopilot" (its estimate) or
+    "mocap" (the motion-capture stream: on the emulated autopilot the world publishes it, on PX4 the
+    companion's relay forwards it). companion_mocap_velocity: its [estimation].mocap_velocity ("stream":
+    the stream's own velocity; "difference": the low-passed difference of the poses).
 
     yaw_deg: the robot's heading relative to the wall's normal (0: two cages meet the wall, as in the
     paper). params: robot-parameter overrides, RobotParams field -> value (e.g. {"k_l_N_m": 3e3});
@@ -234,7 +247,8 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     control cycle (read only; benchmarks record what the trial does not keep).
     """
     walls, cfg, start_x, world_kw = _trial_setup(robot, speed, angle, friction, wall_mu, world, yaw_deg, params,
-                                                 world_kw)
+                                                 world_kw, companion_state=companion_state,
+                                                 companion_mocap_velocity=companion_mocap_velocity)
     obs = _Observer()
 
     def stop(r: LockstepRun) -> bool:
@@ -672,18 +686,21 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
                          keep_first_trace: bool = False, friction: str = "coulomb",
                          wall_mu: float | None = None, world: list | None = None, autopilot: str = "emulated",
                          px4_dir: str | None = None, estimator: str | None = None, consecutive: int = 1,
-                         keep_going: bool = False) -> tuple[dict, list]:
+                         keep_going: bool = False, companion_state: str = "autopilot") -> tuple[dict, list]:
     """`trials` seeded trials (seed, seed+1, ...) -> (docs/architecture.md s.6 JSON summary + "friction", "wall_mu"; trials).
 
     estimator: the emulated autopilot's (limits.ESTIMATORS; None: the world's default).
     consecutive > 1: each trial is one flight of that many collisions (run_flight; keep_going: score
     every hit flown, not only up to the first failure); the results are Flights and the summary is
-    consecutive_summary's. 1: single collisions, exactly as ever."""
+    consecutive_summary's. 1: single collisions, exactly as ever.
+    companion_state: the companion's state source (run_trial)."""
     from sim_bridge.dynamics.params import MU  # Table II
 
     if not TRIALS[0] <= trials <= TRIALS[1]:
         raise UserError(f"--trials must be in [{TRIALS[0]}, {TRIALS[1]}], got {trials}")
     trial_walls(friction, wall_mu, world)  # bad --friction/--wall-mu: fail before the first trial is flown
+    if companion_state not in COMPANION_STATES:
+        raise UserError(f"--companion-state must be one of {', '.join(COMPANION_STATES)}, got {companion_state!r}")
     if autopilot == "px4":
         from sim_bridge.px4sitl.locate import locate_px4
 
@@ -691,6 +708,8 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
     world_kw = estimator_option(estimator, autopilot)
     if not CONSECUTIVE[0] <= consecutive <= CONSECUTIVE[1]:
         raise UserError(f"--consecutive must be in [{CONSECUTIVE[0]}, {CONSECUTIVE[1]}], got {consecutive}")
+    if consecutive > 1 and companion_state != "autopilot":
+        raise UserError("--consecutive flies the companion on the autopilot's estimate only (no --companion-state)")
     if consecutive > 1:
         flights = [run_flight(robot, speed, angle, seed + k, consecutive, keep_going=keep_going, friction=friction,
                               wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir, **world_kw)
@@ -699,7 +718,7 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
                                    float(MU if wall_mu is None else wall_mu), autopilot), flights
     results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
                          friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir,
-                         **world_kw)
+                         companion_state=companion_state, **world_kw)
                for k in range(trials)]
     succ = sum(r.success for r in results)
     succ_strict = sum(r.success_strict for r in results)
@@ -965,7 +984,8 @@ def cli_collision(args) -> int:
                                             wall_mu=args.wall_mu, world=collision_world(args.world),
                                             autopilot=getattr(args, "autopilot", "emulated"), px4_dir=getattr(args, "px4", None),
                                             estimator=getattr(args, "estimator", None), consecutive=consecutive,
-                                            keep_going=getattr(args, "keep_going", False))
+                                            keep_going=getattr(args, "keep_going", False),
+                                            companion_state=getattr(args, "companion_state", "autopilot"))
     if consecutive > 1:
         return _print_consecutive(args, summary)
     if args.plots:
