@@ -80,7 +80,7 @@ sweep-1000: $(STAMP)
 	$(VENV)/bin/arq-sim sweep benchmarks/sweep_1000.toml --out $(OUT)/sweep-1000
 	$(VENV)/bin/arq-sim sweep-report $(OUT)/sweep-1000 --plots $(OUT)/sweep-1000/report
 
-# issue-10 ablation: which switch moves which Section V-B cell (docs/results.md; SEEDS=5: 475 trials, ~14 min here)
+# issue-10 ablation: which switch moves which Section V-B cell (docs/results.md; SEEDS=5: 500 trials, ~15 min here; companion_on_mocap rows: docs/figures/ablation-companion-state)
 .PHONY: ablation estimator-fidelity
 ablation: $(STAMP)
 	$(VPY) -m arq_experiments.ablation run --out docs/figures/ablation --workers 2 --seeds $(or $(SEEDS),3)

@@ -115,6 +115,7 @@ ROWS: dict[str, tuple[str, ...]] = {
     # the switches the leave-one-out rows found necessary for ARQ at 3.5 m/s, without the others
     "eq14_and_tw": ("eq14_friction", "tw_payload_over_battery"),
     "physics": ("eq14_friction", "eq13_motor_height", "tw_payload_over_battery"),
+    "physics_on_mocap": ("eq14_friction", "eq13_motor_height", "tw_payload_over_battery", "companion_on_mocap"),
 }
 ROW_LABELS = {"default": "default (EKF2-like estimator)",
               "together": "all switches (eq. 14, eq. 13 motor height, 40 Hz, 1800 deg/s, T/W) on the default",
@@ -122,6 +123,7 @@ ROW_LABELS = {"default": "default (EKF2-like estimator)",
               **{f"together_but_{k}": f"all switches but: {SWITCHES[k].label}" for k in TOGETHER},
               "eq14_and_tw": "eq. 14's wall friction and T/W with the payload on top of the battery",
               "physics": "the three physics switches: eq. 14's friction, eq. 13's contact point, T/W",
+              "physics_on_mocap": "the three physics switches, the companion on motion capture",
               **{k: SWITCHES[k].label for k in SWITCHES}}
 
 #: The Section V-B cells (robot, speed m/s, contact pitch deg) that differ from the paper with either
