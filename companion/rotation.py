@@ -49,9 +49,9 @@ def unit3(v) -> tuple[float, float, float] | None:
     return (v[0] / n, v[1] / n, v[2] / n)
 
 
-def cross3(a, b) -> np.ndarray:
-    """a x b of two 3-vectors as an array (np.cross costs ~25 us per call in its general form)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+def cross3(a, b) -> tuple[float, float, float]:
+    """a x b of two 3-vectors as a tuple (np.cross costs ~25 us per call in its general form)."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 def yaw_of(q_wxyz) -> float:

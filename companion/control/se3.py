@@ -23,13 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from arq_contracts.quat import rotation_scale
 from companion.rotation import cross3 as _cross
 # quaternion helpers live in companion.rotation; re-exported for callers that import them from here
 from companion.rotation import matrix_to_quat, pitch_of, quat_to_matrix, tilt_of, yaw_of  # noqa: F401
 from arq_contracts.types import GRAVITY_M_S2, FlatOutput, VehicleState
-
-E3 = np.array([0.0, 0.0, 1.0])
-
 
 @dataclass(frozen=True)
 class SE3Gains:
@@ -63,27 +61,39 @@ class SE3Controller:
     def __init__(self, mass_kg: float, gains: SE3Gains):
         self.mass_kg = float(mass_kg)
         self.gains = gains
-        self._integral_N = np.zeros(3)
-        self._last_b1 = np.array([1.0, 0.0, 0.0])
+        self._integral_N = [0.0, 0.0, 0.0]
+        self._last_b1 = (1.0, 0.0, 0.0)
+        self._tan_max_tilt = math.tan(gains.max_tilt_rad)
 
     def reset_integral(self) -> None:
-        self._integral_N[:] = 0.0
+        self._integral_N = [0.0, 0.0, 0.0]
 
     @property
     def integral_N(self) -> np.ndarray:
-        return self._integral_N.copy()
+        return np.array(self._integral_N)
 
+    # The loop runs at 250 Hz on the robot's computer (docs/deploy.md: its budget), so it is written on
+    # plain floats, in the order of the array form it replaces (bit-identical results): only the
+    # norms stay numpy's dot (OpenBLAS fuses multiply-adds, which Python's floats cannot reproduce).
     def desired_force(self, state: VehicleState, ref: FlatOutput, dt_s: float, integrate: bool = True):
+        """(saturated F_des [N] as a 3-array, e_x [m], e_v [m/s]), world NWU."""
         g = self.gains
-        e_x = np.asarray(state.pos_nwu_m) - np.asarray(ref.pos_nwu_m)
-        e_v = np.asarray(state.vel_nwu_m_s) - np.asarray(ref.vel_nwu_m_s)
-        if integrate and g.ki_N_m_s > 0.0 and dt_s > 0.0 and float(np.linalg.norm(e_x)) < g.integral_zone_m:
-            self._integral_N = np.clip(self._integral_N - g.ki_N_m_s * e_x * dt_s, -g.integral_limit_N, g.integral_limit_N)
-        F = (-g.kx_N_m * e_x - g.kv_N_s_m * e_v + self._integral_N
-             + self.mass_kg * (GRAVITY_M_S2 * E3 + np.asarray(ref.acc_nwu_m_s2)))
-        return self._saturate(F), e_x, e_v
+        p, pr, v, vr, a = state.pos_nwu_m, ref.pos_nwu_m, state.vel_nwu_m_s, ref.vel_nwu_m_s, ref.acc_nwu_m_s2
+        ex0, ex1, ex2 = p[0] - pr[0], p[1] - pr[1], p[2] - pr[2]
+        ev0, ev1, ev2 = v[0] - vr[0], v[1] - vr[1], v[2] - vr[2]
+        i_N = self._integral_N
+        if integrate and g.ki_N_m_s > 0.0 and dt_s > 0.0 and _norm3(ex0, ex1, ex2) < g.integral_zone_m:
+            ki, lim = g.ki_N_m_s, g.integral_limit_N
+            i_N = self._integral_N = [min(max(i_N[0] - ki * ex0 * dt_s, -lim), lim),
+                                      min(max(i_N[1] - ki * ex1 * dt_s, -lim), lim),
+                                      min(max(i_N[2] - ki * ex2 * dt_s, -lim), lim)]
+        nkx, kv, m, gz = -g.kx_N_m, g.kv_N_s_m, self.mass_kg, GRAVITY_M_S2
+        F = self._saturate(nkx * ex0 - kv * ev0 + i_N[0] + m * (gz * 0.0 + a[0]),
+                           nkx * ex1 - kv * ev1 + i_N[1] + m * (gz * 0.0 + a[1]),
+                           nkx * ex2 - kv * ev2 + i_N[2] + m * (gz * 1.0 + a[2]))
+        return F, (ex0, ex1, ex2), (ev0, ev1, ev2)
 
-    def _saturate(self, F: np.ndarray) -> np.ndarray:
+    def _saturate(self, fx: float, fy: float, fz: float) -> tuple[float, float, float]:
         """Vertical force first (>= min thrust, <= max), then as much horizontal force as tilt and thrust allow.
 
         As PX4's MPC_THR_XY_MARG, a margin of the thrust is kept for horizontal control even when the
@@ -91,44 +101,59 @@ class SE3Controller:
         horizontal force at all and coasts (measured: 1.4 m past the setpoint at 2.5 m/s).
         """
         g = self.gains
-        h = F[:2]
-        h_norm = float(np.hypot(h[0], h[1]))
+        h_norm = float(np.hypot(fx, fy))  # libm's hypot (math.hypot rounds differently in the last bit)
         fz_cap = g.max_thrust_N
         if g.xy_margin_N > 0.0 and h_norm > 0.0:
             margin = min(h_norm, g.xy_margin_N)
             fz_cap = math.sqrt(max(g.max_thrust_N ** 2 - margin ** 2, 0.0))
-        fz = float(np.clip(F[2], g.min_thrust_N, max(fz_cap, g.min_thrust_N)))
-        h_max = min(fz * math.tan(g.max_tilt_rad), math.sqrt(max(g.max_thrust_N ** 2 - fz ** 2, 0.0)))
+        fz = min(max(fz, g.min_thrust_N), max(fz_cap, g.min_thrust_N))
+        h_max = min(fz * self._tan_max_tilt, math.sqrt(max(g.max_thrust_N ** 2 - fz ** 2, 0.0)))
         if h_norm > h_max:
-            h = h * (h_max / h_norm)
-        return np.array([h[0], h[1], fz])
+            s = h_max / h_norm
+            fx, fy = fx * s, fy * s
+        return (fx, fy, fz)
 
-    def attitude_from_force(self, F: np.ndarray, yaw_rad: float) -> np.ndarray:
-        """R_des = [b1d b2d b3d] with b3d along F and b1d as close to the heading as b3d allows."""
-        b3 = F / np.linalg.norm(F)
-        b1c = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
-        b2 = _cross(b3, b1c)
-        n2 = np.linalg.norm(b2)
+    def attitude_from_force(self, F, yaw_rad: float) -> tuple[tuple[float, float, float], ...]:
+        """R_des = [b1d b2d b3d] (rows of the 3x3 matrix) with b3d along F and b1d as close to the
+        heading as b3d allows."""
+        n = _norm3(F[0], F[1], F[2])
+        b3 = (F[0] / n, F[1] / n, F[2] / n)
+        b2 = _cross(b3, (math.cos(yaw_rad), math.sin(yaw_rad), 0.0))
+        n2 = _norm3(b2[0], b2[1], b2[2])
         if n2 < 1e-3:  # b3 along the heading (pitched ~90 deg): keep the last body x axis
             b2 = _cross(b3, self._last_b1)
-            n2 = np.linalg.norm(b2)
-        b2 = b2 / n2
+            n2 = _norm3(b2[0], b2[1], b2[2])
+        b2 = (b2[0] / n2, b2[1] / n2, b2[2] / n2)
         b1 = _cross(b2, b3)
         self._last_b1 = b1
-        return np.column_stack([b1, b2, b3])
+        return ((b1[0], b2[0], b3[0]), (b1[1], b2[1], b3[1]), (b1[2], b2[2], b3[2]))
 
     def update(self, state: VehicleState, ref: FlatOutput, dt_s: float, integrate: bool = True) -> SE3Command:
         F, e_x, e_v = self.desired_force(state, ref, dt_s, integrate)
         R_des = self.attitude_from_force(F, ref.yaw_rad)
-        R = quat_to_matrix(state.q_wxyz)
-        thrust = float(np.clip(F @ R[:, 2], self.gains.min_thrust_N, self.gains.max_thrust_N))
+        q = state.q_wxyz
+        w, x, y, z = q[0], q[1], q[2], q[3]
+        s = rotation_scale(q)  # the body z axis of q / |q|: R(q)[:, 2]
+        f_along_z = _dot3(F, (s * (x * z + w * y), s * (y * z - w * x), 1.0 - s * (x * x + y * y)))
+        g = self.gains
         return SE3Command(
-            thrust_N=thrust,
+            thrust_N=min(max(f_along_z, g.min_thrust_N), g.max_thrust_N),
             q_wxyz=matrix_to_quat(R_des),
-            force_nwu_N=tuple(float(v) for v in F),
-            pos_error_nwu_m=tuple(float(v) for v in e_x),
-            vel_error_nwu_m_s=tuple(float(v) for v in e_v),
+            force_nwu_N=(float(F[0]), float(F[1]), float(F[2])),
+            pos_error_nwu_m=(float(e_x[0]), float(e_x[1]), float(e_x[2])),
+            vel_error_nwu_m_s=(float(e_v[0]), float(e_v[1]), float(e_v[2])),
         )
+
+
+def _dot3(a, b) -> float:
+    """a . b exactly as numpy computes it (np.dot, i.e. BLAS ddot: a fused multiply-add chain)."""
+    return float(np.dot(a, b))
+
+
+def _norm3(x: float, y: float, z: float) -> float:
+    """|(x, y, z)| exactly as np.linalg.norm computes it (sqrt of numpy's dot)."""
+    v = np.array((x, y, z))
+    return math.sqrt(float(v.dot(v)))
 
 
 def gains_from_config(control, vehicle) -> SE3Gains:
