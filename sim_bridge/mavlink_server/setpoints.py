@@ -26,6 +26,10 @@ SETPOINT_LIMIT = 1.0e4
 UNIT_QUATERNION_TOLERANCE = 0.1
 _P = PositionTargetIgnore
 _A = AttitudeTargetIgnore
+# plain ints for the per-message tests (an int & IntFlag costs ~2 us: the enum machinery builds a flag)
+_P_FORCE_SET, _P_ACCELERATION, _P_YAW, _P_YAW_RATE = (int(f) for f in (_P.FORCE_SET, _P.ACCELERATION, _P.YAW, _P.YAW_RATE))
+_A_ATTITUDE, _A_THROTTLE, _A_THRUST_BODY_SET = int(_A.ATTITUDE), int(_A.THROTTLE), int(_A.THRUST_BODY_SET)
+_A_RATES = (int(_A.ROLL_RATE), int(_A.PITCH_RATE), int(_A.YAW_RATE))
 
 
 @dataclass(frozen=True)
@@ -51,7 +55,7 @@ def decode_position_target(msg: M.MAVLink_message, q_nwu_flu: qm.Q | None) -> Tr
     if msg.coordinate_frame not in (MavFrame.LOCAL_NED, MavFrame.BODY_NED):
         return Rejected(f"coordinate_frame {msg.coordinate_frame} unsupported "
                         f"(use LOCAL_NED={int(MavFrame.LOCAL_NED)} or BODY_NED={int(MavFrame.BODY_NED)})")
-    if tm & _P.FORCE_SET and (tm & _P.ACCELERATION) != _P.ACCELERATION:
+    if tm & _P_FORCE_SET and (tm & _P_ACCELERATION) != _P_ACCELERATION:
         return Rejected(f"force setpoints (type_mask bit {int(_P.FORCE_SET)}) are not supported by PX4")
     pos = _field3(msg, tm, 0, ("x", "y", "z"))
     vel = _field3(msg, tm, 3, ("vx", "vy", "vz"))
@@ -61,8 +65,8 @@ def decode_position_target(msg: M.MAVLink_message, q_nwu_flu: qm.Q | None) -> Tr
         return Rejected("NaN/inf in a field the type_mask marks as used")
     if any(abs(v) > SETPOINT_LIMIT for v in used):
         return Rejected(f"setpoint value beyond {SETPOINT_LIMIT:g}")
-    yaw_used = not tm & _P.YAW
-    yaw_rate_used = not tm & _P.YAW_RATE
+    yaw_used = not tm & _P_YAW
+    yaw_rate_used = not tm & _P_YAW_RATE
     if (yaw_used and not math.isfinite(msg.yaw)) or (yaw_rate_used and not math.isfinite(msg.yaw_rate)):
         return Rejected("NaN yaw / yaw_rate marked as used")
     if msg.coordinate_frame == MavFrame.BODY_NED:
@@ -93,10 +97,10 @@ def decode_attitude_target(msg: M.MAVLink_message, t_s: float,
     (`prev_thrust_norm`). thrust_body (3-D thrust) is refused: PX4's multicopter takes normalized thrust.
     """
     tm = msg.type_mask
-    use_att = not tm & _A.ATTITUDE
-    use_thrust = not tm & _A.THROTTLE
-    rate_used = [not tm & bit for bit in (_A.ROLL_RATE, _A.PITCH_RATE, _A.YAW_RATE)]
-    if tm & _A.THRUST_BODY_SET:
+    use_att = not tm & _A_ATTITUDE
+    use_thrust = not tm & _A_THROTTLE
+    rate_used = [not tm & bit for bit in _A_RATES]
+    if tm & _A_THRUST_BODY_SET:
         return Rejected(f"thrust_body (type_mask bit {int(_A.THRUST_BODY_SET)}) is not supported: send normalized thrust")
     q_nwu = None
     if use_att:
