@@ -2,7 +2,8 @@
 
 The companion's own control cycle (companion/cycle.py: the REAL CompanionCore and OffboardSession,
 the same code that flies in real time) talks to `sim_bridge.lockstep.Lockstep` exactly as it talks
-to PX4 in flight: MAVLink 2 packets built and parsed by pymavlink, Hall frames decoded from the
+to PX4 in flight: MAVLink 2 packets built and parsed by pymavlink (whole datagrams through
+companion/mavlink/fastparse.py, pymavlink's message classes without its byte-wise loop), Hall frames decoded from the
 emulated Nano's serial bytes by the Hall codec. Only the ports differ: `LockstepMavlink` here and
 companion.hall.link.HallBytesPort over Lockstep's in-memory byte buffers. Nothing of the
 simulator's internals reaches the companion; only the experiment code here reads the ground truth
@@ -25,6 +26,7 @@ from companion.control.se3 import pitch_of, tilt_of
 from companion.core import CompanionCore
 from companion.cycle import CompanionCycle, CycleResult
 from companion.hall.link import HallBytesPort
+from companion.mavlink.fastparse import parse_datagram
 from companion.mavlink.session import OffboardSession
 from companion.mocap import BytesMocapSource, MocapConfig, MocapRelay
 from companion.outcome import link_lost_reason
@@ -62,7 +64,8 @@ class LockstepMavlink:
         self.mav.robust_parsing = True
 
     def recv(self) -> list:
-        return [m for m in self.mav.parse_buffer(self._ls.mavlink_out()) or () if m.get_type() != "BAD_DATA"]
+        # one datagram of whole packets per call: the fast path of pymavlink's parse_buffer
+        return [m for m in parse_datagram(self.mav, self._ls.mavlink_out()) if m.get_type() != "BAD_DATA"]
 
     def send(self, msg) -> None:
         self.mav.send(msg)
