@@ -65,8 +65,17 @@ def encode_frame(frame: HallFrame) -> bytes:
             raise ValueError(f"HallFrame.adc[{j}] = {a} is outside 0..{ADC_MAX}")
     if frame.seq < 0 or frame.t_us < 0:
         raise ValueError(f"HallFrame.seq and t_us must be >= 0, got {frame.seq}, {frame.t_us}")
-    payload = _PAYLOAD.pack(frame.seq % SEQ_MODULUS, frame.t_us % T_US_MODULUS, *(int(a) for a in adc))
-    return SYNC + payload + struct.pack("<H", crc16(payload))
+    return pack_frame(frame.seq % SEQ_MODULUS, frame.t_us % T_US_MODULUS, *(int(a) for a in adc))
+
+
+_CRC = struct.Struct("<H")
+
+
+def pack_frame(seq: int, t_us: int, a1: int, a2: int, a3: int, a4: int) -> bytes:
+    """The frame's bytes from already valid fields (seq < 2**16, t_us < 2**32, counts 0..ADC_MAX):
+    `encode_frame` without its checks, for an emulator that produces valid fields 1000 times a second."""
+    payload = _PAYLOAD.pack(seq, t_us, a1, a2, a3, a4)
+    return SYNC + payload + _CRC.pack(crc_hqx(payload, CRC_INIT))
 
 
 def seq_delta(prev_seq: int, seq: int) -> int:

@@ -241,15 +241,15 @@ class LockstepRun:
 
     def _record(self, out) -> None:
         w = self.ls.world
-        x = w.state.x
+        xl = w.state.x.tolist()  # one conversion per cycle; the trace's arrays are built once, at the end
         tr = self.trace
-        q = tuple(x[QUAT])
+        q = xl[QUAT]
         tr.t_s.append(w.t_s)
-        tr.pos.append(x[POS].copy())
-        tr.vel.append(x[VEL].copy())
+        tr.pos.append(xl[POS])
+        tr.vel.append(xl[VEL])
         tr.pitch_deg.append(math.degrees(pitch_of(q)))
         tr.tilt_deg.append(math.degrees(tilt_of(q)))
-        tr.arm_length_m.append(x[ARM_LEN].copy() if len(x) >= ARM_LEN.stop else np.full(4, np.nan))
+        tr.arm_length_m.append(xl[ARM_LEN] if len(xl) >= ARM_LEN.stop else _NAN4)
         tr.phase.append(out.phase)
         s, nan3 = out.signals, (np.nan, np.nan, np.nan)  # the companion's reference and estimate
         tr.ref_pos.append(s.ref_pos_nwu_m if s is not None and s.ref_pos_nwu_m is not None else nan3)
@@ -309,3 +309,4 @@ class _LockstepClock:
 
 
 _LANDING_OUT = CoreOutputs(phase="safe_landing")
+_NAN4 = (math.nan,) * 4

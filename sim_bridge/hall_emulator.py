@@ -25,7 +25,8 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from arq_contracts.hall_wire import ADC_MAX, ADC_REF_VOLTS, NOMINAL_RATE_HZ, SEQ_MODULUS, T_US_MODULUS, encode_frame
+from arq_contracts.hall_wire import (ADC_MAX, ADC_REF_VOLTS, NOMINAL_RATE_HZ, SEQ_MODULUS, T_US_MODULUS, encode_frame,
+                                     pack_frame)
 from arq_contracts.types import N_ARMS, HallFrame
 from sim_bridge.hall_sensor import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, HallSensor, adc_counts, as_sensors,
                                     output_volts, sensor_volts)
@@ -182,6 +183,10 @@ class HallEmulator:
         Same frames as `_sample_numpy`: the noise comes from the same generator in the same order
         (drawn in blocks of standard normals; numpy's normal(0, s) is 0 + s * standard normal).
         """
+        return [HallFrame(seq=seq, t_us=t_us, adc=tuple(adc)) for seq, t_us, adc in self._sample_fields(t_s, arm_length_m)]
+
+    def _sample_fields(self, t_s: float, arm_length_m) -> list[tuple[int, int, list[int]]]:
+        """`_sample_scalar`'s frames as (seq, t_us, adc counts): valid wire fields (wrapped, 0..ADC_MAX)."""
         if type(arm_length_m) is np.ndarray and arm_length_m.shape == (N_ARMS,):
             lengths = arm_length_m.tolist()
         else:
@@ -195,7 +200,7 @@ class HallEmulator:
             raise ValueError(f"time went backwards: {t_s} < {t_prev}")
         t0, period_s = self._t_origin, self.period_s
         k_end = math.floor((t_s - t0) / period_s + 1e-9)
-        frames: list[HallFrame] = []
+        frames: list[tuple[int, int, list[int]]] = []
         k = self._k
         if k_end >= k:
             n = k_end - k + 1
@@ -220,7 +225,7 @@ class HallEmulator:
                         if kind is not None:
                             adc[j] = 0 if kind == FAULT_LOW else ADC_MAX
                 t_us = (t0_us + int(round(k * period_us))) % T_US_MODULUS
-                frames.append(HallFrame(seq=(seq0 + k) % SEQ_MODULUS, t_us=t_us, adc=tuple(adc)))
+                frames.append(((seq0 + k) % SEQ_MODULUS, t_us, adc))
             self._k = k_end + 1
             self.frames_emitted += len(frames)
         self._prev = (t_s, lengths)
@@ -235,7 +240,9 @@ class HallEmulator:
 
     def sample_bytes(self, t_s: float, arm_length_m) -> bytes:
         """`sample` encoded as the firmware's bytes."""
-        return b"".join(encode_frame(f) for f in self.sample(t_s, arm_length_m))
+        if self.drop_prob > 0.0:
+            return b"".join(encode_frame(f) for f in self.sample(t_s, arm_length_m))
+        return b"".join([pack_frame(seq, t_us, *adc) for seq, t_us, adc in self._sample_fields(t_s, arm_length_m)])
 
 
 class PtyHallPort:

@@ -101,3 +101,16 @@ def test_pty_write_never_blocks_when_nobody_reads():
     with PtyHallPort() as port:
         n = port.write(b"\x00" * 1_000_000)
         assert n < 1_000_000 and port.bytes_dropped == 1_000_000 - n
+
+
+@pytest.mark.parametrize("faults", [(None, None, None, None), (FAULT_LOW, None, FAULT_HIGH, None)])
+def test_sample_bytes_are_the_encoded_frames(faults):
+    """The byte path packs the fields directly: the same bytes as encode_frame of each sampled frame."""
+    a, b = HallEmulator(noise_volts=0.01, seed=7), HallEmulator(noise_volts=0.01, seed=7)
+    a.faults = b.faults = list(faults)
+    rng = np.random.default_rng(3)
+    t = 0.0
+    for _ in range(300):
+        t += float(rng.choice([0.001, 0.002, 0.0037, 0.01]))
+        lengths = 0.19 - 0.03 * rng.random(4)
+        assert a.sample_bytes(t, lengths) == b"".join(encode_frame(f) for f in b.sample(t, lengths))
