@@ -127,10 +127,10 @@ class TelemetryState:
         boot = (self.boot_pose_ms, self.boot_att_ms)
         return VehicleState(
             t_s=min(self.t_pose_s, self.t_att_s),
-            pos_nwu_m=tuple(frames.ned_to_nwu(self.pos_ned).tolist()),
-            vel_nwu_m_s=tuple(frames.ned_to_nwu(self.vel_ned).tolist()),
-            q_wxyz=tuple(frames.q_ned_frd_to_nwu_flu(self.q_ned_frd).tolist()),
-            omega_flu_rad_s=tuple(frames.frd_to_flu(self.omega_frd).tolist()),
+            pos_nwu_m=frames.ned_to_nwu_tuple(self.pos_ned),
+            vel_nwu_m_s=frames.ned_to_nwu_tuple(self.vel_ned),
+            q_wxyz=frames.q_ned_frd_to_nwu_flu_tuple(self.q_ned_frd),
+            omega_flu_rad_s=frames.frd_to_flu_tuple(self.omega_frd),
             t_autopilot_s=min(boot) / 1000.0 if None not in boot else None,
         )
 
@@ -142,9 +142,9 @@ class TelemetryState:
 
 def imu_from_highres(t_s: float, msg) -> ImuSample:
     """HIGHRES_IMU (FRD, m/s^2, rad/s) -> ImuSample (FLU)."""
-    acc = frames.frd_to_flu([msg.xacc, msg.yacc, msg.zacc])
-    gyro = frames.frd_to_flu([msg.xgyro, msg.ygyro, msg.zgyro])
-    return ImuSample(t_s, tuple(acc.tolist()), tuple(gyro.tolist()))
+    acc = frames.frd_to_flu_tuple((msg.xacc, msg.yacc, msg.zacc))
+    gyro = frames.frd_to_flu_tuple((msg.xgyro, msg.ygyro, msg.zgyro))
+    return ImuSample(t_s, acc, gyro)
 
 
 def _boot_ms(t_s: float) -> int:

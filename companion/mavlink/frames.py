@@ -57,6 +57,27 @@ def q_ned_frd_to_nwu_flu(q_wxyz) -> np.ndarray:
     return _q_flip(q_wxyz)
 
 
+def _flip_tuple(v) -> tuple[float, float, float]:
+    x, y, z = v
+    return (float(x), -float(y), -float(z))
+
+
+def ned_to_nwu_tuple(v_ned) -> tuple[float, float, float]:
+    """`ned_to_nwu` as a float tuple (the same values; the telemetry path, which wants no array)."""
+    return _flip_tuple(v_ned)
+
+
+def frd_to_flu_tuple(v_frd) -> tuple[float, float, float]:
+    """`frd_to_flu` as a float tuple."""
+    return _flip_tuple(v_frd)
+
+
+def q_ned_frd_to_nwu_flu_tuple(q_wxyz) -> tuple[float, float, float, float]:
+    """`q_ned_frd_to_nwu_flu` as a float tuple."""
+    w, x, y, z = q_wxyz
+    return (float(w), float(x), -float(y), -float(z))
+
+
 def yaw_nwu_to_ned(yaw_rad: float) -> float:
     """Heading about +z up (NWU) -> heading about +z down (NED)."""
     return -float(yaw_rad)

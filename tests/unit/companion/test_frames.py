@@ -61,6 +61,17 @@ def test_sequence_and_array_inputs_give_the_same_arrays(v, q):
             assert isinstance(got, np.ndarray) and got.dtype == float and np.array_equal(got, ref)
 
 
+@given(vec, st.tuples(finite, finite, finite, finite))
+def test_tuple_variants_are_the_array_conversions(v, q):
+    pairs = ((frames.ned_to_nwu_tuple, frames.ned_to_nwu), (frames.frd_to_flu_tuple, frames.frd_to_flu),
+             (frames.q_ned_frd_to_nwu_flu_tuple, frames.q_ned_frd_to_nwu_flu))
+    for fast, ref in pairs:
+        x = q if fast is frames.q_ned_frd_to_nwu_flu_tuple else v
+        got = fast(x)
+        assert type(got) is tuple and all(type(c) is float for c in got)
+        assert np.array_equal(np.array(got), ref(x)) and np.array_equal(np.signbit(got), np.signbit(ref(x)))
+
+
 def test_batches_of_vectors_still_broadcast():
     assert np.array_equal(frames.nwu_to_ned(np.ones((2, 3))), [[1, -1, -1], [1, -1, -1]])
 
