@@ -230,8 +230,10 @@ class Robot:
         """Every (wall, cage) pair in contact, with the force the wall applies."""
         out: list[Contact] = []
         x = s.x
-        R = quat_to_matrix(x[QUAT])
         P = self._P
+        if max_penetration(x, P, self._W) <= 0.0:  # the same depths in one compiled call: nothing touches
+            return out
+        R = quat_to_matrix(x[QUAT])
         pos, vel, omega, lengths, rates = x[POS], x[VEL], x[OMEGA], x[ARM_LEN], x[ARM_RATE]
         for w in range(self._W.shape[0]):
             for j in range(4):

@@ -125,3 +125,33 @@ def test_motor_height_point_is_not_the_gradient_point():
 def test_bad_contact_point_is_refused():
     with pytest.raises(UserError, match="cage_contact_point"):
         ARQ.with_(cage_contact_point="rim")
+
+
+def test_contacts_precheck_agrees_with_the_per_cage_depths():
+    """Robot.contacts skips the per-cage loop when max_penetration <= 0: both compute the same depths,
+    so near the contact threshold (and across shapes) the pre-check never hides a contact."""
+    from sim_bridge.dynamics.contact import max_penetration
+    from sim_bridge.dynamics.shapes import Box, Pole
+
+    rng = np.random.default_rng(5)
+    walls = [Wall((0.0, 0.0, -1.0), 0.0, floor=True), Wall((1.0, 0.0, 0.0), 2.75),
+             Pole(center_xy_m=(1.0, 1.0), radius_m=0.1, z_max_m=3.0),
+             Box(center_nwu_m=(-1.0, -1.0, 1.0), size_m=(0.3, 0.3, 0.3))]
+    for params in (ARQ, QUAD):
+        robot = make_robot(params, walls=walls)
+        seen = 0
+        for _ in range(3000):
+            k = rng.integers(4)
+            centre = [(0.0, 0.0, 0.28), (2.45, 0.0, 1.0), (0.75, 1.0, 1.0), (-1.0, -1.0, 1.0)][k]
+            pos = np.add(centre, rng.normal(0.0, 0.08, 3))
+            q = rng.normal(size=4) * [1.0, 0.2, 0.2, 1.0]
+            s = robot.initial_state(pos_nwu_m=tuple(pos), vel_nwu_m_s=tuple(rng.normal(0.0, 1.0, 3)),
+                                    q_wxyz=tuple(q / np.linalg.norm(q)),
+                                    arm_length_m=tuple(params.arm_length_m - 0.02 * rng.random(4)))
+            contacts = robot.contacts(s)
+            deepest = float(max_penetration(s.x, robot._P, robot._W))
+            assert bool(contacts) == (deepest > 0.0)
+            if contacts:
+                seen += 1
+                assert max(c.penetration_m for c in contacts) == deepest
+        assert seen > 100
