@@ -141,6 +141,11 @@ class HallPipeline:
 
         adc = fr.adc
         lo, hi = cfg.fault_low_counts, cfg.fault_high_counts
+        # per arm, with the lists held in locals (this runs for every frame, 1000 times a second)
+        bad_run, good_run, faulty_arms, last_used = self._bad_run, self._good_run, self._faulty, self._last_used
+        len_lut, var_lut, sigma_lut = self._len_lut, self._var_lut, self._sigma_lut
+        nano_us = self._nano_us
+        first = self._since_start == 0
         use = [True] * N_ARMS
         z = [0.0] * N_ARMS
         r = [0.0] * N_ARMS
@@ -149,29 +154,33 @@ class HallPipeline:
             a = adc[j]
             if a <= lo or a >= hi:
                 use[j] = False
-                self._good_run[j] = 0
-                self._bad_run[j] += 1
-                if self._bad_run[j] >= cfg.fault_frames:
-                    self._faulty[j] = True
-                    self._last_used[j] = None
+                good_run[j] = 0
+                bad_run[j] += 1
+                if bad_run[j] >= cfg.fault_frames:
+                    faulty_arms[j] = True
+                    last_used[j] = None
                 continue
-            self._bad_run[j] = 0
-            if self._faulty[j]:
-                self._good_run[j] += 1
-                if self._good_run[j] < cfg.recover_frames:
+            bad_run[j] = 0
+            if faulty_arms[j]:
+                good_run[j] += 1
+                if good_run[j] < cfg.recover_frames:
                     use[j] = False
                     continue
-                self._faulty[j] = False
-                kf.reset_arm(j, self._len_lut[j][a])
-            last = self._last_used[j]
-            if last is not None and not self._reachable(j, last, a):
-                use[j] = False
-                implausible = True
-                continue
-            self._last_used[j] = (a, self._nano_us)
-            z[j] = self._len_lut[j][a]
-            r[j] = self._var_lut[j][a]
-            if self._since_start == 0:
+                faulty_arms[j] = False
+                kf.reset_arm(j, len_lut[j][a])
+            last = last_used[j]
+            if last is not None and last[0] != a:  # _reachable, inline
+                lut, sig = len_lut[j], sigma_lut[j]
+                a0 = last[0]
+                reach_m = cfg.max_arm_speed_m_s * (nano_us - last[1]) * 1e-6 + 6.0 * (sig[a] + sig[a0])
+                if not abs(lut[a] - lut[a0]) <= reach_m:
+                    use[j] = False
+                    implausible = True
+                    continue
+            last_used[j] = (a, nano_us)
+            z[j] = len_lut[j][a]
+            r[j] = var_lut[j][a]
+            if first:
                 kf.reset_arm(j, z[j])  # start at the first measurement, at rest
         if implausible:
             self.stats.implausible_frames += 1
@@ -180,8 +189,8 @@ class HallPipeline:
 
         L = self.L
         lengths = tuple(kf.l)
-        faulty = tuple(self._faulty)
-        if any(faulty):  # a faulty arm reads as at rest
+        faulty = tuple(faulty_arms)
+        if True in faulty:  # a faulty arm reads as at rest
             lengths = tuple(L if faulty[j] else lengths[j] for j in range(N_ARMS))
             rates = tuple(0.0 if faulty[j] else kf.ldot[j] for j in range(N_ARMS))
         else:
