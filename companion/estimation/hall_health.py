@@ -74,6 +74,11 @@ class HallCounters:
     implausible_frames: int = 0
 
 
+# HallHealthMonitor.update subtracts them field by field: a new counter must be added there too
+assert tuple(HallCounters.__dataclass_fields__) == ("frames_ok", "bad_frames", "bytes_skipped", "missed_frames",
+                                                     "implausible_frames")
+
+
 @dataclass(frozen=True)
 class HealthWindow:
     """One closed window's figures and its level."""
@@ -141,7 +146,9 @@ class HallHealthMonitor:
         t0, c0 = snaps[0]
         if t0 > horizon:  # less than one window of history yet
             return self.level
-        delta = HallCounters(*(getattr(counters, f) - getattr(c0, f) for f in HallCounters.__dataclass_fields__))
+        c = counters
+        delta = HallCounters(c.frames_ok - c0.frames_ok, c.bad_frames - c0.bad_frames, c.bytes_skipped - c0.bytes_skipped,
+                             c.missed_frames - c0.missed_frames, c.implausible_frames - c0.implausible_frames)
         level, loss, damage, skip = classify(cfg, delta)
         self.last_window = HealthWindow(t_s, delta.frames_ok, loss, damage, skip, delta.implausible_frames, level)
         if level is None:  # nothing arrived: no evidence either way (nor towards a recovery: its run restarts)
