@@ -63,13 +63,14 @@ class MinJerk:
     def update(self, t_s: float) -> FlatOutput:
         T = self.duration_s
         s = min(max((t_s - self.t0_s) / T, 0.0), 1.0)
-        p0 = np.asarray(self.p0_nwu_m)
-        d = np.asarray(self.p1_nwu_m) - p0
+        p0, p1 = _v(self.p0_nwu_m), _v(self.p1_nwu_m)  # per axis, as the array form computed it (same bits)
+        d = (p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2])
         pos = 10 * s**3 - 15 * s**4 + 6 * s**5
         vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / T
         acc = (60 * s - 180 * s**2 + 120 * s**3) / T**2
-        return FlatOutput(pos_nwu_m=_v(p0 + pos * d), vel_nwu_m_s=_v(vel * d), acc_nwu_m_s2=_v(acc * d),
-                          yaw_rad=self.yaw_rad)
+        return FlatOutput(pos_nwu_m=(p0[0] + pos * d[0], p0[1] + pos * d[1], p0[2] + pos * d[2]),
+                          vel_nwu_m_s=(vel * d[0], vel * d[1], vel * d[2]),
+                          acc_nwu_m_s2=(acc * d[0], acc * d[1], acc * d[2]), yaw_rad=self.yaw_rad)
 
 
 @dataclass(frozen=True)
@@ -152,6 +153,7 @@ class WallApproach:
         self.dir = d / np.linalg.norm(d)
         self.t0_s = float(t0_s)
         self.start = np.asarray(start_nwu_m, dtype=float)
+        self._start_t, self._dir_t = tuple(self.start.tolist()), tuple(self.dir.tolist())  # update()'s floats
         self.yaw_rad = yaw_rad
         self.speed = float(speed_m_s)
         self.a_c = GRAVITY_M_S2 * math.tan(math.radians(pitch_deg))
@@ -244,5 +246,7 @@ class WallApproach:
             s = float(np.interp(tau, self._t, self._s))
             v = float(np.interp(tau, self._t, self._v))
             a = float(self._a[min(int(tau / h), len(self._a) - 1)])
-        return FlatOutput(pos_nwu_m=_v(self.start + s * self.dir), vel_nwu_m_s=_v(v * self.dir),
-                          acc_nwu_m_s2=_v(a * self.dir), yaw_rad=self.yaw_rad)
+        p0, n = self._start_t, self._dir_t  # per axis, as the array form computed it (same bits)
+        return FlatOutput(pos_nwu_m=(p0[0] + s * n[0], p0[1] + s * n[1], p0[2] + s * n[2]),
+                          vel_nwu_m_s=(v * n[0], v * n[1], v * n[2]), acc_nwu_m_s2=(a * n[0], a * n[1], a * n[2]),
+                          yaw_rad=self.yaw_rad)
