@@ -393,7 +393,8 @@ class _Observer:
         w = r.ls.world
         cmd = w.autopilot.commander
         self.t_s.append(w.t_s)
-        self.rate_rad_s.append(math.sqrt(float(w.state.x[10:13] @ w.state.x[10:13])))
+        omega = w.state.x[10:13]
+        self.rate_rad_s.append(math.sqrt(float(omega @ omega)))
         self.in_control.append(bool(cmd.armed and cmd.mode == "OFFBOARD"))
 
     def _window(self, t0_s: float, t1_s: float) -> np.ndarray:

@@ -279,10 +279,12 @@ class World:
 
     def _control(self, t: float, s) -> None:
         x = s.x
-        imu = self.imu.sample(t, x[QUAT], self._accel, x[OMEGA])
+        xl = x.tolist()  # the sensors read scalars: one conversion instead of one per element
+        q = xl[QUAT]
+        imu = self.imu.sample(t, q, self._accel, xl[OMEGA])
         if self.imu.saturated:
             self._imu_sat += 1
-        est = self.estimator.update(t, x[POS], x[VEL], x[QUAT], imu)
+        est = self.estimator.update(t, xl[POS], xl[VEL], q, imu)
         self.endpoint.update_sensors(imu)
         if self.gnss is not None:
             fix = self.gnss.sample(t, x[POS], x[VEL])
