@@ -169,21 +169,24 @@ class HallImpactDetector:
         k, b = cfg.k_l_N_m, cfg.b_l_N_s_m
         faulty = arm.faulty
         d, r = arm.deflection_m, arm.rate_m_s
-        f = [0.0 if faulty[j] else k * d[j] - b * r[j] for j in range(N_ARMS)]
+        f = [0.0 if faulty[0] else k * d[0] - b * r[0], 0.0 if faulty[1] else k * d[1] - b * r[1],
+             0.0 if faulty[2] else k * d[2] - b * r[2], 0.0 if faulty[3] else k * d[3] - b * r[3]]
         self.last_forces_N = f
+        t = arm.t_s
         if vel_nwu_m_s is not None:
             hist = self._vel_hist
-            hist.append((arm.t_s, vel_nwu_m_s))
-            while hist and arm.t_s - hist[0][0] > self.cfg.prior_window_s:
+            hist.append((t, vel_nwu_m_s))
+            window = cfg.prior_window_s
+            while hist and t - hist[0][0] > window:
                 hist.popleft()
         if arm.stale:
             self._count = 0
             return None
-        dt = 0.0 if self._t_prev is None else min(max(arm.t_s - self._t_prev, 0.0), 0.1)
-        self._t_prev = arm.t_s
+        dt = 0.0 if self._t_prev is None else min(max(t - self._t_prev, 0.0), 0.1)
+        self._t_prev = t
         z = f[0] + f[1] + f[2] + f[3] - self.s_base_N
         self.last_stat_N = z
-        thr = self.threshold_N
+        thr = max(cfg.min_threshold_N, cfg.k_sigma * math.sqrt(self.s_var_N2))  # threshold_N, inline
         if not self._armed:
             if z < cfg.rearm_fraction * thr:
                 if self._quiet_since is None:

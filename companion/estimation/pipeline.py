@@ -33,7 +33,7 @@ from arq_contracts.errors import require_positive
 from companion.estimation.arm_filter import ArmFilter, ArmFilterConfig
 from companion.estimation.impact import HallImpactDetector, ImpactConfig
 from companion.hall.calibration import Calibration
-from companion.hall.codec import ADC_MAX, seq_delta, t_us_delta
+from companion.hall.codec import ADC_MAX, SEQ_MODULUS, T_US_MODULUS
 from arq_contracts.types import N_ARMS, ArmState, ImpactEvent, StampedHallFrame
 
 
@@ -124,11 +124,11 @@ class HallPipeline:
         cfg = self.cfg
         kf = self.filter
         if self._last_seq is not None:
-            ds = seq_delta(self._last_seq, fr.seq)
+            ds = (fr.seq - self._last_seq) % SEQ_MODULUS  # seq_delta, inline (per frame)
             if ds == 0:
                 self.stats.duplicates += 1
                 return self.arm_state(stamped.t_s), None
-            dt_us = t_us_delta(self._last_t_us, fr.t_us)
+            dt_us = (fr.t_us - self._last_t_us) % T_US_MODULUS  # t_us_delta
             if dt_us == 0 or dt_us > cfg.resync_gap_s * 1e6:
                 self._restart()
             else:
