@@ -155,7 +155,7 @@ def encode_attitude_target(mav, att: AttitudeTarget, max_total_thrust_N: float, 
                            target_component: int):
     """AttitudeTarget -> SET_ATTITUDE_TARGET (q body FRD -> local NED, normalized thrust)."""
     q = frames.q_nwu_flu_to_ned_frd(att.q_wxyz)
-    q = q / np.linalg.norm(q)
+    q = q / math.sqrt(q.dot(q))  # np.linalg.norm(q) is sqrt(q.dot(q)): the same value, without its dispatch
     mask = ATT_IGNORE_BODY_RATES
     rates = (0.0, 0.0, 0.0)
     if att.body_rate_flu_rad_s is not None:
