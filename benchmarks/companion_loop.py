@@ -195,8 +195,11 @@ def compare(stream: Path, runs: int, baseline: str, parser: str) -> None:
     base_dir = None
     try:
         if baseline != "none":
-            base_dir = _baseline_tree(baseline, tmp)
-            versions.append((f"baseline {baseline}", "pymavlink", base_dir))
+            try:
+                base_dir = _baseline_tree(baseline, tmp)
+                versions.append((f"baseline {baseline}", "pymavlink", base_dir))
+            except (subprocess.CalledProcessError, FileNotFoundError) as exc:  # no git, or not a clone
+                print(f"  (baseline {baseline} not available: {exc}; timing this tree only)")
         print(f"companion cycle, {ROBOT} wall mission replayed from {stream.name}; {runs} runs per version, "
               f"alternating; {_load()} at the start")
         results: dict[str, list[dict]] = {name: [] for name, _, _ in versions}
