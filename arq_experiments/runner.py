@@ -2,8 +2,9 @@
 
 The companion's own control cycle (companion/cycle.py: the REAL CompanionCore and OffboardSession,
 the same code that flies in real time) talks to `sim_bridge.lockstep.Lockstep` exactly as it talks
-to PX4 in flight: MAVLink 2 packets built and parsed by pymavlink, Hall frames decoded from the
-emulated Nano's serial bytes by the Hall codec. Only the ports differ: `LockstepMavlink` here and
+to PX4 in flight: MAVLink 2 packets built and parsed by pymavlink (whole datagrams through
+arq_contracts/mavlink_datagram.py: pymavlink's message classes without its byte-wise loop), Hall
+frames decoded from the emulated Nano's serial bytes by the Hall codec. Only the ports differ: `LockstepMavlink` here and
 companion.hall.link.HallBytesPort over Lockstep's in-memory byte buffers. Nothing of the
 simulator's internals reaches the companion; only the experiment code here reads the ground truth
 (to score a trial). Time is the simulation's: every control cycle (1/rate_hz) the runner steps the
@@ -25,6 +26,7 @@ from companion.control.se3 import pitch_of, tilt_of
 from companion.core import CompanionCore
 from companion.cycle import CompanionCycle, CycleResult
 from companion.hall.link import HallBytesPort
+from arq_contracts.mavlink_datagram import parse_datagram
 from companion.mavlink.session import OffboardSession
 from companion.mocap import BytesMocapSource, MocapConfig, MocapRelay
 from companion.outcome import link_lost_reason
@@ -62,7 +64,8 @@ class LockstepMavlink:
         self.mav.robust_parsing = True
 
     def recv(self) -> list:
-        return [m for m in self.mav.parse_buffer(self._ls.mavlink_out()) or () if m.get_type() != "BAD_DATA"]
+        # one datagram of whole packets per call: the fast path of pymavlink's parse_buffer
+        return [m for m in parse_datagram(self.mav, self._ls.mavlink_out()) if m.get_type() != "BAD_DATA"]
 
     def send(self, msg) -> None:
         self.mav.send(msg)
@@ -238,15 +241,15 @@ class LockstepRun:
 
     def _record(self, out) -> None:
         w = self.ls.world
-        x = w.state.x
+        xl = w.state.x.tolist()  # one conversion per cycle; the trace's arrays are built once, at the end
         tr = self.trace
-        q = tuple(x[QUAT])
+        q = xl[QUAT]
         tr.t_s.append(w.t_s)
-        tr.pos.append(x[POS].copy())
-        tr.vel.append(x[VEL].copy())
+        tr.pos.append(xl[POS])
+        tr.vel.append(xl[VEL])
         tr.pitch_deg.append(math.degrees(pitch_of(q)))
         tr.tilt_deg.append(math.degrees(tilt_of(q)))
-        tr.arm_length_m.append(x[ARM_LEN].copy() if len(x) >= ARM_LEN.stop else np.full(4, np.nan))
+        tr.arm_length_m.append(xl[ARM_LEN] if len(xl) >= ARM_LEN.stop else _NAN4)
         tr.phase.append(out.phase)
         s, nan3 = out.signals, (np.nan, np.nan, np.nan)  # the companion's reference and estimate
         tr.ref_pos.append(s.ref_pos_nwu_m if s is not None and s.ref_pos_nwu_m is not None else nan3)
@@ -306,3 +309,4 @@ class _LockstepClock:
 
 
 _LANDING_OUT = CoreOutputs(phase="safe_landing")
+_NAN4 = (math.nan,) * 4
