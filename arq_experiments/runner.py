@@ -3,8 +3,8 @@
 The companion's own control cycle (companion/cycle.py: the REAL CompanionCore and OffboardSession,
 the same code that flies in real time) talks to `sim_bridge.lockstep.Lockstep` exactly as it talks
 to PX4 in flight: MAVLink 2 packets built and parsed by pymavlink (whole datagrams through
-arq_contracts/mavlink_datagram.py: pymavlink's message classes without its byte-wise loop), Hall
-frames decoded from the emulated Nano's serial bytes by the Hall codec. Only the ports differ: `LockstepMavlink` here and
+companion/mavlink/fastparse.py, pymavlink's message classes without its byte-wise loop), Hall frames decoded from the
+emulated Nano's serial bytes by the Hall codec. Only the ports differ: `LockstepMavlink` here and
 companion.hall.link.HallBytesPort over Lockstep's in-memory byte buffers. Nothing of the
 simulator's internals reaches the companion; only the experiment code here reads the ground truth
 (to score a trial). Time is the simulation's: every control cycle (1/rate_hz) the runner steps the
@@ -26,7 +26,7 @@ from companion.control.se3 import pitch_of, tilt_of
 from companion.core import CompanionCore
 from companion.cycle import CompanionCycle, CycleResult
 from companion.hall.link import HallBytesPort
-from arq_contracts.mavlink_datagram import parse_datagram
+from companion.mavlink.fastparse import parse_datagram
 from companion.mavlink.session import OffboardSession
 from companion.mocap import BytesMocapSource, MocapConfig, MocapRelay
 from companion.outcome import link_lost_reason

@@ -20,7 +20,7 @@ FILE defaults to benchmarks/data/companion_stream.npz (committed). `--baseline R
 commit before the speed work of issue 11) checks REV out into a temporary git worktree and replays the
 same stream with its companion, alternating with this tree's, each run a fresh process, so both see the
 same machine load; `--baseline none` skips it. `--parser pymavlink` parses with pymavlink's
-parse_buffer instead of arq_contracts/mavlink_datagram.py (what the lockstep port used before, and
+parse_buffer instead of companion/mavlink/fastparse.py (what the lockstep port used before, and
 close to what `arq-companion run` pays over UDP through mavutil today: docs/deploy.md).
 Prints per version the medians over runs of p50 / p90 / p99 / max per cycle, and new/old ratios.
 """
@@ -104,7 +104,7 @@ class _ReplayMavlink:
         self._parse = lambda data: self.mav.parse_buffer(data) or []
         if parser == "fast":
             try:
-                from arq_contracts.mavlink_datagram import parse_datagram
+                from companion.mavlink.fastparse import parse_datagram
             except ImportError:  # code from before the fast path: pymavlink's parser is what it used
                 parse_datagram = None
             if parse_datagram is not None:

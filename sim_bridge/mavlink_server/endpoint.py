@@ -13,7 +13,6 @@ from typing import Callable, ClassVar
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from arq_contracts.mavlink_datagram import parse_datagram
 from arq_contracts.px4 import Px4Mode
 from arq_contracts.types import ImuSample
 
@@ -136,7 +135,7 @@ class Px4Endpoint:
             raise KeyError(f"unknown link {link_id!r} (have {sorted(self.links)})")
         self._arrival_s = t_s if arrival_t_s is None else max(t_s, arrival_t_s)
         try:
-            msgs = parse_datagram(link.mav, bytes(data))  # pymavlink's parse_buffer, faster on whole packets
+            msgs = link.mav.parse_buffer(bytes(data)) or []
         except Exception as exc:  # pymavlink raises on some malformed input even when robust
             link.stats.rx_bad += 1
             self._log(t_s, link_id, f"malformed MAVLink dropped: {exc}")

@@ -2,17 +2,15 @@
 
 pymavlink's parser is byte-stream generic: parse_buffer feeds parse_char, which re-slices its buffer
 and re-reads the header for every packet, and `decode` re-derives each message type's layout per
-message. MAVLink over UDP comes in datagrams of whole, unsigned MAVLink 2 packets: the companion's
-telemetry (three to five per 4 ms control cycle, ~50 us of the cycle's budget through pymavlink)
-and its setpoints to the emulated PX4 (sim_bridge's endpoint; each side builds its own MAVLink
-object and handles the messages itself, so this is a faster pymavlink, not shared logic). This fast path
+message. The companion's telemetry arrives as datagrams of whole, unsigned MAVLink 2 packets (three
+to five per 4 ms control cycle, ~50 us of the cycle's budget through pymavlink). This fast path
 handles exactly that case: per packet, it checks the frame and the CRC (with pymavlink's own
 checksum and CRC_EXTRA table) and unpacks the payload with the message class's own struct, field
 order and constructor, so the message objects are those pymavlink would build (fields, header,
 `_msgbuf`, `_payload`, `_crc`, the MAVLink object's counters). Anything else (a partial packet held
 over, MAVLink 1, signing or any incompat flag, an unknown id, a bad CRC, a message with
 char fields, registered callbacks) is left to pymavlink's parser from that byte on: the same result,
-at pymavlink's speed. tests/unit/arq_contracts/test_mavlink_datagram.py checks it against
+at pymavlink's speed. tests/unit/companion/mavlink/test_fastparse.py checks it against
 `parse_buffer` on clean, corrupted, truncated and mixed streams.
 """
 from __future__ import annotations

@@ -6,7 +6,7 @@ import random
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from arq_contracts.mavlink_datagram import parse_datagram
+from companion.mavlink.fastparse import parse_datagram
 
 
 class _Sink:
