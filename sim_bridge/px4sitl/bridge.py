@@ -95,32 +95,29 @@ class SimulatorLink:
             self.closed_by_peer = True
             raise Px4Error(f"PX4 closed the simulator link ({exc.strerror or exc})") from None
 
-    def receive(self, timeout_s: float) -> list:
-        """Messages that arrive within timeout_s (returns as soon as some have)."""
+    def _recv_within(self, timeout_s: float) -> bytes:
+        """The bytes that arrive within timeout_s (b"": none, or PX4 closed the link: closed_by_peer)."""
         r, _, _ = select.select([self.conn], [], [], max(0.0, timeout_s))
         if not r:
-            return []
+            return b""
         try:
             data = self.conn.recv(65536)
         except OSError:
             data = b""
         if not data:
             self.closed_by_peer = True
-            return []
-        return self._parser.parse_buffer(data) or []
+        return data
+
+    def receive(self, timeout_s: float) -> list:
+        """Messages that arrive within timeout_s (returns as soon as some have)."""
+        data = self._recv_within(timeout_s)
+        return (self._parser.parse_buffer(data) or []) if data else []
 
     def receive_answers(self, timeout_s: float) -> list[hc.ActuatorCommand]:
         """The HIL_ACTUATOR_CONTROLS that arrive within timeout_s, decoded without pymavlink's parser
         (hil_codec.take_frames / actuator_command_from_frame); PX4's other messages are skipped."""
-        r, _, _ = select.select([self.conn], [], [], max(0.0, timeout_s))
-        if not r:
-            return []
-        try:
-            data = self.conn.recv(65536)
-        except OSError:
-            data = b""
+        data = self._recv_within(timeout_s)
         if not data:
-            self.closed_by_peer = True
             return []
         rx = self._rx
         rx += data
