@@ -15,7 +15,7 @@ import json
 import logging
 import re
 import sys
-from typing import Callable, Sequence
+from typing import Callable, Iterator, NoReturn, Sequence
 
 from arq_contracts.errors import UserError
 
@@ -58,7 +58,7 @@ class CliParser(argparse.ArgumentParser):
         kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:  # type: ignore[override]
         m = _ARG_PREFIX.match(message)
         if m:
             message = f"{m.group(1).split('/')[0]} {m.group(2)}"
@@ -88,7 +88,7 @@ def add_verbosity(parser: argparse.ArgumentParser) -> None:
     add(parser, True)
 
 
-def iter_parsers(parser: argparse.ArgumentParser):
+def iter_parsers(parser: argparse.ArgumentParser) -> Iterator[tuple[tuple[str, ...], argparse.ArgumentParser]]:
     """Yield (command words, parser) for `parser` and every subcommand below it (aliases once)."""
 
     def walk(p, words):
@@ -174,7 +174,7 @@ def run_cli(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
         return 141
 
 
-def print_json(obj) -> None:
+def print_json(obj: object) -> None:
     """Print one JSON object on stdout (the --json contract: nothing else on stdout)."""
     json.dump(obj, sys.stdout, allow_nan=False)
     sys.stdout.write("\n")

@@ -1,11 +1,17 @@
 """User-facing errors: bad input gets one line naming the cause and a non-zero exit, not a traceback."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 class UserError(ValueError):
     """Invalid input from the user (parameter, config key, URL, file). The message names the cause."""
 
 
-def require_finite(name: str, value) -> None:
+def require_finite(name: str, value: float | ArrayLike) -> None:
     """Raise UserError naming `name` unless every element of `value` is finite."""
     import numpy as np
 

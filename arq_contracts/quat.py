@@ -19,6 +19,7 @@ the rotation of q / |q| exactly, without normalizing q first.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -29,7 +30,7 @@ __all__ = [
 ]
 
 
-def qmul(a, b) -> tuple[float, float, float, float]:
+def qmul(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
     """Hamilton product a * b (apply b, then a)."""
     aw, ax, ay, az = a[0], a[1], a[2], a[3]
     bw, bx, by, bz = b[0], b[1], b[2], b[3]
@@ -41,12 +42,12 @@ def qmul(a, b) -> tuple[float, float, float, float]:
     )
 
 
-def qconj(q) -> tuple[float, float, float, float]:
+def qconj(q: Sequence[float]) -> tuple[float, float, float, float]:
     """The conjugate: the inverse rotation of a unit quaternion."""
     return (q[0], -q[1], -q[2], -q[3])
 
 
-def qnormalize(q) -> tuple[float, float, float, float]:
+def qnormalize(q: Sequence[float]) -> tuple[float, float, float, float]:
     """q / |q|; the identity for a zero (or non-finite-norm NaN) quaternion."""
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if not n > 0.0:
@@ -54,14 +55,14 @@ def qnormalize(q) -> tuple[float, float, float, float]:
     return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
 
 
-def qcanonical(q) -> tuple[float, float, float, float]:
+def qcanonical(q: Sequence[float]) -> tuple[float, float, float, float]:
     """The same rotation with w >= 0 (the short way round)."""
     if q[0] >= 0.0:
         return (q[0], q[1], q[2], q[3])
     return (-q[0], -q[1], -q[2], -q[3])
 
 
-def qrotate(q, v) -> tuple[float, float, float]:
+def qrotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
     """R(q) v for a unit quaternion: v + w t + u x t with u = (x, y, z), t = 2 u x v."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     vx, vy, vz = v[0], v[1], v[2]
@@ -75,18 +76,18 @@ def qrotate(q, v) -> tuple[float, float, float]:
     )
 
 
-def qrotate_inv(q, v) -> tuple[float, float, float]:
+def qrotate_inv(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
     """R(q)^T v (rotation by the conjugate): a world vector in the body frame."""
     return qrotate(qconj(q), v)
 
 
-def rotation_scale(q) -> float:
+def rotation_scale(q: Sequence[float]) -> float:
     """2 / |q|^2: the s for which quat_to_matrix(q, s) is the rotation of q / |q| (0 for q = 0)."""
     n = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
     return 2.0 / n if n > 0.0 else 0.0
 
 
-def quat_to_matrix(q, s=2.0) -> np.ndarray:
+def quat_to_matrix(q: Sequence[float], s: float = 2.0) -> np.ndarray:
     """Rotation matrix R (3x3, body -> world): R = I + s [...] (s: see the module docstring)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     R = np.empty((3, 3))
@@ -102,7 +103,7 @@ def quat_to_matrix(q, s=2.0) -> np.ndarray:
     return R
 
 
-def quat_from_matrix(R) -> tuple[float, float, float, float]:
+def quat_from_matrix(R: Sequence[Sequence[float]] | np.ndarray) -> tuple[float, float, float, float]:
     """The unit quaternion (w >= 0) of a rotation matrix R[row][col] (Shepperd's method: the largest of
     w, x, y, z is computed from the diagonal, the others from the off-diagonal sums and differences)."""
     r00, r01, r02 = R[0][0], R[0][1], R[0][2]
@@ -124,13 +125,13 @@ def quat_from_matrix(R) -> tuple[float, float, float, float]:
     return qcanonical(qnormalize((float(w), float(x), float(y), float(z))))
 
 
-def dcm_z(q) -> tuple[float, float, float]:
+def dcm_z(q: Sequence[float]) -> tuple[float, float, float]:
     """Third column of R(q) for a unit quaternion: the body z axis in the world frame."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     return (2.0 * (w * y + x * z), 2.0 * (y * z - w * x), w * w - x * x - y * y + z * z)
 
 
-def q_from_two_vectors(src, dst) -> tuple[float, float, float, float]:
+def q_from_two_vectors(src: Sequence[float], dst: Sequence[float]) -> tuple[float, float, float, float]:
     """Shortest rotation taking unit vector src onto unit vector dst (antiparallel: 180 deg about an
     axis perpendicular to src)."""
     cx = src[1] * dst[2] - src[2] * dst[1]
@@ -147,7 +148,7 @@ def q_from_two_vectors(src, dst) -> tuple[float, float, float, float]:
     return qnormalize((1.0 + d, cx, cy, cz))
 
 
-def q_from_euler(roll_rad, pitch_rad, yaw_rad) -> tuple[float, float, float, float]:
+def q_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> tuple[float, float, float, float]:
     """ZYX Euler angles (yaw about z, then pitch about the new y, then roll about x) -> quaternion."""
     cr, sr = math.cos(0.5 * roll_rad), math.sin(0.5 * roll_rad)
     cp, sp = math.cos(0.5 * pitch_rad), math.sin(0.5 * pitch_rad)
@@ -160,7 +161,7 @@ def q_from_euler(roll_rad, pitch_rad, yaw_rad) -> tuple[float, float, float, flo
     )
 
 
-def euler_of(q, s=2.0) -> tuple[float, float, float]:
+def euler_of(q: Sequence[float], s: float = 2.0) -> tuple[float, float, float]:
     """ZYX Euler angles (roll, pitch, yaw) [rad] of R = quat_to_matrix(q, s); pitch clamped at +-90 deg."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     roll = math.atan2(s * (w * x + y * z), 1.0 - s * (x * x + y * y))
@@ -169,25 +170,25 @@ def euler_of(q, s=2.0) -> tuple[float, float, float]:
     return (roll, pitch, yaw)
 
 
-def yaw_of(q, s=2.0) -> float:
+def yaw_of(q: Sequence[float], s: float = 2.0) -> float:
     """Heading [rad] of the body x axis about the world z axis (ZYX yaw): atan2(R[1,0], R[0,0])."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     return math.atan2(s * (x * y + w * z), 1.0 - s * (y * y + z * z))
 
 
-def pitch_of(q, s=2.0) -> float:
+def pitch_of(q: Sequence[float], s: float = 2.0) -> float:
     """ZYX pitch [rad] about the body y axis: asin(-R[2,0]) (FLU / NWU: positive is nose down)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     return math.asin(max(-1.0, min(1.0, s * (w * y - z * x))))
 
 
-def tilt_of(q, s=2.0) -> float:
+def tilt_of(q: Sequence[float], s: float = 2.0) -> float:
     """Angle [rad] between the body z axis and the world z axis: acos(R[2,2]) (0 level, pi/2 on its side)."""
     x, y = q[1], q[2]
     return math.acos(max(-1.0, min(1.0, 1.0 - s * (x * x + y * y))))
 
 
-def quat_derivative(q, omega_body) -> tuple[float, float, float, float]:
+def quat_derivative(q: Sequence[float], omega_body: Sequence[float]) -> tuple[float, float, float, float]:
     """dq/dt = 1/2 q * (0, omega) for the body angular velocity omega_body [rad/s]."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     a, b, c = omega_body[0], omega_body[1], omega_body[2]
