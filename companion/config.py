@@ -291,7 +291,7 @@ def load_config(path: str | Path | None, robot: str | None = None) -> CompanionC
     return config_from_dict(data)
 
 
-def describe(cfg_cls=CompanionConfig) -> list[tuple[str, str, Any, str, str]]:
+def describe(cfg_cls: type[CompanionConfig] = CompanionConfig) -> list[tuple[str, str, Any, str, str]]:
     """(key, unit, default, bounds, doc) rows for docs/companion.md."""
     rows = []
     for name, cls in _SECTION_TYPES.items():

@@ -38,13 +38,18 @@ from arq_contracts.types import (
     ArmState, AttitudeTarget, AutopilotStatus, CoreInputs, CoreOutputs, CoreSignals, FlatOutput, ImpactEvent,
     PositionTarget, Request, Vec3, VehicleState,
 )
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from companion.estimation.imu_impact import ImuImpactDetector
+    from companion.estimation.pipeline import HallPipeline
 
 MISSIONS = ("hover", "wall", "step", "circle")
 REQUEST_RETRY_S = 1.0
 AIRBORNE_M = 0.1  # integrator frozen and detectors ignored below this height above the start
 
 
-def default_hall_pipeline(config: CompanionConfig):
+def default_hall_pipeline(config: CompanionConfig) -> HallPipeline:
     """The Hall chain (companion.estimation.pipeline) with the configured calibration."""
     from companion.estimation.pipeline import HallPipeline
     from companion.hall.calibration import Calibration
@@ -54,7 +59,7 @@ def default_hall_pipeline(config: CompanionConfig):
     return HallPipeline(cal)
 
 
-def default_imu_detector(config: CompanionConfig):
+def default_imu_detector(config: CompanionConfig) -> ImuImpactDetector:
     from companion.estimation.imu_impact import ImuImpactConfig, ImuImpactDetector
 
     return ImuImpactDetector(ImuImpactConfig(mass_kg=config.vehicle.mass_kg))

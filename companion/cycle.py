@@ -36,6 +36,10 @@ from arq_contracts.errors import UserError
 from companion.safe_landing import LandingReport, SafeLanding, SafeLandingConfig
 from companion.state_source import MocapStateSelector, StateSource
 from companion.transport import HallPort, MavlinkPort
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20 import common as mavlink2
 
 
 @dataclass(frozen=True)
@@ -67,7 +71,7 @@ class CompanionCycle:
         if core.cfg.estimation.state_source == StateSource.MOCAP.value:
             self.state = MocapStateSelector(core.cfg.estimation)
 
-    def open(self, t_s: float, heartbeat=None) -> None:
+    def open(self, t_s: float, heartbeat: mavlink2.MAVLink_message | None = None) -> None:
         """Start the session: fold in the autopilot's first `heartbeat` (if the shell waited for one)
         and request the telemetry streams."""
         if self.state is not None and self.mocap is None:

@@ -23,6 +23,10 @@ import numpy as np
 
 from arq_contracts.errors import UserError
 from arq_contracts.types import CoreSignals
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 _SIGNAL_FIELDS = dataclasses.fields(CoreSignals)
 
@@ -131,7 +135,7 @@ class SignalCsv:
             self._fh = None
 
 
-def companion_to_autopilot_s(t_query_s, t_s, t_autopilot_s, window_s: float = 1.0,
+def companion_to_autopilot_s(t_query_s: ArrayLike, t_s: ArrayLike, t_autopilot_s: ArrayLike, window_s: float = 1.0,
                              percentile: float = 5.0) -> np.ndarray:
     """Companion-clock times `t_query_s` on the autopilot's clock, from signals.csv's columns.
 

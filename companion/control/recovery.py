@@ -30,6 +30,11 @@ import numpy as np
 
 from companion.control.trajectory import MinJerk
 from arq_contracts.types import FlatOutput, ImpactEvent, VehicleState
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+    from companion.config import RecoveryConfig
 
 
 class Phase(str, Enum):
@@ -51,11 +56,11 @@ class RecoveryParams:
     rearm_s: float = 0.3
 
     @staticmethod
-    def from_config(rc) -> "RecoveryParams":
+    def from_config(rc: RecoveryConfig) -> "RecoveryParams":
         return RecoveryParams(**{k: getattr(rc, k) for k in RecoveryParams.__dataclass_fields__})
 
 
-def recovery_setpoint(contact_pos_nwu_m, direction_nwu, distance_m: float) -> np.ndarray:
+def recovery_setpoint(contact_pos_nwu_m: ArrayLike, direction_nwu: ArrayLike, distance_m: float) -> np.ndarray:
     """Eq. (17): p_r = p_c - L_c f_c^0 (direction normalized here)."""
     d = np.asarray(direction_nwu, dtype=float)
     n = np.linalg.norm(d)

@@ -28,6 +28,11 @@ from companion.rotation import cross3 as _cross
 # quaternion helpers live in companion.rotation; re-exported for callers that import them from here
 from companion.rotation import matrix_to_quat, pitch_of, quat_to_matrix, tilt_of, yaw_of  # noqa: F401
 from arq_contracts.types import GRAVITY_M_S2, FlatOutput, VehicleState
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from companion.config import ControlConfig, VehicleConfig
 
 @dataclass(frozen=True)
 class SE3Gains:
@@ -75,7 +80,7 @@ class SE3Controller:
     # The loop runs at 250 Hz on the robot's computer (docs/deploy.md: its budget), so it is written on
     # plain floats, in the order of the array form it replaces (bit-identical results): only the
     # norms stay numpy's dot (OpenBLAS fuses multiply-adds, which Python's floats cannot reproduce).
-    def desired_force(self, state: VehicleState, ref: FlatOutput, dt_s: float, integrate: bool = True):
+    def desired_force(self, state: VehicleState, ref: FlatOutput, dt_s: float, integrate: bool = True) -> tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]:
         """(saturated F_des [N] as a 3-array, e_x [m], e_v [m/s]), world NWU."""
         g = self.gains
         p, pr, v, vr, a = state.pos_nwu_m, ref.pos_nwu_m, state.vel_nwu_m_s, ref.vel_nwu_m_s, ref.acc_nwu_m_s2
@@ -113,7 +118,7 @@ class SE3Controller:
             fx, fy = fx * s, fy * s
         return (fx, fy, fz)
 
-    def attitude_from_force(self, F, yaw_rad: float) -> tuple[tuple[float, float, float], ...]:
+    def attitude_from_force(self, F: Sequence[float], yaw_rad: float) -> tuple[tuple[float, float, float], ...]:
         """R_des = [b1d b2d b3d] (rows of the 3x3 matrix) with b3d along F and b1d as close to the
         heading as b3d allows."""
         n = _norm3(F[0], F[1], F[2])
@@ -156,7 +161,7 @@ def _norm3(x: float, y: float, z: float) -> float:
     return math.sqrt(float(v.dot(v)))
 
 
-def gains_from_config(control, vehicle) -> SE3Gains:
+def gains_from_config(control: ControlConfig, vehicle: VehicleConfig) -> SE3Gains:
     """SE3Gains from companion.config ControlConfig + VehicleConfig."""
     return SE3Gains(
         kx_N_m=control.kx_N_m,

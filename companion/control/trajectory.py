@@ -23,6 +23,7 @@ import numpy as np
 
 from arq_contracts.errors import UserError
 from arq_contracts.types import GRAVITY_M_S2, FlatOutput
+from collections.abc import Sequence
 
 
 def _v(a) -> tuple[float, float, float]:
@@ -52,7 +53,7 @@ class MinJerk:
     yaw_rad: float = 0.0
 
     @staticmethod
-    def at_speed(t0_s, p0, p1, speed_m_s, yaw_rad=0.0, min_duration_s=0.5) -> "MinJerk":
+    def at_speed(t0_s: float, p0: Sequence[float], p1: Sequence[float], speed_m_s: float, yaw_rad: float = 0.0, min_duration_s: float = 0.5) -> "MinJerk":
         """Duration chosen so the peak speed (1.875 x mean) equals speed_m_s."""
         dist = float(np.linalg.norm(np.subtract(p1, p0)))
         return MinJerk(t0_s, _v(p0), _v(p1), max(min_duration_s, 1.875 * dist / speed_m_s), yaw_rad)

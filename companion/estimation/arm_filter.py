@@ -18,6 +18,11 @@ from dataclasses import dataclass
 
 from arq_contracts.errors import require_positive
 from arq_contracts.types import N_ARMS
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from filterpy.kalman import KalmanFilter
 
 
 @dataclass(frozen=True)
@@ -86,7 +91,7 @@ class ArmFilter:
             p01[j] = a01 + dt_s * a11 + q01
             p11[j] = a11 + q11
 
-    def update(self, z_m, r_m2, use) -> None:
+    def update(self, z_m: Sequence[float], r_m2: Sequence[float], use: Sequence[bool]) -> None:
         """Measurement update with lengths z_m [m] and variances r_m2 [m^2]; arms with use[j] False are skipped."""
         l, ld, p00, p01, p11 = self.l, self.ldot, self.p00, self.p01, self.p11
         for j in range(N_ARMS):
@@ -105,7 +110,7 @@ class ArmFilter:
             p01[j] = (1.0 - k0) * a01
 
 
-def reference_filter(free_length_m: float, config: ArmFilterConfig | None = None):
+def reference_filter(free_length_m: float, config: ArmFilterConfig | None = None) -> KalmanFilter:
     """The same model for one arm as a filterpy KalmanFilter (the reference the fast path is tested against).
 
     Call `ref_predict(kf, dt_s, q)` before each `kf.update(z, R=r)`; returns the KalmanFilter.
@@ -121,7 +126,7 @@ def reference_filter(free_length_m: float, config: ArmFilterConfig | None = None
     return kf
 
 
-def ref_predict(kf, dt_s: float, q: float) -> None:
+def ref_predict(kf: KalmanFilter, dt_s: float, q: float) -> None:
     """filterpy predict with F(dt) and the exact white-acceleration Q(dt) (filterpy.common.Q_continuous_white_noise)."""
     import numpy as np
     from filterpy.common import Q_continuous_white_noise

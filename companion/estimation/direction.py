@@ -23,6 +23,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from arq_contracts.types import Vec3
 
 
 def _unit(v) -> tuple[float, float, float] | None:
@@ -36,7 +41,7 @@ def _dot(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def angle_rad(a, b) -> float:
+def angle_rad(a: Sequence[float], b: Sequence[float]) -> float:
     """Angle between two nonzero vectors [rad] (atan2 of |a x b| and a.b: accurate near 0 and pi)."""
     ua, ub = _unit(a), _unit(b)
     if ua is None or ub is None:
@@ -63,7 +68,7 @@ class NormalCandidates:
 PARALLEL_RAD = math.radians(1.0)
 
 
-def solve_normal_flu(force_dir_flu, vel_flu, mu: float) -> NormalCandidates:
+def solve_normal_flu(force_dir_flu: Sequence[float], vel_flu: Sequence[float], mu: float) -> NormalCandidates:
     """Contact normal n (unit, towards the contact) from the force direction a = unit(-F_contact), the
     pre-impact velocity v (any units: only its direction matters) and the sliding friction coefficient mu.
 
@@ -92,7 +97,7 @@ def solve_normal_flu(force_dir_flu, vel_flu, mu: float) -> NormalCandidates:
     return NormalCandidates(away, beyond, gamma)
 
 
-def fuse_direction_flu(force_dir_flu, vel_flu, mu: float, in_sector=None) -> tuple[float, float, float]:
+def fuse_direction_flu(force_dir_flu: Sequence[float], vel_flu: Sequence[float], mu: float, in_sector: Callable[[Vec3], bool] | None = None) -> tuple[float, float, float]:
     """One contact normal (body FLU, unit) from the force direction, the approach velocity and mu.
 
     Among the candidates of `solve_normal_flu` that face the approach (v.n > 0) and, when given, satisfy

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from arq_contracts.errors import require_positive
 from companion.rotation import quat_rotate, quat_rotate_inv, unit3  # noqa: F401 (imu_impact imports quat_rotate from here)
 from arq_contracts.types import ARM_DIRS_FLU, N_ARMS, ArmState, ImpactEvent, ImpactSource
+from collections.abc import Sequence
 
 _E = [tuple(float(c) for c in row) for row in ARM_DIRS_FLU]
 _ARM_YAW = [math.atan2(e[1], e[0]) for e in _E]  # 45, -45, -135, 135 deg
@@ -89,7 +90,7 @@ def arm_forces_N(arm: ArmState, cfg: ImpactConfig) -> list[float]:
     return [cfg.k_l_N_m * arm.deflection_m[j] - cfg.b_l_N_s_m * arm.rate_m_s[j] for j in range(N_ARMS)]
 
 
-def hall_direction_flu(forces_N, arms) -> tuple[float, float, float]:
+def hall_direction_flu(forces_N: Sequence[float], arms: Sequence[int]) -> tuple[float, float, float]:
     """Contact direction from the arm forces alone (body FLU, unit, in the xy plane).
 
     The normal force F_n along n loads arm j with F_n,j (e_j . n); if all contacted arms see the same
@@ -109,7 +110,7 @@ def hall_direction_flu(forces_N, arms) -> tuple[float, float, float]:
     return n
 
 
-def constrain_to_arm_cone(prior_flu, arms, forces_N) -> tuple[float, float, float]:
+def constrain_to_arm_cone(prior_flu: Sequence[float], arms: Sequence[int], forces_N: Sequence[float]) -> tuple[float, float, float]:
     """Keep the body-frame prior direction if its yaw is within +-45 deg of the loaded arms, else clip.
 
     The cone is the yaw range of normals for which the loaded arms are the robot's extreme points:
@@ -164,7 +165,7 @@ class HallImpactDetector:
         """Current detection threshold on S - S_base [N]."""
         return max(self.cfg.min_threshold_N, self.cfg.k_sigma * math.sqrt(self.s_var_N2))
 
-    def update(self, arm: ArmState, q_wxyz, vel_nwu_m_s=None, pos_nwu_m=None) -> ImpactEvent | None:
+    def update(self, arm: ArmState, q_wxyz: Sequence[float], vel_nwu_m_s: Sequence[float] | None = None, pos_nwu_m: Sequence[float] | None = None) -> ImpactEvent | None:
         cfg = self.cfg
         k, b = cfg.k_l_N_m, cfg.b_l_N_s_m
         faulty = arm.faulty

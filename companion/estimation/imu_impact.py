@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from arq_contracts.errors import require_positive
 from companion.rotation import quat_rotate
 from arq_contracts.types import ImpactEvent, ImpactSource, ImuSample
+from collections.abc import Sequence
 
 
 @dataclass(frozen=True)
@@ -55,8 +56,8 @@ class ImuImpactDetector:
         self.last_residual_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._vel_hist: collections.deque = collections.deque(maxlen=1024)  # (t_s, vel_nwu_m_s)
 
-    def update(self, imu: ImuSample, q_wxyz, thrust_per_mass_m_s2: float | None = None,
-               vel_nwu_m_s=None) -> ImpactEvent | None:
+    def update(self, imu: ImuSample, q_wxyz: Sequence[float], thrust_per_mass_m_s2: float | None = None,
+               vel_nwu_m_s: Sequence[float] | None = None) -> ImpactEvent | None:
         cfg = self.cfg
         hist = self._vel_hist
         if vel_nwu_m_s is not None:

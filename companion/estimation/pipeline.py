@@ -35,6 +35,7 @@ from companion.estimation.impact import HallImpactDetector, ImpactConfig
 from companion.hall.calibration import Calibration
 from companion.hall.codec import ADC_MAX, SEQ_MODULUS, T_US_MODULUS
 from arq_contracts.types import N_ARMS, ArmState, ImpactEvent, StampedHallFrame
+from collections.abc import Sequence
 
 
 @dataclass(frozen=True)
@@ -118,8 +119,8 @@ class HallPipeline:
         return ArmState(s.t_s, s.length_m, s.rate_m_s, s.deflection_m, stale, s.faulty)
 
     # --- per frame ------------------------------------------------------------------------------
-    def update(self, stamped: StampedHallFrame, q_wxyz=(1.0, 0.0, 0.0, 0.0), vel_nwu_m_s=None,
-               pos_nwu_m=None) -> tuple[ArmState, ImpactEvent | None]:
+    def update(self, stamped: StampedHallFrame, q_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0), vel_nwu_m_s: Sequence[float] | None = None,
+               pos_nwu_m: Sequence[float] | None = None) -> tuple[ArmState, ImpactEvent | None]:
         fr = stamped.frame
         cfg = self.cfg
         kf = self.filter

@@ -32,6 +32,11 @@ from arq_contracts.cli_checks import parse_toml_bytes, read_regular_file
 from arq_contracts.errors import UserError
 from companion.hall.codec import ADC_MAX, ADC_REF_VOLTS
 from arq_contracts.types import N_ARMS
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import os
+    from numpy.typing import ArrayLike
 
 #: Free arm length L [m] (Table I).
 FREE_LENGTH_M = 0.19
@@ -53,7 +58,7 @@ _TABLE_POINTS = 4001
 Arm4 = tuple[float, float, float, float]
 
 
-def adc_to_volts(counts, vref_volts: float = ADC_REF_VOLTS) -> np.ndarray:
+def adc_to_volts(counts: ArrayLike, vref_volts: float = ADC_REF_VOLTS) -> np.ndarray:
     """Raw 10-bit counts -> volts at the centre of the ADC bin, (counts + 0.5) * Vref / 1024.
 
     The ATmega328P reports floor(V * 1024 / Vref); the bin centre is the unbiased reconstruction.
@@ -61,13 +66,13 @@ def adc_to_volts(counts, vref_volts: float = ADC_REF_VOLTS) -> np.ndarray:
     return (np.asarray(counts, dtype=float) + 0.5) * (vref_volts / (ADC_MAX + 1))
 
 
-def volts_to_adc(volts, vref_volts: float = ADC_REF_VOLTS) -> np.ndarray:
+def volts_to_adc(volts: ArrayLike, vref_volts: float = ADC_REF_VOLTS) -> np.ndarray:
     """Volts -> the count the ATmega328P reports: floor(V * 1024 / Vref), clipped to 0..1023."""
     counts = np.floor(np.asarray(volts, dtype=float) * ((ADC_MAX + 1) / vref_volts))
     return np.clip(counts, 0, ADC_MAX).astype(np.int64)
 
 
-def cylinder_field_shape(gap_m, radius_m: float, thickness_m: float) -> np.ndarray:
+def cylinder_field_shape(gap_m: ArrayLike, radius_m: float, thickness_m: float) -> np.ndarray:
     """Dimensionless on-axis field of an axially magnetized cylinder, B / (Br/2), at `gap_m` from its face."""
     g = np.asarray(gap_m, dtype=float)
     gt = g + thickness_m
@@ -132,18 +137,18 @@ class Calibration:
         return np.asarray(self.gap_free_m) + (self.free_length_m - np.asarray(length_m, dtype=float))
 
     # --- forward and inverse maps -------------------------------------------------------------
-    def volts(self, length_m) -> np.ndarray:
+    def volts(self, length_m: ArrayLike) -> np.ndarray:
         """Sensor output [V] for arm lengths [m]; shape (..., 4), arm j in column j-1. Not clipped to the rails."""
         b = cylinder_field_shape(self._gap_m(length_m), self.magnet_radius_m, self.magnet_thickness_m)
         return np.asarray(self.quiescent_volts) + np.asarray(self.gain_volts) * b
 
-    def slope_volts_per_m(self, length_m) -> np.ndarray:
+    def slope_volts_per_m(self, length_m: ArrayLike) -> np.ndarray:
         """dV/dl [V/m] at the given arm lengths, shape (..., 4) (central difference, 10 um)."""
         h = 1e-5
         length_m = np.asarray(length_m, dtype=float)
         return (self.volts(length_m + h) - self.volts(length_m - h)) / (2 * h)
 
-    def length_m(self, volts) -> np.ndarray:
+    def length_m(self, volts: ArrayLike) -> np.ndarray:
         """Arm lengths [m] for sensor volts, shape (..., 4); clipped to [min_length_m, max_length_m]."""
         volts = np.asarray(volts, dtype=float)
         lengths, vtab = self._tables
@@ -153,7 +158,7 @@ class Calibration:
             out[..., j] = np.interp(vb[..., j], vtab[j], lengths)
         return out
 
-    def deflection_m(self, volts) -> np.ndarray:
+    def deflection_m(self, volts: ArrayLike) -> np.ndarray:
         """Compression delta_j = L - l_j [m] for sensor volts, shape (..., 4)."""
         return self.free_length_m - self.length_m(volts)
 
@@ -184,7 +189,7 @@ class Calibration:
         return cls()
 
     @classmethod
-    def fit(cls, lengths_m, volts, base: "Calibration | None" = None) -> "Calibration":
+    def fit(cls, lengths_m: ArrayLike, volts: ArrayLike, base: "Calibration | None" = None) -> "Calibration":
         """Fit V_q, G and g_free per arm to mean volts recorded at known arm lengths.
 
         `lengths_m`: shape (n,) lengths [m] (all arms set to the same length) or (n, 4);
@@ -240,12 +245,12 @@ class Calibration:
         lines += [f"{k} = [{', '.join(repr(float(v)) for v in getattr(self, k))}]" for k in self._ARRAYS]
         return "\n".join(lines) + "\n"
 
-    def save(self, path) -> None:
+    def save(self, path: str | os.PathLike[str]) -> None:
         """Write the calibration to `path` (TOML)."""
         Path(path).write_text(self.to_toml())
 
     @classmethod
-    def load(cls, path) -> "Calibration":
+    def load(cls, path: str | os.PathLike[str]) -> "Calibration":
         """Read a calibration written by `save`; UserError naming the file or key on bad content."""
         p = Path(path)
         what = f"calibration file {str(p)!r}"

@@ -14,6 +14,10 @@ from companion.estimation.impact import arm_forces_N
 from companion.estimation.pipeline import HallPipeline
 from companion.hall.calibration import Calibration, adc_to_volts
 from companion.hall.link import HallLink
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +52,7 @@ def _open(url: str) -> HallLink:
     return HallLink(url).start(require_connection=True)
 
 
-def cli_monitor(args) -> int:
+def cli_monitor(args: argparse.Namespace) -> int:
     """Print volts, length, deflection and force per arm ~5 times a second, and every impact."""
     cal = _load_calibration(args.calibration)
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -113,7 +117,7 @@ def _collect(link: HallLink, n: int, timeout_s: float = NO_DATA_TIMEOUT_S) -> np
     return np.asarray(rows[:n])
 
 
-def cli_calibrate(args) -> int:
+def cli_calibrate(args: argparse.Namespace) -> int:
     """Record the mean volts at each known length, fit the calibration and write it to --out."""
     lengths = parse_lengths(args.lengths)
     if args.samples < 10:
