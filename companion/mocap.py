@@ -40,6 +40,10 @@ from urllib.parse import parse_qsl, urlsplit
 from arq_contracts import mocap_wire as mw
 from arq_contracts.errors import UserError
 from companion.mavlink.frames import nwu_to_ned, q_nwu_flu_to_ned_frd
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20 import common as mavlink2
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -253,7 +257,7 @@ def open_source(url: str, clock: Callable[[], float]) -> MocapSource:
 
 
 # ---- the relay ----------------------------------------------------------------------------------
-def encode_odometry(mav, pose: MocapPose, cfg: MocapConfig):
+def encode_odometry(mav: mavlink2.MAVLink, pose: MocapPose, cfg: MocapConfig) -> mavlink2.MAVLink_odometry_message:
     """ODOMETRY (VISION) for EKF2: pose and velocity in LOCAL_NED, variances from cfg."""
     from pymavlink.dialects.v20 import common as M
 
@@ -323,7 +327,7 @@ class MocapRelay:
             self._last_seq = p.seq
         return True
 
-    def step(self, t_s: float, mav) -> tuple[list, list[str]]:
+    def step(self, t_s: float, mav: mavlink2.MAVLink) -> tuple[list, list[str]]:
         warnings: list[str] = []
         msgs = []
         poses = self.source.poll()

@@ -19,9 +19,10 @@ import math
 import numpy as np
 
 from arq_contracts import quat as _q
+from collections.abc import Sequence
 
 
-def quat_to_matrix(q_wxyz) -> np.ndarray:
+def quat_to_matrix(q_wxyz: Sequence[float]) -> np.ndarray:
     """Rotation matrix R (body -> world, 3x3) of a w-first quaternion (normalized on the fly)."""
     return _q.quat_to_matrix(q_wxyz, _q.rotation_scale(q_wxyz))
 
@@ -31,17 +32,17 @@ def matrix_to_quat(R: np.ndarray) -> tuple[float, float, float, float]:
     return _q.quat_from_matrix(R)
 
 
-def quat_rotate(q_wxyz, v) -> tuple[float, float, float]:
+def quat_rotate(q_wxyz: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
     """R(q) v: a body (FLU) vector expressed in the world (NWU) frame; q a unit quaternion."""
     return _q.qrotate(q_wxyz, v)
 
 
-def quat_rotate_inv(q_wxyz, v) -> tuple[float, float, float]:
+def quat_rotate_inv(q_wxyz: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
     """R(q)^T v: a world (NWU) vector expressed in the body (FLU) frame (rotation by the conjugate)."""
     return _q.qrotate_inv(q_wxyz, v)
 
 
-def unit3(v) -> tuple[float, float, float] | None:
+def unit3(v: Sequence[float]) -> tuple[float, float, float] | None:
     """v / |v| as a float tuple (same frame as v), or None for a (near-)zero vector (|v| < 1e-12)."""
     n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if n < 1e-12:
@@ -49,21 +50,21 @@ def unit3(v) -> tuple[float, float, float] | None:
     return (v[0] / n, v[1] / n, v[2] / n)
 
 
-def cross3(a, b) -> tuple[float, float, float]:
+def cross3(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float]:
     """a x b of two 3-vectors as a tuple (np.cross costs ~25 us per call in its general form)."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def yaw_of(q_wxyz) -> float:
+def yaw_of(q_wxyz: Sequence[float]) -> float:
     """Heading of the body x axis projected on the horizontal plane, about +z up (NWU), rad."""
     return _q.yaw_of(q_wxyz, _q.rotation_scale(q_wxyz))
 
 
-def pitch_of(q_wxyz) -> float:
+def pitch_of(q_wxyz: Sequence[float]) -> float:
     """Pitch about body y (FLU: positive = nose down), rad, from the ZYX Euler decomposition."""
     return _q.pitch_of(q_wxyz, _q.rotation_scale(q_wxyz))
 
 
-def tilt_of(q_wxyz) -> float:
+def tilt_of(q_wxyz: Sequence[float]) -> float:
     """Angle between body z and world z, rad (0 level, pi/2 on its side)."""
     return _q.tilt_of(q_wxyz, _q.rotation_scale(q_wxyz))

@@ -36,6 +36,7 @@ from arq_contracts.types import VehicleState
 from companion.config import EstimationConfig
 from companion.mocap import MocapPose
 from companion.rotation import yaw_of
+from collections.abc import Sequence
 
 
 class StateSource(str, Enum):
@@ -43,7 +44,7 @@ class StateSource(str, Enum):
     MOCAP = "mocap"
 
 
-def with_yaw(q_wxyz, yaw_rad: float) -> tuple[float, float, float, float]:
+def with_yaw(q_wxyz: Sequence[float], yaw_rad: float) -> tuple[float, float, float, float]:
     """q with its (ZYX) yaw replaced by yaw_rad and its tilt kept: Rz(yaw_rad - yaw(q)) * q."""
     half = 0.5 * (yaw_rad - yaw_of(q_wxyz))
     return qnormalize(qmul((math.cos(half), 0.0, 0.0, math.sin(half)), tuple(q_wxyz)))
@@ -84,7 +85,8 @@ class MocapStateSelector:
         else:
             self.vel_nwu_m_s = self._diff_vel
 
-    def select(self, t_s: float, poses, autopilot: VehicleState | None) -> tuple[VehicleState | None, list[str]]:
+    def select(self, t_s: float, poses: Sequence[MocapPose],
+               autopilot: VehicleState | None) -> tuple[VehicleState | None, list[str]]:
         for p in poses:
             self._observe(p)
         if autopilot is not None:

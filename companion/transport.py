@@ -25,6 +25,10 @@ from typing import Protocol, runtime_checkable
 
 from arq_contracts.types import StampedHallFrame
 from companion.hall.link import LinkStats
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20 import common as mavlink2
 
 
 @runtime_checkable
@@ -39,7 +43,7 @@ class MavlinkPort(Protocol):
         """Every valid message that arrived since the last call, oldest first (BAD_DATA dropped); never blocks."""
         ...
 
-    def send(self, msg) -> None:
+    def send(self, msg: mavlink2.MAVLink_message) -> None:
         """Send one message built with `mav`; a link that cannot send now drops it (link loss is detected on input)."""
         ...
 

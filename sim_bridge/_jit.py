@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numba
 from numba import njit
+from typing import Any, Callable
 
 _HERE = Path(__file__).resolve().parent
 #: Every source file whose functions are compiled into the simulator's cached kernels.
@@ -40,7 +41,7 @@ def _cache_dir() -> str | None:
 _CACHE_DIR = _cache_dir()
 
 
-def kernel(fn=None, **options):
+def kernel(fn: Callable[..., Any] | None = None, **options: Any) -> Any:
     """Compile `fn` in nopython mode, cached under the source-hash directory when writable.
 
     Use as @kernel or @kernel(inline="always") (options go to numba.njit; error_model defaults to

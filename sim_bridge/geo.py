@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 
 #: PX4 lib/geo/geo.h CONSTANTS_RADIUS_OF_EARTH [m]
 EARTH_RADIUS_M = 6371000.0
@@ -62,7 +63,7 @@ def reproject(origin: GlobalOrigin, north_m: float, east_m: float) -> tuple[floa
     return math.degrees(lat), math.degrees(lon)
 
 
-def global_from_ned(origin: GlobalOrigin, pos_ned_m) -> tuple[float, float, float]:
+def global_from_ned(origin: GlobalOrigin, pos_ned_m: Sequence[float]) -> tuple[float, float, float]:
     """(lat [deg], lon [deg], alt [m AMSL]) of a local NED position."""
     lat, lon = reproject(origin, float(pos_ned_m[0]), float(pos_ned_m[1]))
     return lat, lon, origin.alt_m - float(pos_ned_m[2])

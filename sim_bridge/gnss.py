@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from collections.abc import Sequence
 
 
 @dataclass(frozen=True)
@@ -75,7 +76,7 @@ class GnssModel:
         self._sig = sig
         self._bias = [s_ * float(rng.standard_normal()) for s_ in sig]  # stationary from the start
 
-    def sample(self, t_s: float, pos_nwu_m, vel_nwu_m_s) -> GnssSample | None:
+    def sample(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float]) -> GnssSample | None:
         if t_s + 1e-9 < self._next_s:
             return None
         self._next_s += self._period_s

@@ -30,6 +30,10 @@ from arq_contracts.hall_wire import (ADC_MAX, ADC_REF_VOLTS, NOMINAL_RATE_HZ, SE
 from arq_contracts.types import N_ARMS, HallFrame
 from sim_bridge.hall_sensor import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, HallSensor, adc_counts, as_sensors,
                                     output_volts, sensor_volts)
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 log = logging.getLogger(__name__)
 
@@ -124,7 +128,7 @@ class HallEmulator:
         """Simulation time [s] at which frame k (0-based since the first call) is sampled."""
         return (self._t_origin or 0.0) + k * self.period_s
 
-    def counts(self, arm_length_m) -> np.ndarray:
+    def counts(self, arm_length_m: ArrayLike) -> np.ndarray:
         """ADC counts for arm lengths (shape (..., 4)): sensor model, noise, A1302 swing, quantization."""
         v = sensor_volts(self.sensors, arm_length_m)
         if self.noise_volts > 0:
@@ -137,7 +141,7 @@ class HallEmulator:
                 c[..., j] = 1023
         return c
 
-    def sample(self, t_s: float, arm_length_m) -> list[HallFrame]:
+    def sample(self, t_s: float, arm_length_m: ArrayLike) -> list[HallFrame]:
         """All frames sampled in (previous call, t_s]; the first call emits the frame at t_s."""
         if self.drop_prob > 0.0:
             return self._sample_numpy(t_s, arm_length_m)
@@ -238,7 +242,7 @@ class HallEmulator:
         self._noise = np.concatenate((rest, self._rng.standard_normal(max(_NOISE_BLOCK, need))))
         self._noise_k = 0
 
-    def sample_bytes(self, t_s: float, arm_length_m) -> bytes:
+    def sample_bytes(self, t_s: float, arm_length_m: ArrayLike) -> bytes:
         """`sample` encoded as the firmware's bytes."""
         if self.drop_prob > 0.0:
             return b"".join(encode_frame(f) for f in self.sample(t_s, arm_length_m))

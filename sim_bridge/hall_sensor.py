@@ -33,6 +33,10 @@ import numpy as np
 from arq_contracts.hall_wire import ADC_MAX, ADC_REF_VOLTS
 from arq_contracts.types import N_ARMS
 from sim_bridge.dynamics.params import ARM_LENGTH_M
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 #: A1302 typical quiescent output at Vcc = 5 V [V] (Vcc / 2) and sensitivity [V/T] (1.3 mV/G).
 A1302_QUIESCENT_VOLTS = 2.5
@@ -62,14 +66,14 @@ class Magnet:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"Magnet.{name} must be a finite number > 0, got {v!r}")
 
-    def field_shape(self, gap_m) -> np.ndarray:
+    def field_shape(self, gap_m: ArrayLike) -> np.ndarray:
         """B / (Br / 2) on the axis at `gap_m` [m] from the pole face (dimensionless, 0..1 for gap >= 0)."""
         g = np.asarray(gap_m, dtype=float)
         gt = g + self.length_m
         r2 = self.radius_m * self.radius_m
         return gt / np.sqrt(gt * gt + r2) - g / np.sqrt(g * g + r2)
 
-    def field_T(self, gap_m) -> np.ndarray:
+    def field_T(self, gap_m: ArrayLike) -> np.ndarray:
         """On-axis flux density [T] at `gap_m` [m] from the pole face."""
         return (self.remanence_T / 2.0) * self.field_shape(gap_m)
 
@@ -95,11 +99,11 @@ class HallSensor:
         """S Br / 2 [V]: the output swing above V_q for the full field shape (8.58 V by default)."""
         return self.sensitivity_V_per_T * self.magnet.remanence_T / 2.0
 
-    def gap_m(self, length_m) -> np.ndarray:
+    def gap_m(self, length_m: ArrayLike) -> np.ndarray:
         """Magnet face <-> sensor [m] at arm length `length_m` [m]."""
         return self.gap_free_m + (self.free_length_m - np.asarray(length_m, dtype=float))
 
-    def volts(self, length_m) -> np.ndarray:
+    def volts(self, length_m: ArrayLike) -> np.ndarray:
         """The sensor's output [V] at arm length `length_m` [m], before the output stage saturates."""
         return self.quiescent_volts + self.gain_volts * self.magnet.field_shape(self.gap_m(length_m))
 
@@ -116,7 +120,7 @@ def as_sensors(sensors: HallSensor | Sequence[HallSensor] | None) -> tuple[HallS
     return out
 
 
-def sensor_volts(sensors: Sequence[HallSensor], length_m) -> np.ndarray:
+def sensor_volts(sensors: Sequence[HallSensor], length_m: ArrayLike) -> np.ndarray:
     """Unsaturated output [V] of the four arms' sensors for arm lengths of shape (..., 4)."""
     lengths = np.asarray(length_m, dtype=float)
     out = np.empty(np.broadcast_shapes(lengths.shape, (N_ARMS,)))
@@ -126,12 +130,12 @@ def sensor_volts(sensors: Sequence[HallSensor], length_m) -> np.ndarray:
     return out
 
 
-def output_volts(volts) -> np.ndarray:
+def output_volts(volts: ArrayLike) -> np.ndarray:
     """The A1302's output stage: volts clipped to its swing [VOUT(low), VOUT(high)]."""
     return np.clip(np.asarray(volts, dtype=float), A1302_VOUT_LOW_VOLTS, A1302_VOUT_HIGH_VOLTS)
 
 
-def adc_counts(volts, vref_volts: float = ADC_REF_VOLTS) -> np.ndarray:
+def adc_counts(volts: ArrayLike, vref_volts: float = ADC_REF_VOLTS) -> np.ndarray:
     """The ATmega328P's conversion: floor(V * 1024 / Vref), clipped to 0..1023, as int64."""
     counts = np.floor(np.asarray(volts, dtype=float) * ((ADC_MAX + 1) / vref_volts))
     return np.clip(counts, 0, ADC_MAX).astype(np.int64)

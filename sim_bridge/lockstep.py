@@ -22,6 +22,12 @@ import numpy as np
 from .dynamics.state import POS, QUAT, VEL
 from .px4sitl.mocap import MocapStream, MocapStreamConfig, encode_pose
 from .world import Truth, World, WorldConfig, default_walls
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .autopilot import Autopilot
+    from .autopilot.commander import Event
+    from .mavlink_server.endpoint import EndpointLog
 
 
 class Lockstep:
@@ -111,11 +117,11 @@ class Lockstep:
         return self.world.truth()
 
     @property
-    def autopilot(self):
+    def autopilot(self) -> Autopilot:
         """The emulated PX4 (read its commander.mode / armed / events; do not drive it directly)."""
         return self.world.autopilot
 
     @property
-    def log(self):
+    def log(self) -> tuple[list[EndpointLog], list[Event]]:
         """Why the emulator refused or dropped things (endpoint log) and the autopilot's events."""
         return self.world.endpoint.log, self.world.autopilot.commander.events

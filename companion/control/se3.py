@@ -27,7 +27,7 @@ from arq_contracts.quat import rotation_scale
 from companion.rotation import cross3 as _cross
 # quaternion helpers live in companion.rotation; re-exported for callers that import them from here
 from companion.rotation import matrix_to_quat, pitch_of, quat_to_matrix, tilt_of, yaw_of  # noqa: F401
-from arq_contracts.types import GRAVITY_M_S2, FlatOutput, VehicleState
+from arq_contracts.types import GRAVITY_M_S2, FlatOutput, Vec3, VehicleState
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -80,7 +80,8 @@ class SE3Controller:
     # The loop runs at 250 Hz on the robot's computer (docs/deploy.md: its budget), so it is written on
     # plain floats, in the order of the array form it replaces (bit-identical results): only the
     # norms stay numpy's dot (OpenBLAS fuses multiply-adds, which Python's floats cannot reproduce).
-    def desired_force(self, state: VehicleState, ref: FlatOutput, dt_s: float, integrate: bool = True) -> tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]:
+    def desired_force(self, state: VehicleState, ref: FlatOutput, dt_s: float,
+                      integrate: bool = True) -> tuple[Vec3, Vec3, Vec3]:
         """(saturated F_des [N] as a 3-array, e_x [m], e_v [m/s]), world NWU."""
         g = self.gains
         p, pr, v, vr, a = state.pos_nwu_m, ref.pos_nwu_m, state.vel_nwu_m_s, ref.vel_nwu_m_s, ref.acc_nwu_m_s2

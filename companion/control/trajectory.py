@@ -53,7 +53,8 @@ class MinJerk:
     yaw_rad: float = 0.0
 
     @staticmethod
-    def at_speed(t0_s: float, p0: Sequence[float], p1: Sequence[float], speed_m_s: float, yaw_rad: float = 0.0, min_duration_s: float = 0.5) -> "MinJerk":
+    def at_speed(t0_s: float, p0: Sequence[float], p1: Sequence[float], speed_m_s: float, yaw_rad: float = 0.0,
+                 min_duration_s: float = 0.5) -> "MinJerk":
         """Duration chosen so the peak speed (1.875 x mean) equals speed_m_s."""
         dist = float(np.linalg.norm(np.subtract(p1, p0)))
         return MinJerk(t0_s, _v(p0), _v(p1), max(min_duration_s, 1.875 * dist / speed_m_s), yaw_rad)

@@ -97,7 +97,8 @@ def solve_normal_flu(force_dir_flu: Sequence[float], vel_flu: Sequence[float], m
     return NormalCandidates(away, beyond, gamma)
 
 
-def fuse_direction_flu(force_dir_flu: Sequence[float], vel_flu: Sequence[float], mu: float, in_sector: Callable[[Vec3], bool] | None = None) -> tuple[float, float, float]:
+def fuse_direction_flu(force_dir_flu: Sequence[float], vel_flu: Sequence[float], mu: float,
+                       in_sector: Callable[[Vec3], bool] | None = None) -> tuple[float, float, float]:
     """One contact normal (body FLU, unit) from the force direction, the approach velocity and mu.
 
     Among the candidates of `solve_normal_flu` that face the approach (v.n > 0) and, when given, satisfy

@@ -110,7 +110,8 @@ def hall_direction_flu(forces_N: Sequence[float], arms: Sequence[int]) -> tuple[
     return n
 
 
-def constrain_to_arm_cone(prior_flu: Sequence[float], arms: Sequence[int], forces_N: Sequence[float]) -> tuple[float, float, float]:
+def constrain_to_arm_cone(prior_flu: Sequence[float], arms: Sequence[int],
+                          forces_N: Sequence[float]) -> tuple[float, float, float]:
     """Keep the body-frame prior direction if its yaw is within +-45 deg of the loaded arms, else clip.
 
     The cone is the yaw range of normals for which the loaded arms are the robot's extreme points:
@@ -165,7 +166,8 @@ class HallImpactDetector:
         """Current detection threshold on S - S_base [N]."""
         return max(self.cfg.min_threshold_N, self.cfg.k_sigma * math.sqrt(self.s_var_N2))
 
-    def update(self, arm: ArmState, q_wxyz: Sequence[float], vel_nwu_m_s: Sequence[float] | None = None, pos_nwu_m: Sequence[float] | None = None) -> ImpactEvent | None:
+    def update(self, arm: ArmState, q_wxyz: Sequence[float], vel_nwu_m_s: Sequence[float] | None = None,
+               pos_nwu_m: Sequence[float] | None = None) -> ImpactEvent | None:
         cfg = self.cfg
         k, b = cfg.k_l_N_m, cfg.b_l_N_s_m
         faulty = arm.faulty

@@ -119,7 +119,8 @@ class HallPipeline:
         return ArmState(s.t_s, s.length_m, s.rate_m_s, s.deflection_m, stale, s.faulty)
 
     # --- per frame ------------------------------------------------------------------------------
-    def update(self, stamped: StampedHallFrame, q_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0), vel_nwu_m_s: Sequence[float] | None = None,
+    def update(self, stamped: StampedHallFrame, q_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+               vel_nwu_m_s: Sequence[float] | None = None,
                pos_nwu_m: Sequence[float] | None = None) -> tuple[ArmState, ImpactEvent | None]:
         fr = stamped.frame
         cfg = self.cfg

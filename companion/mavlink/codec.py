@@ -71,7 +71,7 @@ def normalized_to_thrust(u: float, max_total_thrust_N: float) -> float:
     return float(u) * max_total_thrust_N
 
 
-def is_autopilot_heartbeat(msg) -> bool:
+def is_autopilot_heartbeat(msg: mavlink2.MAVLink_message) -> bool:
     return (msg.get_type() == "HEARTBEAT" and msg.autopilot != mavlink2.MAV_AUTOPILOT_INVALID
             and msg.type != mavlink2.MAV_TYPE_GCS)
 
@@ -95,7 +95,7 @@ class TelemetryState:
     t_status_s: float | None = None
     t_last_s: float | None = None  # any message from the autopilot
 
-    def update(self, t_s: float, msg) -> ImuSample | None:
+    def update(self, t_s: float, msg: mavlink2.MAVLink_message) -> ImuSample | None:
         """Fold `msg` in; returns an ImuSample for HIGHRES_IMU (the detectors want every one)."""
         kind = msg.get_type()
         self.t_last_s = t_s
@@ -140,7 +140,7 @@ class TelemetryState:
         return AutopilotStatus(self.t_status_s, self.armed, self.mode, self.landed)
 
 
-def imu_from_highres(t_s: float, msg) -> ImuSample:
+def imu_from_highres(t_s: float, msg: mavlink2.MAVLink_highres_imu_message) -> ImuSample:
     """HIGHRES_IMU (FRD, m/s^2, rad/s) -> ImuSample (FLU)."""
     acc = frames.frd_to_flu_tuple((msg.xacc, msg.yacc, msg.zacc))
     gyro = frames.frd_to_flu_tuple((msg.xgyro, msg.ygyro, msg.zgyro))
@@ -151,8 +151,8 @@ def _boot_ms(t_s: float) -> int:
     return int(t_s * 1000.0) & 0xFFFFFFFF
 
 
-def encode_attitude_target(mav, att: AttitudeTarget, max_total_thrust_N: float, target_system: int,
-                           target_component: int):
+def encode_attitude_target(mav: mavlink2.MAVLink, att: AttitudeTarget, max_total_thrust_N: float, target_system: int,
+                           target_component: int) -> mavlink2.MAVLink_set_attitude_target_message:
     """AttitudeTarget -> SET_ATTITUDE_TARGET (q body FRD -> local NED, normalized thrust)."""
     q = frames.q_nwu_flu_to_ned_frd(att.q_wxyz)
     q = q / math.sqrt(q.dot(q))  # np.linalg.norm(q) is sqrt(q.dot(q)): the same value, without its dispatch
@@ -180,7 +180,8 @@ def position_type_mask(pt: PositionTarget) -> int:
     return mask | POS_IGNORE_YAW_RATE
 
 
-def encode_position_target(mav, pt: PositionTarget, target_system: int, target_component: int):
+def encode_position_target(mav: mavlink2.MAVLink, pt: PositionTarget, target_system: int,
+                           target_component: int) -> mavlink2.MAVLink_set_position_target_local_ned_message:
     """PositionTarget -> SET_POSITION_TARGET_LOCAL_NED (frame LOCAL_NED; unset fields masked out)."""
     p = frames.nwu_to_ned(pt.pos_nwu_m) if pt.pos_nwu_m is not None else np.zeros(3)
     v = frames.nwu_to_ned(pt.vel_nwu_m_s) if pt.vel_nwu_m_s is not None else np.zeros(3)
@@ -191,24 +192,27 @@ def encode_position_target(mav, pt: PositionTarget, target_system: int, target_c
         *p.tolist(), *v.tolist(), *a.tolist(), float(yaw), 0.0)
 
 
-def encode_set_mode(mav, mode: str, target_system: int, target_component: int, confirmation: int = 0):
+def encode_set_mode(mav: mavlink2.MAVLink, mode: str, target_system: int, target_component: int,
+                    confirmation: int = 0) -> mavlink2.MAVLink_command_long_message:
     p1, p2, p3 = set_mode_params(mode)
     return mav.command_long_encode(target_system, target_component, MavCmd.DO_SET_MODE, confirmation,
                                    p1, p2, p3, 0, 0, 0, 0)
 
 
-def encode_arm(mav, arm: bool, target_system: int, target_component: int, confirmation: int = 0):
+def encode_arm(mav: mavlink2.MAVLink, arm: bool, target_system: int, target_component: int,
+               confirmation: int = 0) -> mavlink2.MAVLink_command_long_message:
     return mav.command_long_encode(target_system, target_component, MavCmd.COMPONENT_ARM_DISARM, confirmation,
                                    1.0 if arm else 0.0, 0, 0, 0, 0, 0, 0)
 
 
-def encode_message_interval(mav, msg_id: int, rate_hz: float, target_system: int, target_component: int):
+def encode_message_interval(mav: mavlink2.MAVLink, msg_id: int, rate_hz: float, target_system: int,
+                            target_component: int) -> mavlink2.MAVLink_command_long_message:
     interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
     return mav.command_long_encode(target_system, target_component, MavCmd.SET_MESSAGE_INTERVAL, 0,
                                    float(msg_id), interval_us, 0, 0, 0, 0, 0)
 
 
-def encode_heartbeat(mav):
+def encode_heartbeat(mav: mavlink2.MAVLink) -> mavlink2.MAVLink_heartbeat_message:
     """The companion's own 1 Hz heartbeat: an onboard computer (MAV_TYPE_ONBOARD_CONTROLLER, no autopilot)."""
     return mav.heartbeat_encode(mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
                                 mavlink2.MAV_STATE_ACTIVE)

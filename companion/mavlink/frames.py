@@ -7,6 +7,11 @@ quaternion (w, x, y, z) -> (w, x, -y, -z); a yaw angle changes sign.
 from __future__ import annotations
 
 import numpy as np
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 _FLIP = np.array([1.0, -1.0, -1.0])
 
@@ -21,22 +26,22 @@ def _flip(v) -> np.ndarray:
     return np.asarray(v, dtype=float) * _FLIP
 
 
-def nwu_to_ned(v_nwu) -> np.ndarray:
+def nwu_to_ned(v_nwu: ArrayLike) -> np.ndarray:
     """World vector NWU -> NED (positions, velocities, accelerations)."""
     return _flip(v_nwu)
 
 
-def ned_to_nwu(v_ned) -> np.ndarray:
+def ned_to_nwu(v_ned: ArrayLike) -> np.ndarray:
     """World vector NED -> NWU."""
     return _flip(v_ned)
 
 
-def flu_to_frd(v_flu) -> np.ndarray:
+def flu_to_frd(v_flu: ArrayLike) -> np.ndarray:
     """Body vector FLU -> FRD (rates, specific force, torques)."""
     return _flip(v_flu)
 
 
-def frd_to_flu(v_frd) -> np.ndarray:
+def frd_to_flu(v_frd: ArrayLike) -> np.ndarray:
     """Body vector FRD -> FLU."""
     return _flip(v_frd)
 
@@ -47,12 +52,12 @@ def _q_flip(q_wxyz) -> np.ndarray:
     return np.array((w, x, -y, -z), dtype=float)
 
 
-def q_nwu_flu_to_ned_frd(q_wxyz) -> np.ndarray:
+def q_nwu_flu_to_ned_frd(q_wxyz: ArrayLike) -> np.ndarray:
     """Attitude quaternion (body FLU -> world NWU) -> (body FRD -> world NED), w-first."""
     return _q_flip(q_wxyz)
 
 
-def q_ned_frd_to_nwu_flu(q_wxyz) -> np.ndarray:
+def q_ned_frd_to_nwu_flu(q_wxyz: ArrayLike) -> np.ndarray:
     """Attitude quaternion (body FRD -> world NED) -> (body FLU -> world NWU), w-first."""
     return _q_flip(q_wxyz)
 
@@ -62,17 +67,17 @@ def _flip_tuple(v) -> tuple[float, float, float]:
     return (float(x), -float(y), -float(z))
 
 
-def ned_to_nwu_tuple(v_ned) -> tuple[float, float, float]:
+def ned_to_nwu_tuple(v_ned: Sequence[float]) -> tuple[float, float, float]:
     """`ned_to_nwu` as a float tuple (the same values; the telemetry path, which wants no array)."""
     return _flip_tuple(v_ned)
 
 
-def frd_to_flu_tuple(v_frd) -> tuple[float, float, float]:
+def frd_to_flu_tuple(v_frd: Sequence[float]) -> tuple[float, float, float]:
     """`frd_to_flu` as a float tuple."""
     return _flip_tuple(v_frd)
 
 
-def q_ned_frd_to_nwu_flu_tuple(q_wxyz) -> tuple[float, float, float, float]:
+def q_ned_frd_to_nwu_flu_tuple(q_wxyz: Sequence[float]) -> tuple[float, float, float, float]:
     """`q_ned_frd_to_nwu_flu` as a float tuple."""
     w, x, y, z = q_wxyz
     return (float(w), float(x), -float(y), -float(z))

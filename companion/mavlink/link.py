@@ -20,6 +20,11 @@ import time
 from dataclasses import dataclass
 
 from arq_contracts.errors import UserError
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import argparse
+    from pymavlink.dialects.v20 import common as mavlink2
 
 log = logging.getLogger(__name__)
 _HOSTPORT = re.compile(r"^\[?([A-Za-z0-9_.:-]*?)\]?:(\d{1,5})$")
@@ -97,7 +102,7 @@ class UdpinPartner:
         self._logged: set[tuple[str, int]] = set()
         conn.recv = self.recv
 
-    def recv(self, n=None) -> bytes:
+    def recv(self, n: int | None = None) -> bytes:
         import errno
         import socket
 
@@ -160,7 +165,7 @@ class MavlinkTransport:
         if signing_key:
             self.conn.setup_signing(signing_key, sign_outgoing=True)
 
-    def send(self, msg) -> None:
+    def send(self, msg: mavlink2.MAVLink_message) -> None:
         try:
             self.mav.send(msg)
         except OSError:
@@ -189,7 +194,7 @@ class MavlinkTransport:
             out.append(msg)
         return out
 
-    def wait_autopilot(self, timeout_s: float, target_system: int | None = None):
+    def wait_autopilot(self, timeout_s: float, target_system: int | None = None) -> mavlink2.MAVLink_message:
         """Block until an autopilot HEARTBEAT arrives (from target_system if given); UserError on timeout."""
         from companion.mavlink.codec import is_autopilot_heartbeat
 
@@ -227,7 +232,7 @@ _OBL_RC_ACT = {0: "Position", 1: "Altitude", 2: "Manual", 3: "Return", 4: "Land"
 _OBL_ACT = {0: "Land", 1: "Hold", 2: "Return"}  # PX4 <= 1.13
 
 
-def decode_param_value(msg) -> float:
+def decode_param_value(msg: mavlink2.MAVLink_param_value_message) -> float:
     """PARAM_VALUE's value: PX4 sends integer parameters byte-wise in the float field
     (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), others (the emulator) as a C cast; a C-cast
     integer is integral, a byte-wise small one a denormal, so the two are told apart by the value."""
@@ -272,7 +277,7 @@ def param_warnings(params: dict[str, float | None]) -> list[str]:
     return out
 
 
-def cli_link_check(args) -> int:
+def cli_link_check(args: argparse.Namespace) -> int:
     """Heartbeat, mode, armed state, health bits, measured stream rates and the autopilot's failsafe
     parameters; exit 0 if the link is usable (parameter warnings are printed, not an error)."""
     from arq_contracts.cli import print_json

@@ -21,6 +21,10 @@ from arq_contracts.px4 import MavCmd, MavResult
 from companion.config import CompanionConfig
 from companion.mavlink import codec
 from arq_contracts.types import CoreInputs, CoreOutputs, HallLinkCounts, ImuSample, Request, StampedHallFrame
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20 import common as mavlink2
 
 MAV_RESULT = {int(r): r.name for r in MavResult}
 _REQUEST_MODE = {Request.OFFBOARD: "OFFBOARD", Request.LAND: "LAND", Request.HOLD: "HOLD"}
@@ -50,7 +54,7 @@ class OffboardSession:
         self.autopilot_seen = False
 
     # ---- incoming -------------------------------------------------------------------------------
-    def receive(self, t_s: float, msg) -> None:
+    def receive(self, t_s: float, msg: mavlink2.MAVLink_message) -> None:
         kind = msg.get_type()
         if kind == "BAD_DATA":
             return
@@ -106,7 +110,8 @@ class OffboardSession:
                  for mid in codec.SLOW_STREAM_IDS.values()]
         return msgs
 
-    def command(self, t_s: float, label: str, msg) -> object:
+    def command(self, t_s: float, label: str, msg: mavlink2.MAVLink_command_long_message
+                ) -> mavlink2.MAVLink_command_long_message:
         """Track a COMMAND_LONG until acknowledged (a newer one with the same id replaces it).
 
         The core re-requests an action it still wants; a re-request of the same, still unacknowledged
@@ -122,7 +127,7 @@ class OffboardSession:
             self.failures.append(f"autopilot did not acknowledge {label} ({MAX_ATTEMPTS} attempts)")
         return msg
 
-    def request_message(self, t_s: float, req: Request):
+    def request_message(self, t_s: float, req: Request) -> mavlink2.MAVLink_command_long_message:
         if req in _REQUEST_MODE:
             mode = _REQUEST_MODE[req]
             return self.command(t_s, f"mode {mode}", codec.encode_set_mode(self.mav, mode, self.ts, self.tc))

@@ -16,6 +16,10 @@ from dataclasses import dataclass
 
 from arq_contracts.errors import UserError
 from arq_contracts.types import GRAVITY_M_S2
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..dynamics.params import RobotParams
 
 #: First-order motor+propeller time constant [s] when the robot's params do not give one.
 #: 8-10 inch props on ~900 kV motors spin up in 20-40 ms; 30 ms is the middle of that range.
@@ -67,7 +71,7 @@ class Airframe:
         return thrust_N / self.max_total_thrust_N
 
     @classmethod
-    def from_params(cls, params) -> "Airframe":
+    def from_params(cls, params: RobotParams) -> "Airframe":
         """Build from the dynamics' robot params (sim_bridge.dynamics ARQ / QUAD or a user's own)."""
         inertia = params.inertia_kg_m2
         try:

@@ -22,6 +22,7 @@ from .mixer import Mixer
 from .navigator import Navigator, NavigatorConfig
 from .position import NAN, NAN3, PositionControl, PositionGains, TrajectorySetpoint, body_z_to_attitude
 from .sensors import Estimate
+from collections.abc import Sequence
 
 
 #: POSCTL: below this speed [m/s] a released stick locks the position (above it the vehicle brakes).
@@ -126,7 +127,7 @@ class Autopilot:
             self.navigator.reposition_target = None  # a plain HOLD holds where it is
         return res
 
-    def cmd_reposition(self, t_s: float, target_nwu_m, yaw_rad: float = NAN, change_mode: bool = True) -> tuple[CmdResult, str]:
+    def cmd_reposition(self, t_s: float, target_nwu_m: Sequence[float], yaw_rad: float = NAN, change_mode: bool = True) -> tuple[CmdResult, str]:
         """DO_REPOSITION: fly to target (NaN components: keep) and hold there, in HOLD. Ignored (but
         accepted, as PX4 does) while disarmed or without the change-mode flag outside HOLD."""
         cmdr = self.commander
@@ -180,7 +181,7 @@ class Autopilot:
         self.mixer.mix(0.0, (0.0, 0.0, 0.0))  # stateless
 
     # --- control cycle -----------------------------------------------------------------------
-    def update(self, t_s: float, est: Estimate, arm_lengths_m=None) -> list[float]:
+    def update(self, t_s: float, est: Estimate, arm_lengths_m: Sequence[float] | None = None) -> list[float]:
         """One control cycle; returns rotor thrust commands [N], arms 1..4.
 
         Multi-rate like PX4: the commander and the position loop run at `position_hz` (PX4 runs

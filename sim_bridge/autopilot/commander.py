@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 from arq_contracts.px4 import CUSTOM_MODES, MavResult, Px4Mode, Severity, mode_of
+from collections.abc import Sequence
 
 #: MAV_RESULT values, as PX4 answers a command.
 CmdResult = MavResult
@@ -146,7 +147,7 @@ class Commander:
         self._set_mode(t_s, mode, "commanded")
         return CmdResult.ACCEPTED, ""
 
-    def request_arm(self, t_s: float, arm: bool, force: bool, pos_nwu_m) -> tuple[CmdResult, str]:
+    def request_arm(self, t_s: float, arm: bool, force: bool, pos_nwu_m: Sequence[float]) -> tuple[CmdResult, str]:
         if arm:
             if self.armed:
                 return CmdResult.ACCEPTED, ""
@@ -181,7 +182,7 @@ class Commander:
             self._set_mode(t_s, Px4Mode.HOLD, "disarmed")
 
     # --- periodic ----------------------------------------------------------------------------
-    def update(self, t_s: float, pos_nwu_m, vel_nwu_m_s, estimate_valid: bool) -> None:
+    def update(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float], estimate_valid: bool) -> None:
         """Land detector, offboard-loss failsafe, auto-disarm. Call every control cycle."""
         self.estimate_valid = estimate_valid
         c = self.cfg

@@ -11,12 +11,17 @@ import math
 import numpy as np
 
 from . import _kernels as _k
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 SQRT1_2 = math.sqrt(0.5)
 _YAW_SIGNS = np.array([-1.0, 1.0, -1.0, 1.0])
 
 
-def effectiveness(arm_lengths_m, c_tau_m: float) -> np.ndarray:
+def effectiveness(arm_lengths_m: ArrayLike, c_tau_m: float) -> np.ndarray:
     """The 4x4 matrix B of eq. 10 (eq. 2 when all arm lengths equal L): wrench = B @ rotor_thrusts_N.
 
     Row 2 (roll) is l_j* times the y component sign of e_j, row 3 (pitch) minus the x sign:
@@ -47,7 +52,7 @@ class Mixer:
         self._inv = np.eye(4)
         self.set_arm_lengths((arm_length_m,) * 4)
 
-    def set_arm_lengths(self, arm_lengths_m) -> None:
+    def set_arm_lengths(self, arm_lengths_m: Sequence[float] | np.ndarray) -> None:
         """Use eq. 10 with these lengths (call with the measured lengths each cycle for ARQ)."""
         key = tuple(arm_lengths_m.tolist() if hasattr(arm_lengths_m, "tolist") else arm_lengths_m)
         c = self._cached_lengths
@@ -57,7 +62,7 @@ class Mixer:
             self._cols = tuple(tuple(self._inv[:, c].tolist()) for c in range(4))
             self._cached_lengths = key
 
-    def mix(self, thrust_N: float, torque_flu_Nm) -> tuple[list[float], bool]:
+    def mix(self, thrust_N: float, torque_flu_Nm: Sequence[float]) -> tuple[list[float], bool]:
         """Returns (rotor thrusts [N], arms 1..4; saturated flag). Plain floats: runs at the control rate."""
         ct_, cx, cy, cz = self._cols
         # _kernels.mix: roll/pitch first (scaled only if they alone exceed the range), collective
@@ -80,7 +85,7 @@ class MotorModel:
         self._dt = -1.0
         self._alpha = 0.0
 
-    def step(self, command_N, dt_s: float) -> list[float]:
+    def step(self, command_N: Sequence[float], dt_s: float) -> list[float]:
         """Advance by dt_s towards `command_N` (clipped to the limits); returns the rotor thrusts [N]."""
         if dt_s != self._dt:
             self._dt, self._alpha = dt_s, 1.0 - math.exp(-dt_s / self.tau_s)

@@ -18,6 +18,13 @@ import numpy as np
 
 from arq_contracts.errors import UserError, require_finite, require_positive
 from arq_contracts.types import ARM_DIRS_FLU, GRAVITY_M_S2
+from collections.abc import Sequence
+from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+    from .shapes import Obstacle
 
 #: Table I
 TABLE1_MASS_NO_BATTERY_KG = {"arq": 1.034, "quad": 0.844}
@@ -82,7 +89,7 @@ def _box_inertia_diag(m_kg: float, dims_m: tuple[float, float, float]) -> tuple[
     return (m_kg * (b * b + c * c) / 12.0, m_kg * (a * a + c * c) / 12.0, m_kg * (a * a + b * b) / 12.0)
 
 
-def arm_point_inertia_kg_m2(arm_mass_kg: float, arm_length_m) -> np.ndarray:
+def arm_point_inertia_kg_m2(arm_mass_kg: float, arm_length_m: ArrayLike) -> np.ndarray:
     """Inertia [kg m^2] about the body origin of four point masses at l_j e_j (body FLU).
 
     sum_j m_a l_j^2 (I - e_j e_j^T): the part of the robot's inertia that changes with arm length.
@@ -173,7 +180,7 @@ class RobotParams:
         """Main body inertia (plus the arms' rotation about their own centres) [kg m^2], 3x3."""
         return self.inertia_kg_m2 - arm_point_inertia_kg_m2(self.arm_mass_kg, self.arm_length_m)
 
-    def inertia_at_kg_m2(self, arm_length_m) -> np.ndarray:
+    def inertia_at_kg_m2(self, arm_length_m: ArrayLike) -> np.ndarray:
         """Whole-robot inertia about the body origin for arm lengths l_j [m] (scalar or (4,))."""
         return self.body_inertia_kg_m2 + arm_point_inertia_kg_m2(self.arm_mass_kg, arm_length_m)
 
@@ -181,7 +188,7 @@ class RobotParams:
     def hover_thrust_per_motor_N(self) -> float:
         return self.mass_kg * GRAVITY_M_S2 / 4.0
 
-    def with_(self, **changes) -> "RobotParams":
+    def with_(self, **changes: Any) -> "RobotParams":
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
 
@@ -242,7 +249,7 @@ class Wall:
                 raise UserError(f"{self.name}.friction_axis_nwu must lie in the wall's plane (orthogonal to normal_nwu)")
             object.__setattr__(self, "friction_axis_nwu", tuple(float(c) for c in a))
 
-    def with_(self, **changes) -> "Wall":
+    def with_(self, **changes: Any) -> "Wall":
         return replace(self, **changes)
 
     def describe(self) -> str:
@@ -334,7 +341,7 @@ def pack_params(p: RobotParams) -> np.ndarray:
     return out
 
 
-def pack_walls(walls) -> np.ndarray:
+def pack_walls(walls: Sequence[Obstacle]) -> np.ndarray:
     """(n_walls, N_WALL_COLS) float64: normal xyz, offset, k_c, c_a, mu, exponent, friction axis (0: full),
     then the kind (0 for planes) and a finite shape's geometry (sim_bridge/dynamics/shape_contact.py)."""
     from sim_bridge.dynamics.shape_contact import N_WALL_COLS

@@ -108,8 +108,8 @@ class Robot:
         return Robot(self.params, walls, self.model, self.rtol, self.atol, self.h_max_s)
 
     # -- state ---------------------------------------------------------------------------------
-    def initial_state(self, pos_nwu_m=(0.0, 0.0, 0.0), vel_nwu_m_s=(0.0, 0.0, 0.0), q_wxyz=(1.0, 0.0, 0.0, 0.0),
-                      omega_flu_rad_s=(0.0, 0.0, 0.0), arm_length_m=None, arm_rate_m_s=None,
+    def initial_state(self, pos_nwu_m: Sequence[float] = (0.0, 0.0, 0.0), vel_nwu_m_s: Sequence[float] = (0.0, 0.0, 0.0), q_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+                      omega_flu_rad_s: Sequence[float] = (0.0, 0.0, 0.0), arm_length_m: float | Sequence[float] | None = None, arm_rate_m_s: float | Sequence[float] | None = None,
                       t_s: float = 0.0) -> State:
         """A state; arms default to full length at rest (a rigid model ignores given arm values)."""
         x = np.zeros(N_STATE)
@@ -136,7 +136,7 @@ class Robot:
         require_finite("t_s", t_s)
         return State(float(t_s), x)
 
-    def resting_state(self, wall_index: int = 0, pos_xy_m=(0.0, 0.0), yaw_rad: float = 0.0, t_s: float = 0.0) -> State:
+    def resting_state(self, wall_index: int = 0, pos_xy_m: Sequence[float] = (0.0, 0.0), yaw_rad: float = 0.0, t_s: float = 0.0) -> State:
         """Level robot in static equilibrium on the floor walls[wall_index] (normal (0, 0, -1)).
 
         The four cages share the weight: each sinks d = (m g / (4 k_c))^(1/n) into the floor, and the
@@ -169,11 +169,11 @@ class Robot:
         raise UserError(f"rotor_thrusts_N must be finite, got {np.asarray(u).tolist()}")
 
     # -- dynamics ------------------------------------------------------------------------------
-    def derivative(self, s: State, rotor_thrusts_N) -> np.ndarray:
+    def derivative(self, s: State, rotor_thrusts_N: Sequence[float]) -> np.ndarray:
         """dx/dt (flat, layout of State.x: sim_bridge/dynamics/state.py) for constant rotor thrusts [N]."""
         return _int.deriv(self._id, s.x, self._u(rotor_thrusts_N), self._P, self._W)
 
-    def step(self, s: State, rotor_thrusts_N, dt_s: float) -> State:
+    def step(self, s: State, rotor_thrusts_N: Sequence[float], dt_s: float) -> State:
         """Advance by dt_s [s] holding the rotor thrusts [N] (arm order 1..4); adaptive substeps."""
         if not 0.0 < dt_s < math.inf:
             raise UserError(f"dt_s must be a finite number > 0, got {dt_s!r}")
@@ -191,7 +191,7 @@ class Robot:
         _set_attr(out, "x", x1)
         return out
 
-    def step_x(self, x: np.ndarray, rotor_thrusts_N, dt_s: float, t_s: float = math.nan) -> np.ndarray:
+    def step_x(self, x: np.ndarray, rotor_thrusts_N: Sequence[float], dt_s: float, t_s: float = math.nan) -> np.ndarray:
         """`step` on the flat state vector (layout of State.x): returns the new x, for callers that
         keep the flat vector. t_s [s] only names the step in error messages."""
         if not 0.0 < dt_s < math.inf:
@@ -215,11 +215,11 @@ class Robot:
         raise UserError(f"an arm was compressed to zero length {when}: the impact is beyond the model "
                         "(the arms have no end stop, docs/model.md s.9)")
 
-    def accel_nwu_m_s2(self, s: State, rotor_thrusts_N) -> np.ndarray:
+    def accel_nwu_m_s2(self, s: State, rotor_thrusts_N: Sequence[float]) -> np.ndarray:
         """Main body linear acceleration [m/s^2], world NWU. The IMU's specific force is R^T (a + g e_z)."""
         return self.derivative(s, rotor_thrusts_N)[VEL].copy()
 
-    def specific_force_flu_m_s2(self, s: State, rotor_thrusts_N) -> np.ndarray:
+    def specific_force_flu_m_s2(self, s: State, rotor_thrusts_N: Sequence[float]) -> np.ndarray:
         """What an ideal accelerometer at the body origin reads [m/s^2], body FLU."""
         a = self.accel_nwu_m_s2(s, rotor_thrusts_N)
         a[2] += self.params.gravity_m_s2
@@ -292,7 +292,7 @@ class Robot:
         return self.linear_momentum(s) / self.params.mass_kg
 
 
-def make_robot(params: RobotParams, walls: Sequence[Obstacle] = (), rigid: bool | None = None, **kw) -> Robot:
+def make_robot(params: RobotParams, walls: Sequence[Obstacle] = (), rigid: bool | None = None, **kw: float) -> Robot:
     """Robot from parameters: compliant params -> Euler-Lagrange model, rigid ones -> Newton-Euler.
 
     rigid=True on compliant params locks the arms (Newton-Euler with the same mass and inertia).

@@ -27,9 +27,14 @@ from sim_bridge.dynamics.params import C_A_WALL_DEFAULT, HC_EXPONENT, K_C_WALL_N
 from sim_bridge.dynamics.shape_contact import (
     KIND_BOX, KIND_POLE, W_AXES, W_CTR, W_FACE_OFF, W_HALF, W_KIND,
 )
+from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
-def check_surface(obj) -> None:
+def check_surface(obj: Obstacle) -> None:
     """Validate the surface fields every obstacle shares (errors name `obj.name.field`); normalizes the friction axis."""
     name = obj.name
     if not isinstance(name, str) or not name:
@@ -47,7 +52,7 @@ def check_surface(obj) -> None:
         object.__setattr__(obj, "friction_axis_nwu", unit(f"{name}.friction_axis_nwu", obj.friction_axis_nwu))
 
 
-def unit(what: str, v) -> tuple[float, float, float]:
+def unit(what: str, v: ArrayLike) -> tuple[float, float, float]:
     """v normalized (a UserError naming `what` unless v is a finite non-zero 3-vector)."""
     a = np.asarray(v, dtype=float) if _is_vector(v) else None
     if a is None or a.shape != (3,) or not np.all(np.isfinite(a)) or not np.linalg.norm(a) > 1e-12:
@@ -128,7 +133,7 @@ class Box:
         c = tuple(round(v, 3) for v in self.center_nwu_m)
         return f"{self.name} box at {c} size {tuple(round(v, 3) for v in self.size_m)} yaw {self.yaw_deg:g} deg"
 
-    def with_(self, **changes) -> "Box":
+    def with_(self, **changes: Any) -> "Box":
         return replace(self, **changes)
 
 
@@ -187,7 +192,7 @@ class FiniteWall:
         n = tuple(round(v, 3) for v in self.normal_nwu)
         return f"{self.name} finite wall at {c} n={n} {self.width_m:g} x {self.height_m:g} m"
 
-    def with_(self, **changes) -> "FiniteWall":
+    def with_(self, **changes: Any) -> "FiniteWall":
         return replace(self, **changes)
 
 
@@ -232,7 +237,7 @@ class Pole:
         x, y = self.center_xy_m
         return f"{self.name} pole at ({x:g}, {y:g}) r={self.radius_m:g} m z={self.z_min_m:g}..{self.z_max_m:g} m"
 
-    def with_(self, **changes) -> "Pole":
+    def with_(self, **changes: Any) -> "Pole":
         return replace(self, **changes)
 
 

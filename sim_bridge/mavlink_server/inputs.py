@@ -27,14 +27,14 @@ _GLOBAL_ALT_FRAMES = {M.MAV_FRAME_GLOBAL: False, M.MAV_FRAME_GLOBAL_INT: False,
                       M.MAV_FRAME_GLOBAL_RELATIVE_ALT: True, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: True}
 
 
-def on_ping(t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
+def on_ping(t_s: float, link: Link, msg: mavlink2.MAVLink_ping_message, src: tuple[int, int]) -> None:
     """A ping request (target 0/0) is returned to its sender with its time and sequence; a reply to our
     own ping is only counted (PX4 measures the round trip)."""
     if msg.target_system == 0 and msg.target_component == 0:
         link.send(link.mav.ping_encode(msg.time_usec, msg.seq, src[0], src[1]))
 
 
-def manual_input(t_s: float, msg) -> ManualInput:
+def manual_input(t_s: float, msg: mavlink2.MAVLink_manual_control_message) -> ManualInput:
     """MANUAL_CONTROL -> PX4's manual_control_setpoint: x pitch, y roll, r yaw in -1000..1000 -> -1..1,
     z throttle 0..1000 -> -1..1 (500 centred); a value out of its range leaves that axis at 0."""
 
@@ -56,7 +56,7 @@ def make_manual_control(ap: Autopilot) -> Callable:
     return on_manual_control
 
 
-def local_from_global_target(msg, origin: geo.GlobalOrigin, home_z_nwu_m: float | None) -> SimpleNamespace | setpoints.Rejected:
+def local_from_global_target(msg: mavlink2.MAVLink_set_position_target_global_int_message, origin: geo.GlobalOrigin, home_z_nwu_m: float | None) -> SimpleNamespace | setpoints.Rejected:
     """SET_POSITION_TARGET_GLOBAL_INT as the equivalent SET_POSITION_TARGET_LOCAL_NED (lat/lon projected
     about the origin, the altitude AMSL or above home), for setpoints.decode_position_target."""
     frame = int(msg.coordinate_frame)
@@ -108,7 +108,7 @@ def ftp_reply(payload: bytes) -> bytes | None:
     return (head + data).ljust(251, b"\x00")
 
 
-def on_ftp(t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
+def on_ftp(t_s: float, link: Link, msg: mavlink2.MAVLink_file_transfer_protocol_message, src: tuple[int, int]) -> None:
     if msg.target_system not in (0, SYSTEM_ID) or msg.target_component not in (0, COMPONENT_ID):
         return
     rsp = ftp_reply(bytes(msg.payload))
