@@ -35,6 +35,7 @@ from arq_contracts.errors import UserError
 
 from .world import TRUTH_COLUMNS, World, WorldConfig
 from .world_option import load_walls  # noqa: F401  (the walls file loader; kept importable from here)
+from collections.abc import Sequence
 
 log = logging.getLogger(__name__)
 
@@ -206,7 +207,7 @@ class PacingStats:
         """Real-time factor over the whole run: sim time advanced / wall time."""
         return self.sim_s / self.wall_s if self.wall_s > 0 else 0.0
 
-    def percentiles_ms(self, qs=(50, 90, 99, 99.9)) -> dict[float, float]:
+    def percentiles_ms(self, qs: Sequence[float] = (50, 90, 99, 99.9)) -> dict[float, float]:
         lags = sorted(self.lags_s)
         if not lags:
             return {q: 0.0 for q in qs}

@@ -29,6 +29,10 @@ from .dynamics.state import ARM_LEN, ARM_RATE, OMEGA, POS, QUAT, VEL
 from .geo import DEFAULT_ORIGIN, GlobalOrigin
 from .gnss import GnssConfig, GnssModel
 from .mavlink_server import Px4Endpoint
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .dynamics import Wall
 
 DEFAULT_WALL_X_M = 2.75
 #: Emulated Nano feeding (World._sample_hall): the arms count as still below this rate.
@@ -72,7 +76,7 @@ def _out_of_reach(g, px: float, py: float, pz: float, reach_m: float) -> bool:
     return shape_distance(px, py, pz, g) > reach_m
 
 
-def default_walls(wall_x_m: float | None = DEFAULT_WALL_X_M):
+def default_walls(wall_x_m: float | None = DEFAULT_WALL_X_M) -> list[Wall]:
     """The floor (z = 0) and, unless wall_x_m is None, the paper's wall normal to +x at wall_x_m."""
     from .dynamics import Wall, floor
 

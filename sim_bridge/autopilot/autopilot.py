@@ -127,7 +127,8 @@ class Autopilot:
             self.navigator.reposition_target = None  # a plain HOLD holds where it is
         return res
 
-    def cmd_reposition(self, t_s: float, target_nwu_m: Sequence[float], yaw_rad: float = NAN, change_mode: bool = True) -> tuple[CmdResult, str]:
+    def cmd_reposition(self, t_s: float, target_nwu_m: Sequence[float], yaw_rad: float = NAN,
+                       change_mode: bool = True) -> tuple[CmdResult, str]:
         """DO_REPOSITION: fly to target (NaN components: keep) and hold there, in HOLD. Ignored (but
         accepted, as PX4 does) while disarmed or without the change-mode flag outside HOLD."""
         cmdr = self.commander

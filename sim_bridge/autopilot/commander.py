@@ -182,7 +182,8 @@ class Commander:
             self._set_mode(t_s, Px4Mode.HOLD, "disarmed")
 
     # --- periodic ----------------------------------------------------------------------------
-    def update(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float], estimate_valid: bool) -> None:
+    def update(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float],
+               estimate_valid: bool) -> None:
         """Land detector, offboard-loss failsafe, auto-disarm. Call every control cycle."""
         self.estimate_valid = estimate_valid
         c = self.cfg

@@ -145,7 +145,8 @@ class EstimatorConfig:
             raise UserError(f"estimator gyro_cutoff_hz must be a number > 0 or None, got {c!r}")
 
 
-def make_estimator(cfg: EstimatorConfig, mocap: MocapConfig, imu: ImuConfig, rng: np.random.Generator) -> MocapEstimator | Ekf2LikeEstimator | RateFiltered:
+def make_estimator(cfg: EstimatorConfig, mocap: MocapConfig, imu: ImuConfig,
+                   rng: np.random.Generator) -> MocapEstimator | Ekf2LikeEstimator | RateFiltered:
     """The estimator `cfg` asks for (both kinds draw the mocap noise from `rng` the same way)."""
     est = MocapEstimator(mocap, rng) if cfg.kind == EstimatorKind.MOCAP else Ekf2LikeEstimator(cfg.ekf, mocap, imu, rng)
     return est if cfg.gyro_cutoff_hz is None else RateFiltered(est, cfg.gyro_cutoff_hz)
@@ -200,7 +201,8 @@ class RateFiltered:
     def __getattr__(self, name):  # the inner estimator's diagnostics (events, resets, ...)
         return getattr(self.inner, name)
 
-    def update(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float], q_wxyz: Sequence[float], imu: ImuSample) -> Estimate:
+    def update(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float], q_wxyz: Sequence[float],
+               imu: ImuSample) -> Estimate:
         e = self.inner.update(t_s, pos_nwu_m, vel_nwu_m_s, q_wxyz, imu)
         dt = 0.0 if self._t is None else t_s - self._t
         self._t = t_s
@@ -313,7 +315,8 @@ class Ekf2LikeEstimator:
         return p, v, qq
 
     # --- the cycle -----------------------------------------------------------------------------
-    def update(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float], q_wxyz: Sequence[float], imu: ImuSample) -> Estimate:
+    def update(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float], q_wxyz: Sequence[float],
+               imu: ImuSample) -> Estimate:
         cfg = self.cfg
         if t_s + 1e-9 >= self._next_capture_s:
             frame = self._capture(t_s, pos_nwu_m, vel_nwu_m_s, q_wxyz)

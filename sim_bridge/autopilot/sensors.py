@@ -51,7 +51,8 @@ class ImuModel:
         self._k += 1
         return row
 
-    def sample(self, t_s: float, q_wxyz: Sequence[float], accel_nwu_m_s2: Sequence[float], omega_flu_rad_s: Sequence[float]) -> ImuSample:
+    def sample(self, t_s: float, q_wxyz: Sequence[float], accel_nwu_m_s2: Sequence[float],
+               omega_flu_rad_s: Sequence[float]) -> ImuSample:
         """q_wxyz: body FLU -> world NWU; accel_nwu_m_s2: true kinematic acceleration of the body."""
         c = self.cfg
         f_world = (float(accel_nwu_m_s2[0]), float(accel_nwu_m_s2[1]), float(accel_nwu_m_s2[2]) + GRAVITY_M_S2)
@@ -126,7 +127,8 @@ class MocapEstimator:
         self._k += 1
         return row
 
-    def update(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float], q_wxyz: Sequence[float], imu: ImuSample) -> Estimate:
+    def update(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float], q_wxyz: Sequence[float],
+               imu: ImuSample) -> Estimate:
         c = self.cfg
         if self._held is None or t_s + 1e-9 >= self._next_s:
             n = self._noise()

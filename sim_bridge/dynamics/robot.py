@@ -108,9 +108,11 @@ class Robot:
         return Robot(self.params, walls, self.model, self.rtol, self.atol, self.h_max_s)
 
     # -- state ---------------------------------------------------------------------------------
-    def initial_state(self, pos_nwu_m: Sequence[float] = (0.0, 0.0, 0.0), vel_nwu_m_s: Sequence[float] = (0.0, 0.0, 0.0), q_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
-                      omega_flu_rad_s: Sequence[float] = (0.0, 0.0, 0.0), arm_length_m: float | Sequence[float] | None = None, arm_rate_m_s: float | Sequence[float] | None = None,
-                      t_s: float = 0.0) -> State:
+    def initial_state(self, pos_nwu_m: Sequence[float] = (0.0, 0.0, 0.0),
+                      vel_nwu_m_s: Sequence[float] = (0.0, 0.0, 0.0), q_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+                      omega_flu_rad_s: Sequence[float] = (0.0, 0.0, 0.0),
+                      arm_length_m: float | Sequence[float] | None = None,
+                      arm_rate_m_s: float | Sequence[float] | None = None, t_s: float = 0.0) -> State:
         """A state; arms default to full length at rest (a rigid model ignores given arm values)."""
         x = np.zeros(N_STATE)
         for name, val, sl in (("pos_nwu_m", pos_nwu_m, POS), ("vel_nwu_m_s", vel_nwu_m_s, VEL),
@@ -136,7 +138,8 @@ class Robot:
         require_finite("t_s", t_s)
         return State(float(t_s), x)
 
-    def resting_state(self, wall_index: int = 0, pos_xy_m: Sequence[float] = (0.0, 0.0), yaw_rad: float = 0.0, t_s: float = 0.0) -> State:
+    def resting_state(self, wall_index: int = 0, pos_xy_m: Sequence[float] = (0.0, 0.0), yaw_rad: float = 0.0,
+                      t_s: float = 0.0) -> State:
         """Level robot in static equilibrium on the floor walls[wall_index] (normal (0, 0, -1)).
 
         The four cages share the weight: each sinks d = (m g / (4 k_c))^(1/n) into the floor, and the

@@ -56,7 +56,8 @@ def make_manual_control(ap: Autopilot) -> Callable:
     return on_manual_control
 
 
-def local_from_global_target(msg: mavlink2.MAVLink_set_position_target_global_int_message, origin: geo.GlobalOrigin, home_z_nwu_m: float | None) -> SimpleNamespace | setpoints.Rejected:
+def local_from_global_target(msg: mavlink2.MAVLink_set_position_target_global_int_message, origin: geo.GlobalOrigin,
+                             home_z_nwu_m: float | None) -> SimpleNamespace | setpoints.Rejected:
     """SET_POSITION_TARGET_GLOBAL_INT as the equivalent SET_POSITION_TARGET_LOCAL_NED (lat/lon projected
     about the origin, the altitude AMSL or above home), for setpoints.decode_position_target."""
     frame = int(msg.coordinate_frame)

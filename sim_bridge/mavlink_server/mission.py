@@ -107,7 +107,8 @@ class Item:
         return self.frame in _GLOBAL_FRAMES or self.frame in _GLOBAL_INT_FRAMES
 
 
-def item_from_message(msg, int_mode: bool) -> Item:
+def item_from_message(msg: mavlink2.MAVLink_mission_item_message | mavlink2.MAVLink_mission_item_int_message,
+                      int_mode: bool) -> Item:
     frame = int(msg.frame)
     if int_mode and frame in (_GLOBAL_INT_FRAMES | _GLOBAL_FRAMES):
         x, y = msg.x * 1e-7, msg.y * 1e-7
@@ -119,7 +120,8 @@ def item_from_message(msg, int_mode: bool) -> Item:
                 (float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)), x, y, float(msg.z))
 
 
-def check_item(msg, int_mode: bool, mission_type: int) -> int:
+def check_item(msg: mavlink2.MAVLink_mission_item_message | mavlink2.MAVLink_mission_item_int_message, int_mode: bool,
+               mission_type: int) -> int:
     """MAV_MISSION_ACCEPTED or the MAV_MISSION_RESULT PX4 answers for this item."""
     frame, cmd = int(msg.frame), int(msg.command)
     if frame in _GLOBAL_FRAMES or (int_mode and frame in _GLOBAL_INT_FRAMES):
@@ -250,7 +252,8 @@ class MissionManager:
         return len(self.store.get(mission_type, []))
 
     # --- download ----------------------------------------------------------------------------------
-    def on_request_list(self, t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
+    def on_request_list(self, t_s: float, link: Link, msg: mavlink2.MAVLink_mission_request_list_message,
+                        src: tuple[int, int]) -> None:
         if not self._for_us(msg):
             return
         tr = self.tr
@@ -265,7 +268,9 @@ class MissionManager:
         else:
             self._text(link, "Mission download request ignored, already active", M.MAV_SEVERITY_INFO)
 
-    def on_request(self, t_s: float, link: Link, msg, src: tuple[int, int], int_mode: bool) -> None:
+    def on_request(self, t_s: float, link: Link,
+                   msg: mavlink2.MAVLink_mission_request_message | mavlink2.MAVLink_mission_request_int_message,
+                   src: tuple[int, int], int_mode: bool) -> None:
         if not self._for_us(msg):
             return
         tr = self.tr
@@ -313,7 +318,7 @@ class MissionManager:
         return link.mav.mission_item_encode(to[0], to[1], seq, frame, it.command, current, autocontinue,
                                             *it.params, float(it.x), float(it.y), it.z, mission_type)
 
-    def on_ack(self, t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
+    def on_ack(self, t_s: float, link: Link, msg: mavlink2.MAVLink_mission_ack_message, src: tuple[int, int]) -> None:
         if not self._for_us(msg):
             return
         tr = self.tr
@@ -331,7 +336,8 @@ class MissionManager:
                 self._idle()
 
     # --- upload ------------------------------------------------------------------------------------
-    def on_count(self, t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
+    def on_count(self, t_s: float, link: Link, msg: mavlink2.MAVLink_mission_count_message,
+                 src: tuple[int, int]) -> None:
         if not self._for_us(msg):
             return
         tr = self.tr
@@ -366,7 +372,9 @@ class MissionManager:
             return
         self._request(t_s)
 
-    def on_item(self, t_s: float, link: Link, msg, src: tuple[int, int], int_mode: bool) -> None:
+    def on_item(self, t_s: float, link: Link,
+                msg: mavlink2.MAVLink_mission_item_message | mavlink2.MAVLink_mission_item_int_message,
+                src: tuple[int, int], int_mode: bool) -> None:
         if not self._for_us(msg):
             return
         tr = self.tr
@@ -416,7 +424,8 @@ class MissionManager:
             self._sent_current = None
         self._log(t_s, link_id, f"{mission_type.name.lower()}: {len(items)} items stored")
 
-    def on_clear_all(self, t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
+    def on_clear_all(self, t_s: float, link: Link, msg: mavlink2.MAVLink_mission_clear_all_message,
+                     src: tuple[int, int]) -> None:
         if not self._for_us(msg):
             return
         if self.tr.state != "idle":
@@ -429,7 +438,8 @@ class MissionManager:
             self._commit(t_s, k, [], link.id)
         self._ack(link, src, M.MAV_MISSION_ACCEPTED, mt)
 
-    def on_set_current(self, t_s: float, link: Link, msg, src: tuple[int, int]) -> None:
+    def on_set_current(self, t_s: float, link: Link, msg: mavlink2.MAVLink_mission_set_current_message,
+                       src: tuple[int, int]) -> None:
         if not self._for_us(msg):
             return
         if self.tr.state != "idle":
@@ -502,6 +512,6 @@ def mission_state(ap: Autopilot, count: int) -> tuple[int, int]:
     return MISSION_STATE_NOT_STARTED, mission_mode
 
 
-def mission_current(mav: M.MAVLink, ap: Autopilot, count: int):
+def mission_current(mav: M.MAVLink, ap: Autopilot, count: int) -> mavlink2.MAVLink_mission_current_message:
     state, mode = mission_state(ap, count)
     return mav.mission_current_encode(ap.navigator.progress.current, count if count > 0 else 0xFFFF, state, mode)

@@ -27,7 +27,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from arq_contracts.px4 import ParamError, ParamType
 
 from ..autopilot import Autopilot
-from .links import COMPONENT_ID, SYSTEM_ID
+from .links import COMPONENT_ID, SYSTEM_ID, Link
 
 M = mavlink2
 Log = Callable[[str], None]
@@ -245,16 +245,18 @@ class ParamProtocol:
         self.ap = ap
         self._log = log
 
-    def on_request_list(self, t_s: float, link, msg, src: tuple[int, int]) -> None:
+    def on_request_list(self, t_s: float, link: Link, msg: mavlink2.MAVLink_param_request_list_message,
+                        src: tuple[int, int]) -> None:
         if addressed(msg.target_system, msg.target_component):
             for m in request_list(link.mav, self.ap):
                 link.send(m)
 
-    def on_request_read(self, t_s: float, link, msg, src: tuple[int, int]) -> None:
+    def on_request_read(self, t_s: float, link: Link, msg: mavlink2.MAVLink_param_request_read_message,
+                        src: tuple[int, int]) -> None:
         if addressed(msg.target_system, msg.target_component):
             link.send(request_read(link.mav, self.ap, msg.param_id, msg.param_index, src))
 
-    def on_set(self, t_s: float, link, msg, src: tuple[int, int]) -> None:
+    def on_set(self, t_s: float, link: Link, msg: mavlink2.MAVLink_param_set_message, src: tuple[int, int]) -> None:
         if addressed(msg.target_system, msg.target_component):
             link.send(set_param(link.mav, self.ap, msg.param_id, msg.param_value,
                                 lambda text: self._log(t_s, link.id, text), msg.param_type, src))

@@ -26,6 +26,11 @@ from . import hil_codec as hc
 from ..dynamics.state import OMEGA, POS, QUAT, VEL
 from .mocap import MocapStream, encode_pose
 from .process import Px4Error
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
 
 M = mavlink2
 
@@ -73,7 +78,7 @@ class SimulatorLink:
             if time.monotonic() > deadline:
                 raise Px4Error(f"PX4 did not connect to the simulator port tcp 127.0.0.1:{self.port} within {timeout_s:g} s")
 
-    def encode(self, msgs) -> bytes:
+    def encode(self, msgs: Iterable[mavlink2.MAVLink_message | hc.Payload]) -> bytes:
         """pymavlink messages and hil_codec.Payloads as the bytes of one write (one sequence)."""
         mav = self._mav
         for m in msgs:
@@ -86,7 +91,7 @@ class SimulatorLink:
         self._sink.buf.clear()
         return data
 
-    def send(self, msgs) -> None:
+    def send(self, msgs: Iterable[mavlink2.MAVLink_message | hc.Payload]) -> None:
         """Send pymavlink messages and hil_codec.Payloads in one write."""
         data = self.encode(msgs)
         try:
@@ -193,7 +198,7 @@ class Px4Bridge:
         self.mocap_sink: Callable[[bytes], None] | None = None
         self._mocap_seq = 0
 
-    def sensor_messages(self, t_s: float, imu: ImuSample, x, accel_nwu_m_s2) -> list:
+    def sensor_messages(self, t_s: float, imu: ImuSample, x: np.ndarray, accel_nwu_m_s2: Sequence[float]) -> list:
         """What PX4 gets at t_s: HIL_SENSOR (+ mag, baro on their rates), due mocap, ground truth."""
         c = self.cfg
         t_us = int(round(t_s * 1e6))
@@ -224,7 +229,7 @@ class Px4Bridge:
                                                 accel_nwu_m_s2, c.site))
         return msgs
 
-    def exchange(self, t_s: float, imu: ImuSample, x, accel_nwu_m_s2) -> list[float]:
+    def exchange(self, t_s: float, imu: ImuSample, x: np.ndarray, accel_nwu_m_s2: Sequence[float]) -> list[float]:
         """Send the step's messages, wait for PX4's answer, return the rotor thrust commands [N]."""
         t_us = int(round(t_s * 1e6))
         msgs = self.sensor_messages(t_s, imu, x, accel_nwu_m_s2)

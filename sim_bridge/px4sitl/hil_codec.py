@@ -250,8 +250,8 @@ def hil_gps(time_us: int, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[floa
 
 
 def hil_state_quaternion(time_us: int, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float],
-                         q_nwu_flu: Sequence[float], omega_flu_rad_s: Sequence[float],
-                         accel_nwu_m_s2: Sequence[float], site: Site = Site()) -> mavlink2.MAVLink_hil_state_quaternion_message:
+                         q_nwu_flu: Sequence[float], omega_flu_rad_s: Sequence[float], accel_nwu_m_s2: Sequence[float],
+                         site: Site = Site()) -> mavlink2.MAVLink_hil_state_quaternion_message:
     """Ground truth for PX4's log (vehicle_*_groundtruth topics)."""
     lat, lon, alt = lat_lon_of(pos_nwu_m, site)
     q = q_ned_frd_from_nwu_flu(q_nwu_flu)
@@ -276,7 +276,7 @@ class ActuatorCommand:
     lockstep: bool
 
 
-def actuator_command(msg, n_motors: int = 4) -> ActuatorCommand:
+def actuator_command(msg: mavlink2.MAVLink_hil_actuator_controls_message, n_motors: int = 4) -> ActuatorCommand:
     """Decode a HIL_ACTUATOR_CONTROLS message (pymavlink object)."""
     return _command(msg.time_usec, list(msg.controls)[:n_motors], msg.mode, msg.flags)
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from arq_contracts import mocap_wire as mw
 from arq_contracts.quat import qmul, qnormalize
+from collections.abc import Sequence
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,8 @@ class MocapStream:
         self._queue: deque[MocapSample] = deque()
         self.sent = 0
 
-    def capture(self, t_s: float, pos_nwu_m, vel_nwu_m_s, q_wxyz) -> MocapSample:
+    def capture(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float],
+                q_wxyz: Sequence[float]) -> MocapSample:
         c = self.cfg
         n = self.rng.normal(0.0, 1.0, 9).tolist()
         pos = tuple(float(pos_nwu_m[i]) + c.pos_noise_m * n[i] for i in range(3))

@@ -24,6 +24,10 @@ from arq_contracts.types import ARM_DIRS_FLU
 from ..ned import frd_from_flu
 from .bridge import BridgeConfig
 from .mocap import MocapStreamConfig
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..dynamics.params import RobotParams
 
 REPO = Path(__file__).resolve().parents[2]
 DEPLOY_FILES = {"arq": REPO / "docs" / "deploy" / "px4-params.txt",
@@ -51,7 +55,7 @@ def _r(x: float, nd: int = 4) -> float:
     return float(round(x, nd))
 
 
-def airframe_params(robot_params) -> list[Param]:
+def airframe_params(robot_params: RobotParams) -> list[Param]:
     """Rotor geometry, moment coefficients and thrust model of an X quad (sim_bridge.dynamics RobotParams).
 
     PX4 rotor i (CA_ROTORi_*, PWM_MAIN_FUNC i+1 = Motor i+1, HIL_ACTUATOR_CONTROLS.controls[i]) is our
@@ -132,14 +136,14 @@ def link_params() -> list[Param]:
     ]
 
 
-def px4_param_table(robot_params, mocap: MocapStreamConfig = MocapStreamConfig(),
+def px4_param_table(robot_params: RobotParams, mocap: MocapStreamConfig = MocapStreamConfig(),
                     bridge: BridgeConfig = BridgeConfig()) -> list[Param]:
     """Every parameter we set, in file order."""
     return (link_params() + failsafe_params() + mocap_params(mocap, bridge) + control_params()
             + airframe_params(robot_params))
 
 
-def sitl_params(robot_params, mocap: MocapStreamConfig = MocapStreamConfig(),
+def sitl_params(robot_params: RobotParams, mocap: MocapStreamConfig = MocapStreamConfig(),
                 bridge: BridgeConfig = BridgeConfig()) -> dict[str, float | int]:
     """{NAME: value} for PX4 SITL start-up (the hardware-only ones left out)."""
     return {p.name: p.value for p in px4_param_table(robot_params, mocap, bridge) if p.scope is Scope.BOTH}
