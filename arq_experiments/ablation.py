@@ -211,7 +211,8 @@ def run_ablation_trial(spec: AblationSpec) -> dict:
     return row
 
 
-def specs_for(cells: Sequence[tuple[str, float, float]], rows: Sequence[str], seeds: int, seed0: int = 0) -> list[AblationSpec]:
+def specs_for(cells: Sequence[tuple[str, float, float]], rows: Sequence[str], seeds: int,
+              seed0: int = 0) -> list[AblationSpec]:
     """Every (cell, row, seed), validated before any is flown."""
     from arq_experiments.grid import SEEDS_MAX
 
@@ -277,8 +278,8 @@ def table_markdown(rows: Sequence[dict], cells: Sequence[tuple[str, float, float
     return "\n".join(lines)
 
 
-def ablation(out_dir: str, cells=CELLS, rows: Sequence[str] = tuple(ROWS), seeds: int = 3, workers: int = 2,
-             resume: bool = False) -> dict:
+def ablation(out_dir: str, cells: Sequence[tuple[str, float, float]] = CELLS, rows: Sequence[str] = tuple(ROWS),
+             seeds: int = 3, workers: int = 2, resume: bool = False) -> dict:
     """Fly every (row, cell, seed); write ablation.json (incrementally) and ablation.md into out_dir.
 
     resume: keep the error-free trials of an earlier ablation.json in out_dir (same trial_id) and fly the rest."""

@@ -28,6 +28,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum
+from collections.abc import Callable, Sequence
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
@@ -39,6 +41,11 @@ from arq_experiments.limits import (
     COLLISION_ANGLE_DEG, COLLISION_SPEED_M_S, COMPANION_STATES, CONSECUTIVE, FRICTION_LAWS, TRIALS, WALL_MU_MAX,
 )
 from arq_experiments.runner import LockstepRun
+
+if TYPE_CHECKING:
+    import argparse
+    from matplotlib.figure import Figure
+    from sim_bridge.dynamics.params import RobotParams
 
 WALL_X_M = 2.75
 WINDOW_S = 6.0
@@ -108,7 +115,8 @@ class Trial:
     setpoint_nwu_m: list | None = None
 
 
-def plan_for(robot: str, speed: float, angle: float, yaw_deg: float = 0.0, robot_params=None):
+def plan_for(robot: str, speed: float, angle: float, yaw_deg: float = 0.0,
+             robot_params: RobotParams | None = None) -> tuple[float, float]:
     """Plan point (body centre x at contact) and start x, from the robot's geometry (experimenter side).
 
     The cage ring of radius r0 around a motor at L e_j (45 deg from the body x axis) reaches
@@ -134,7 +142,7 @@ def plan_for(robot: str, speed: float, angle: float, yaw_deg: float = 0.0, robot
     return plan_x, start_x
 
 
-def robot_overrides(robot: str, params: dict | None):
+def robot_overrides(robot: str, params: dict | None) -> tuple[RobotParams, dict[str, float]]:
     """(RobotParams, companion [vehicle] overrides) for `robot` with RobotParams fields changed.
 
     What reaches the companion's model: the total mass (as the difference to Table I's, added to the
@@ -223,12 +231,12 @@ def _trial_setup(robot: str, speed: float, angle: float, friction: str, wall_mu:
     return walls, cfg, start_x, world_kw
 
 
-def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False,
-              friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
-              yaw_deg: float = 0.0, params: dict | None = None, autopilot: str = "emulated",
-              px4_dir: str | None = None, observe=None, px4_run_dir: str | None = None,
+def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False, friction: str = "coulomb",
+              wall_mu: float | None = None, world: list | None = None, yaw_deg: float = 0.0, params: dict | None = None,
+              autopilot: str = "emulated", px4_dir: str | None = None,
+              observe: Callable[[LockstepRun], object] | None = None, px4_run_dir: str | None = None,
               px4_options: dict | None = None, companion_state: str = "autopilot",
-              companion_mocap_velocity: str = "stream", **world_kw) -> Trial:
+              companion_mocap_velocity: str = "stream", **world_kw: Any) -> Trial:
     """One trial against the wall with `friction` law and `wall_mu` (None: Table II's 0.8).
 
     companion_state: where the companion's controller and recovery take their state from
@@ -282,7 +290,7 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
 
 
 def score_window(trial: Trial, tr: dict, fc: float | None, obs: "_Observer", failures: list[str], impacts: list,
-                 p_r, a_max_m_s2: float, imu_saturated: int, compliant: bool) -> Trial:
+                 p_r: Sequence[float] | None, a_max_m_s2: float, imu_saturated: int, compliant: bool) -> Trial:
     """Score one collision (P1-P4, S1-S5: the module docstring) into `trial`, in place, and return it.
 
     tr: the run's trace arrays (runner.Trace), which may go on past the window; fc: the collision's first
@@ -515,7 +523,7 @@ def _baselines(tr: dict, t0_s: float, t1_s: float, rest_m: float | None) -> tupl
 
 def run_flight(robot: str, speed: float, angle: float, seed: int, hits: int, keep_going: bool = False,
                friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
-               autopilot: str = "emulated", px4_dir: str | None = None, **world_kw) -> Flight:
+               autopilot: str = "emulated", px4_dir: str | None = None, **world_kw: Any) -> Flight:
     """`hits` consecutive collisions in one flight (Fig. 10): the companion's wall mission with
     [mission].wall_repeats = hits, flown once; after each recovery it holds the setpoint WINDOW_S, flies
     back to the start point, settles and approaches again, with the same detectors, filter and supervisor.
@@ -866,7 +874,7 @@ def plot_trial(trial: Trial, robot: str, speed: float, angle: float, out_dir: st
 
 
 def trial_figure(trial: Trial, robot: str, speed: float, angle: float, L_m: float = 0.19,
-                 friction: str = "coulomb", wall_mu: float | None = None):
+                 friction: str = "coulomb", wall_mu: float | None = None) -> Figure:
     """Fig. 9-like figure of one trial (a trace kept by run_trial), on simulation time relative to the
     first wall contact; returns the matplotlib Figure.
 
@@ -969,7 +977,7 @@ def collision_world(world: str | None) -> list | None:
     return resolve_world(world)
 
 
-def cli_collision(args) -> int:
+def cli_collision(args: argparse.Namespace) -> int:
     from arq_contracts.cli import print_json
     from arq_contracts.cli_checks import ensure_out_dir
 
@@ -1111,7 +1119,7 @@ def plot_comparison(trials: dict, speed: float, angle: float, out_dir: str, L_m:
 PAPER_CONDITIONS = ((2.0, 0.0), (3.5, 0.0), (2.0, -45.0), (2.0, -30.0), (2.0, -15.0), (2.0, 15.0), (2.0, 30.0))
 
 
-def paper_matrix(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq", "quad")) -> dict:
+def paper_matrix(out_dir: str, trials: int = 10, seed: int = 0, robots: Sequence[str] = ("arq", "quad")) -> dict:
     """Every condition of Section V-B for both robots; writes one figure per condition and matrix.json.
 
     `python -m arq_experiments.collision OUT_DIR [TRIALS]` (what docs/results.md's tables come from).
@@ -1202,8 +1210,8 @@ FRICTION_CONDITIONS = (
 )
 
 
-def friction_study(out_dir: str, trials: int = 10, seed: int = 0, robots=("arq", "quad"),
-                   conditions=FRICTION_CONDITIONS) -> dict:
+def friction_study(out_dir: str, trials: int = 10, seed: int = 0, robots: Sequence[str] = ("arq", "quad"),
+                   conditions: Sequence[tuple[str, float | None, float, float]] = FRICTION_CONDITIONS) -> dict:
     """Every condition of FRICTION_CONDITIONS for both robots; writes friction_matrix.json (+ per-trial
     arm compression) and friction_2ms_0deg.png (first trial of each 2 m/s, 0 deg wall) into out_dir.
 

@@ -27,6 +27,11 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 SERVE_START_TIMEOUT_S = 120.0  # first run compiles the dynamics kernels (numba)
 
@@ -165,7 +170,7 @@ def plot_demo(out: Path, summary: dict, robot: str = "arq", speed: float = 2.0, 
     return path
 
 
-def demo_figure(out: Path, summary: dict, robot: str = "arq", speed: float = 2.0, angle_deg: float = 0.0):
+def demo_figure(out: Path, summary: dict, robot: str = "arq", speed: float = 2.0, angle_deg: float = 0.0) -> Figure:
     """The demo on simulation time, as a matplotlib Figure: truth (OUT/truth.csv), the companion's
     estimate, reference, arm compressions and detections (its signals.csv in summary["log_dir"], put
     on the autopilot's clock through t_autopilot_s), the estimated impact direction against the wall's
@@ -262,7 +267,7 @@ def _truth_time_of_impact(t, truth) -> float:
     return float(t[int(np.argmin(np.diff(vx)))])
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m arq_experiments.demo", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="out/demo", help="directory for logs, truth and the plot")
     ap.add_argument("--robot", choices=["arq", "quad"], default="arq")

@@ -9,9 +9,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from numpy.typing import ArrayLike
 
 TRUTH = "truth (simulator)"
 ESTIMATE = "estimate (autopilot, as the companion received it)"
@@ -70,7 +74,7 @@ def detection_label(d: Detection, t_contact_s: float | None) -> str:
     return f"{d.source} detection{lat}" + (" (acted on)" if d.used else " (not acted on)")
 
 
-def mark_events(ax, dets: Sequence[Detection], t_contact_s: float | None, t_offset_s: float = 0.0,
+def mark_events(ax: Axes, dets: Sequence[Detection], t_contact_s: float | None, t_offset_s: float = 0.0,
                 t_range_s: tuple[float, float] = (-math.inf, math.inf), legend_labels: bool = True,
                 contact_label: str = CONTACT, latency: bool = True) -> None:
     """Vertical lines at times minus t_offset: the first wall contact and every detection in t_range.
@@ -90,8 +94,8 @@ def mark_events(ax, dets: Sequence[Detection], t_contact_s: float | None, t_offs
         ax.axvline(t, lw=1.1, label=lab, **DETECTOR_STYLE[d.source])
 
 
-def arm_panel(ax, t_true_s, compression_true_m, t_meas_s, compression_meas_m, t_range_s: tuple[float, float],
-              rigid: bool) -> None:
+def arm_panel(ax: Axes, t_true_s: ArrayLike, compression_true_m: ArrayLike, t_meas_s: ArrayLike,
+              compression_meas_m: ArrayLike, t_range_s: tuple[float, float], rigid: bool) -> None:
     """Arm compressions L - l_j [mm]: truth (solid) and the companion's Hall-measured (dashed), per arm."""
     if rigid:
         ax.text(0.5, 0.5, "rigid arms (Quad): no compression, no Hall sensors", ha="center", va="center",
@@ -110,7 +114,8 @@ def arm_panel(ax, t_true_s, compression_true_m, t_meas_s, compression_meas_m, t_
     ax.set_title("arm compression: true vs measured by the companion")
 
 
-def direction_panels(ax_top, ax_side, normal_nwu: Sequence[float] | None, dets: dict[str, Detection]) -> None:
+def direction_panels(ax_top: Axes, ax_side: Axes, normal_nwu: Sequence[float] | None,
+                     dets: dict[str, Detection]) -> None:
     """The estimated impact directions (unit vectors towards the contact) against the true wall
     normal, seen from above (x north, y west) and from the side (x north, z up)."""
     for ax, (i, j), names in ((ax_top, (0, 1), ("x north", "y west")), (ax_side, (0, 2), ("x north", "z up"))):
@@ -143,12 +148,12 @@ def _circle():
     return Circle((0, 0), 1.0, fill=False, color="0.7", lw=0.8)
 
 
-def legend_below(ax, ncol: int = 2, fontsize: float = 7) -> None:
+def legend_below(ax: Axes, ncol: int = 2, fontsize: float = 7) -> None:
     """The legend under the axes' x label (outside the data)."""
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=ncol, fontsize=fontsize, frameon=False)
 
 
-def pitch_from_q(qw, qx, qy, qz) -> np.ndarray:
+def pitch_from_q(qw: ArrayLike, qx: ArrayLike, qy: ArrayLike, qz: ArrayLike) -> np.ndarray:
     """Pitch about body y [deg] (FLU: + nose down) of unit body FLU -> world NWU quaternions: the
     columns' arq_contracts.quat.pitch_of, over arrays, NaN (an unknown row) staying NaN."""
     return np.degrees(np.arcsin(np.clip(2 * (np.asarray(qw) * qy - np.asarray(qz) * qx), -1, 1)))

@@ -14,11 +14,15 @@ No walls (floor only). Honest numbers: nothing here is tuned to the paper's valu
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from companion.config import default_config
 from arq_experiments.runner import LockstepRun
+
+if TYPE_CHECKING:
+    import argparse
 
 PAPER_STEP = {  # Table IV
     "quad": {"rise_time_s": {"x": 0.649, "y": 0.662, "z": 0.625}, "mse_m": {"x": 0.090, "y": 0.094, "z": 0.059}},
@@ -205,7 +209,7 @@ def _estimator_kw(args) -> dict:
     return estimator_option(getattr(args, "estimator", None), getattr(args, "autopilot", "emulated"))
 
 
-def cli_step(args) -> int:
+def cli_step(args: argparse.Namespace) -> int:
     from arq_contracts.cli import print_json
     from arq_contracts.cli_checks import ensure_out_dir
 
@@ -227,7 +231,7 @@ def cli_step(args) -> int:
     return 0
 
 
-def cli_circle(args) -> int:
+def cli_circle(args: argparse.Namespace) -> int:
     from arq_contracts.cli import print_json
     from arq_contracts.cli_checks import ensure_out_dir
 

@@ -341,8 +341,8 @@ def plot_envelope(rows: Sequence[dict], out_dir: str, key: str = "success") -> s
     return path
 
 
-def envelope(out_dir: str, speeds=ENVELOPE_SPEEDS_M_S, pitches=ENVELOPE_PITCHES_DEG, seeds: int = 1,
-             workers: int = 1) -> dict:
+def envelope(out_dir: str, speeds: Sequence[float] = ENVELOPE_SPEEDS_M_S,
+             pitches: Sequence[float] = ENVELOPE_PITCHES_DEG, seeds: int = 1, workers: int = 1) -> dict:
     """Fly the envelope grid (both robots), write envelope.json and both figures into out_dir."""
     grid = Grid(robots=ROBOTS, speeds_m_s=tuple(speeds), pitches_deg=tuple(pitches), seeds=seeds)
     specs = grid.trials()

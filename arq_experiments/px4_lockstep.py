@@ -27,7 +27,8 @@ import socket
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping
+from typing import Any, Callable, Iterator, Mapping, TYPE_CHECKING
+from collections.abc import Sequence
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -37,6 +38,11 @@ from arq_experiments.runner import LockstepRun, mocap_relay
 from companion.config import CompanionConfig
 from sim_bridge.px4sitl.process import ThreadProbe
 from sim_bridge.px4sitl.session import MocapRoute, Px4Sitl, Px4SitlConfig
+
+if TYPE_CHECKING:
+    from sim_bridge.dynamics.params import RobotParams
+    from sim_bridge.dynamics.shapes import Obstacle
+    from sim_bridge.world import Truth
 
 QUIET_S = 0.0005  # the quiet-window drain (no thread probe): drained once nothing arrived for this long
 DRAIN_MAX_S = 0.02
@@ -147,7 +153,7 @@ class Px4Lockstep:
         return self.world.dt_s
 
     @property
-    def truth(self):
+    def truth(self) -> Truth:
         return self.world.truth()
 
     def advance(self, dt_s: float) -> None:
@@ -212,10 +218,11 @@ def px4_lockstep_run(sitl: Px4Sitl, mission: str, config: CompanionConfig,
 
 
 @contextmanager
-def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 0, walls=None,
-                 start_pos_nwu_m=(0.0, 0.0, 0.0), px4_dir: str | None = None,
-                 run_dir: str | Path | None = None, params=None, start_yaw_rad: float = 0.0,
-                 sitl_options: Mapping[str, Any] | None = None, **world_kw) -> Iterator[LockstepRun]:
+def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 0,
+                 walls: Sequence[Obstacle] | None = None, start_pos_nwu_m: Sequence[float] = (0.0, 0.0, 0.0),
+                 px4_dir: str | None = None, run_dir: str | Path | None = None, params: RobotParams | None = None,
+                 start_yaw_rad: float = 0.0, sitl_options: Mapping[str, Any] | None = None,
+                 **world_kw: Any) -> Iterator[LockstepRun]:
     """PX4 booted for one trial (its own instance and run folder), the run ready to fly:
 
         with open_px4_run("arq", "wall", cfg, seed=3, px4_dir=None) as run:   # $ARQ_PX4_DIR

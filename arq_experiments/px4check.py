@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -44,7 +45,7 @@ def _liftoff(t: np.ndarray, h: np.ndarray, rest: float) -> float:
     return float(t[k[0]])
 
 
-def hover_height_error(signals_csv: str | Path, ulog: str | Path, phases=HOVER_PHASES) -> HoverError:
+def hover_height_error(signals_csv: str | Path, ulog: str | Path, phases: Sequence[str] = HOVER_PHASES) -> HoverError:
     s = _signals(Path(signals_csv))
     gt = read_topic(ulog, "vehicle_local_position_groundtruth", ("z",))
     h_true = -gt["z"].astype(float)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, TYPE_CHECKING
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -33,6 +33,10 @@ from companion.outcome import link_lost_reason
 from sim_bridge.dynamics.state import ARM_LEN, POS, QUAT, VEL
 from companion.safe_landing import LandingReport, airborne
 from arq_contracts.types import CoreOutputs
+
+if TYPE_CHECKING:
+    from sim_bridge.lockstep import Lockstep
+    from sim_bridge.px4sitl.mocap import MocapStreamConfig
 
 
 class _Wire:
@@ -67,7 +71,7 @@ class LockstepMavlink:
         # one datagram of whole packets per call: the fast path of pymavlink's parse_buffer
         return [m for m in parse_datagram(self.mav, self._ls.mavlink_out()) if m.get_type() != "BAD_DATA"]
 
-    def send(self, msg) -> None:
+    def send(self, msg: mavlink2.MAVLink_message) -> None:
         self.mav.send(msg)
 
     def take_sent(self) -> bytes:
@@ -259,7 +263,7 @@ class LockstepRun:
         tr.wall_contact.append(any(c.wall_index not in self._floor_idx for c in contacts))
         tr.floor_contact.append(any(c.wall_index in self._floor_idx for c in contacts))
 
-    def run(self, t_max_s: float, stop=None) -> RunResult:
+    def run(self, t_max_s: float, stop: Callable[[LockstepRun], bool] | None = None) -> RunResult:
         """Cycle until the mission is done, `stop(self)` is true, or t_max_s of simulated time."""
         self.companion.open(self.ls.t_s)
         self.ls.mavlink_in(self.mavlink.take_sent())
@@ -281,7 +285,7 @@ class LockstepRun:
                          truth.max_body_accel_after_contact_m_s2, failures, landing)
 
 
-def mocap_relay(ls, stream_cfg) -> MocapRelay:
+def mocap_relay(ls: Lockstep, stream_cfg: MocapStreamConfig) -> MocapRelay:
     """The companion's motion-capture input on a lockstep world's stream (`ls.mocap_out()`, simulated time),
     its ODOMETRY variances those of the stream's noise (as companion/mocap.py sends them to PX4)."""
     return MocapRelay(BytesMocapSource(ls.mocap_out, lambda: ls.t_s, same_clock=True),

@@ -30,11 +30,14 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Sequence, TYPE_CHECKING
 
 from arq_contracts.errors import UserError
 from arq_experiments import sweep_store
 from arq_experiments.grid import TrialSpec, _error_row, run_trial
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 log = logging.getLogger(__name__)
 
@@ -185,7 +188,7 @@ def _not_a_result(fut) -> str | None:
 
 def run_sweep(trials: Sequence[TrialSpec], out: str, workers: int | None = None, scheduler: str | None = None,
               trial_fn: Callable[[TrialSpec], dict] = run_trial, progress: bool = True,
-              spec_copy: tuple[bytes, str] | None = None, client=None) -> SweepSummary:
+              spec_copy: tuple[bytes, str] | None = None, client: Client | None = None) -> SweepSummary:
     """Run every trial not yet recorded under `out` and record each as it finishes; the summary.
 
     workers: local worker processes (None: one per core); scheduler: a running Dask scheduler's address

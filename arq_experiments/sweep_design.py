@@ -17,10 +17,13 @@ import csv
 import logging
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 from arq_contracts.errors import UserError
 from arq_experiments import sweep_store
+
+if TYPE_CHECKING:
+    from arq_experiments.grid import TrialSpec
 
 log = logging.getLogger(__name__)
 
@@ -35,8 +38,8 @@ FRICTIONS = ("coulomb", "paper")
 SEEDS = 1
 
 
-def spec_text(k_l=K_L_N_M, b_l=B_L_N_S_M, speeds=SPEEDS_M_S, pitches=PITCHES_DEG, frictions=FRICTIONS,
-              seeds: int = SEEDS) -> str:
+def spec_text(k_l: Sequence[float] = K_L_N_M, b_l: Sequence[float] = B_L_N_S_M, speeds: Sequence[float] = SPEEDS_M_S,
+              pitches: Sequence[float] = PITCHES_DEG, frictions: Sequence[str] = FRICTIONS, seeds: int = SEEDS) -> str:
     """The study's sweep spec (docs/sweeps.md format): ARQ over k_l x b_l, Quad as it is."""
     fl = lambda xs: "[" + ", ".join(f"{x:g}" if not isinstance(x, str) else f'"{x}"' for x in xs) + "]"  # noqa: E731
     return (f"# design study (arq_experiments.sweep_design): {len(k_l) * len(b_l) + 1} designs x {len(frictions)} "
@@ -46,7 +49,7 @@ def spec_text(k_l=K_L_N_M, b_l=B_L_N_S_M, speeds=SPEEDS_M_S, pitches=PITCHES_DEG
             f"[params.arq]\nk_l_N_m = {fl(k_l)}\nb_l_N_s_m = {fl(b_l)}\n")
 
 
-def priority(t) -> tuple:
+def priority(t: TrialSpec) -> tuple:
     """Flying order: friction law by friction law, and within one the baseline Quad, Table II's design,
     then the others nearest Table II first, each design's whole grid together. An interrupted study
     then holds complete envelopes for the designs it reached (the analysis counts the cells of each)."""
@@ -74,7 +77,8 @@ def areas_sql(rel: str, speeds: Sequence[float], pitches: Sequence[float]) -> st
             "ORDER BY robot, friction, k_l NULLS FIRST, b_l NULLS FIRST")
 
 
-def analyse(data: str, speeds=SPEEDS_M_S, pitches=PITCHES_DEG, version: str | None = None) -> list[dict]:
+def analyse(data: str, speeds: Sequence[float] = SPEEDS_M_S, pitches: Sequence[float] = PITCHES_DEG,
+            version: str | None = None) -> list[dict]:
     """The areas of the trials flown by code `version` (None: this code's; a results folder keeps the rows of
     every version that added to it, and one study is one version)."""
     version = version or sweep_store.code_version()
@@ -89,7 +93,8 @@ def analyse(data: str, speeds=SPEEDS_M_S, pitches=PITCHES_DEG, version: str | No
     return rows
 
 
-def plot(rows: list[dict], out_dir: str, k_l=K_L_N_M, b_l=B_L_N_S_M, frictions=FRICTIONS, n_cells: int = 0) -> str:
+def plot(rows: list[dict], out_dir: str, k_l: Sequence[float] = K_L_N_M, b_l: Sequence[float] = B_L_N_S_M,
+         frictions: Sequence[str] = FRICTIONS, n_cells: int = 0) -> str:
     """2 x 2 heatmaps of ARQ's envelope area over k_l x b_l (rows: paper-like, strict; columns: friction law),
     Table II's design outlined, Quad's area in each title."""
     import matplotlib

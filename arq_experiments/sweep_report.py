@@ -18,11 +18,14 @@ import csv
 import math
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 from arq_contracts.errors import UserError
 from arq_experiments import sweep_store
 from arq_experiments.grid import PAPER_CELLS, ROBOTS
+
+if TYPE_CHECKING:
+    import duckdb
 
 LABELS = {"arq": "ARQ", "quad": "Quad"}
 #: columns that are grid coordinates (besides the param_* columns); the axes and filters come from these
@@ -57,7 +60,7 @@ def _q(name: str) -> str:
     return '"' + name.replace('"', '""') + '"'
 
 
-def dataset_columns(con, rel: str) -> dict[str, str]:
+def dataset_columns(con: duckdb.DuckDBPyConnection, rel: str) -> dict[str, str]:
     """{column: DuckDB type} of the dataset."""
     return {r[0]: r[1] for r in con.execute(f"DESCRIBE SELECT * FROM {rel}").fetchall()}
 

@@ -29,11 +29,16 @@ import json
 import os
 import subprocess
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Sequence, TYPE_CHECKING
+from collections.abc import Callable
 
 from arq_contracts.errors import UserError
 from arq_experiments.collision import PAPER_LIKE, STRICT
 from arq_experiments.grid import TrialSpec
+
+if TYPE_CHECKING:
+    import duckdb
+    import pyarrow as pa
 
 PACKAGES = ("arq_contracts", "companion", "sim_bridge", "arq_experiments")
 PART_GLOB = "part-*.parquet"
@@ -109,7 +114,7 @@ def _schema():
     ])
 
 
-def rows_to_table(rows: Sequence[dict]):
+def rows_to_table(rows: Sequence[dict]) -> pa.Table:
     """Rows (driver-side dicts) -> a pyarrow Table: the fixed schema, one float64 `param_<field>` column per
     overridden scalar parameter, and any trial field the schema does not know yet (type inferred), so
     every field of the trial's JSON is kept."""
@@ -145,7 +150,7 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
-def write_atomic(folder: Path, name: str, write) -> Path:
+def write_atomic(folder: Path, name: str, write: Callable[[Path], object]) -> Path:
     """write(tmp_path) into a temp name in `folder`, fsync it, rename to `name`, fsync the folder."""
     tmp = folder / f".{name}.{os.getpid()}.tmp"
     write(tmp)
@@ -213,7 +218,8 @@ class FolderLock:
 
 # ---- reading ---------------------------------------------------------------------------------------
 
-def trials_relation(folder: str | os.PathLike, con=None):
+def trials_relation(folder: str | os.PathLike,
+                    con: duckdb.DuckDBPyConnection | None = None) -> tuple[duckdb.DuckDBPyConnection, str]:
     """(duckdb connection, SQL text of a subquery) over the dataset: one row per trial_id (the first written)."""
     import duckdb
 
@@ -273,7 +279,7 @@ def iter_rows(folder: str | os.PathLike, columns: Iterable[str] | None = None) -
     return fetch_dicts(con.execute(f"SELECT {cols} FROM {rel}"))
 
 
-def fetch_dicts(cursor) -> list[dict]:
+def fetch_dicts(cursor: duckdb.DuckDBPyConnection) -> list[dict]:
     """A DuckDB result as a list of {column: value} (the same on every DuckDB version)."""
     names = [d[0] for d in cursor.description]
     return [dict(zip(names, r)) for r in cursor.fetchall()]

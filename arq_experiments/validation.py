@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 from dataclasses import dataclass, field
+from collections.abc import Iterable
 
 import numpy as np
 from scipy.optimize import brentq
@@ -211,7 +212,7 @@ def validate(plots_dir: str | None = None, arms_in_contact: int = 1) -> dict:
     return {"contract": out, "runs": runs, "files": files}
 
 
-def impact_sweep(speeds_m_s, c_a_wall: float | None = None, plots_dir: str | None = None,
+def impact_sweep(speeds_m_s: Iterable[float], c_a_wall: float | None = None, plots_dir: str | None = None,
                  arms_in_contact: int = 1) -> dict:
     """Fig. 8: peak main-body acceleration vs speed, robot masses only (no bar), rigid wall."""
     speeds = [float(v) for v in speeds_m_s]

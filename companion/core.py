@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Protocol, TYPE_CHECKING
 
 import numpy as np
 
@@ -38,7 +38,6 @@ from arq_contracts.types import (
     ArmState, AttitudeTarget, AutopilotStatus, CoreInputs, CoreOutputs, CoreSignals, FlatOutput, ImpactEvent,
     PositionTarget, Request, Vec3, VehicleState,
 )
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from companion.estimation.imu_impact import ImuImpactDetector

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from arq_contracts.types import CoreOutputs, HallLinkCounts, Request, StampedHallFrame
 from companion.clock import Clock
@@ -36,7 +37,6 @@ from arq_contracts.errors import UserError
 from companion.safe_landing import LandingReport, SafeLanding, SafeLandingConfig
 from companion.state_source import MocapStateSelector, StateSource
 from companion.transport import HallPort, MavlinkPort
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from pymavlink.dialects.v20 import common as mavlink2

@@ -34,13 +34,12 @@ import struct
 import threading
 from dataclasses import dataclass
 from enum import Enum
-from typing import Callable, Protocol
+from typing import Callable, Protocol, TYPE_CHECKING
 from urllib.parse import parse_qsl, urlsplit
 
 from arq_contracts import mocap_wire as mw
 from arq_contracts.errors import UserError
 from companion.mavlink.frames import nwu_to_ned, q_nwu_flu_to_ned_frd
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from pymavlink.dialects.v20 import common as mavlink2

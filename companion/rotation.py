@@ -15,11 +15,11 @@ call these on plain tuples, so they are `math` on scalars rather than numpy or s
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from arq_contracts import quat as _q
-from collections.abc import Sequence
 
 
 def quat_to_matrix(q_wxyz: Sequence[float]) -> np.ndarray:

@@ -30,13 +30,13 @@ from __future__ import annotations
 
 import math
 from enum import Enum
+from collections.abc import Sequence
 
 from arq_contracts.quat import qmul, qnormalize
 from arq_contracts.types import VehicleState
 from companion.config import EstimationConfig
 from companion.mocap import MocapPose
 from companion.rotation import yaw_of
-from collections.abc import Sequence
 
 
 class StateSource(str, Enum):

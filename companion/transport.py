@@ -21,11 +21,10 @@ and pacing belong to the shell that owns the clock (companion/runtime.py, the lo
 """
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable, TYPE_CHECKING
 
 from arq_contracts.types import StampedHallFrame
 from companion.hall.link import LinkStats
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from pymavlink.dialects.v20 import common as mavlink2

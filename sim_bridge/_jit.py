@@ -12,10 +12,10 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
+from typing import Any, Callable
 
 import numba
 from numba import njit
-from typing import Any, Callable
 
 _HERE = Path(__file__).resolve().parent
 #: Every source file whose functions are compiled into the simulator's cached kernels.

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
-from collections.abc import Sequence
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ import math
 import os
 import termios
 import tty
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -30,7 +30,6 @@ from arq_contracts.hall_wire import (ADC_MAX, ADC_REF_VOLTS, NOMINAL_RATE_HZ, SE
 from arq_contracts.types import N_ARMS, HallFrame
 from sim_bridge.hall_sensor import (A1302_VOUT_HIGH_VOLTS, A1302_VOUT_LOW_VOLTS, HallSensor, adc_counts, as_sensors,
                                     output_volts, sensor_volts)
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

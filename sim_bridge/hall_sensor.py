@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 import numpy as np
 
 from arq_contracts.hall_wire import ADC_MAX, ADC_REF_VOLTS
 from arq_contracts.types import N_ARMS
 from sim_bridge.dynamics.params import ARM_LENGTH_M
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

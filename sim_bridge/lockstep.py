@@ -15,14 +15,13 @@ The bytes are exactly those `serve` puts on UDP and on the pty.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 import numpy as np
 
 from .dynamics.state import POS, QUAT, VEL
 from .px4sitl.mocap import MocapStream, MocapStreamConfig, encode_pose
 from .world import Truth, World, WorldConfig, default_walls
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from .autopilot import Autopilot

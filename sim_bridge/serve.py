@@ -29,13 +29,13 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from urllib.parse import urlparse
+from collections.abc import Sequence
 
 from arq_contracts.cli_checks import read_regular_file
 from arq_contracts.errors import UserError
 
 from .world import TRUTH_COLUMNS, World, WorldConfig
 from .world_option import load_walls  # noqa: F401  (the walls file loader; kept importable from here)
-from collections.abc import Sequence
 
 log = logging.getLogger(__name__)
 

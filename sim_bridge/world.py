@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,7 +30,6 @@ from .dynamics.state import ARM_LEN, ARM_RATE, OMEGA, POS, QUAT, VEL
 from .geo import DEFAULT_ORIGIN, GlobalOrigin
 from .gnss import GnssConfig, GnssModel
 from .mavlink_server import Px4Endpoint
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from .dynamics import Wall

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from companion.control.trajectory import MinJerk
 from arq_contracts.types import FlatOutput, ImpactEvent, VehicleState
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,7 +29,6 @@ from companion.rotation import cross3 as _cross
 # quaternion helpers live in companion.rotation; re-exported for callers that import them from here
 from companion.rotation import matrix_to_quat, pitch_of, quat_to_matrix, tilt_of, yaw_of  # noqa: F401
 from arq_contracts.types import GRAVITY_M_S2, FlatOutput, Vec3, VehicleState
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from collections.abc import Sequence

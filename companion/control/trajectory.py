@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
 
 from arq_contracts.errors import UserError
 from arq_contracts.types import GRAVITY_M_S2, FlatOutput
-from collections.abc import Sequence
 
 
 def _v(a) -> tuple[float, float, float]:

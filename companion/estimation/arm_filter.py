@@ -15,11 +15,11 @@ call overhead): ~10x cheaper than four filterpy filters, and equal to them to ro
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from arq_contracts.errors import require_positive
 from arq_contracts.types import N_ARMS
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from filterpy.kalman import KalmanFilter

@@ -40,11 +40,11 @@ from __future__ import annotations
 import collections
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 
 from arq_contracts.errors import require_positive
 from companion.rotation import quat_rotate, quat_rotate_inv, unit3  # noqa: F401 (imu_impact imports quat_rotate from here)
 from arq_contracts.types import ARM_DIRS_FLU, N_ARMS, ArmState, ImpactEvent, ImpactSource
-from collections.abc import Sequence
 
 _E = [tuple(float(c) for c in row) for row in ARM_DIRS_FLU]
 _ARM_YAW = [math.atan2(e[1], e[0]) for e in _E]  # 45, -45, -135, 135 deg

@@ -16,11 +16,11 @@ from __future__ import annotations
 import collections
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 
 from arq_contracts.errors import require_positive
 from companion.rotation import quat_rotate
 from arq_contracts.types import ImpactEvent, ImpactSource, ImuSample
-from collections.abc import Sequence
 
 
 @dataclass(frozen=True)

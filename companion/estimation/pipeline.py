@@ -28,6 +28,7 @@ Per frame:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 
 from arq_contracts.errors import require_positive
 from companion.estimation.arm_filter import ArmFilter, ArmFilterConfig
@@ -35,7 +36,6 @@ from companion.estimation.impact import HallImpactDetector, ImpactConfig
 from companion.hall.calibration import Calibration
 from companion.hall.codec import ADC_MAX, SEQ_MODULUS, T_US_MODULUS
 from arq_contracts.types import N_ARMS, ArmState, ImpactEvent, StampedHallFrame
-from collections.abc import Sequence
 
 
 @dataclass(frozen=True)

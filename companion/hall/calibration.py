@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,7 +33,6 @@ from arq_contracts.cli_checks import parse_toml_bytes, read_regular_file
 from arq_contracts.errors import UserError
 from companion.hall.codec import ADC_MAX, ADC_REF_VOLTS
 from arq_contracts.types import N_ARMS
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import os

@@ -6,6 +6,7 @@ import math
 import os
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -14,7 +15,6 @@ from companion.estimation.impact import arm_forces_N
 from companion.estimation.pipeline import HallPipeline
 from companion.hall.calibration import Calibration, adc_to_volts
 from companion.hall.link import HallLink
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import argparse

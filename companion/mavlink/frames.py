@@ -5,10 +5,10 @@ inverse: vectors map (x, y, z) -> (x, -y, -z); a body->world rotation R maps to 
 quaternion (w, x, y, z) -> (w, x, -y, -z); a yaw angle changes sign.
 """
 from __future__ import annotations
-
-import numpy as np
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

@@ -18,9 +18,9 @@ import os
 import re
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from arq_contracts.errors import UserError
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import argparse

@@ -16,12 +16,12 @@ shell (companion/runtime.py over pymavlink sockets/serial) and the lockstep runn
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from arq_contracts.px4 import MavCmd, MavResult
 from companion.config import CompanionConfig
 from companion.mavlink import codec
 from arq_contracts.types import CoreInputs, CoreOutputs, HallLinkCounts, ImuSample, Request, StampedHallFrame
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from pymavlink.dialects.v20 import common as mavlink2

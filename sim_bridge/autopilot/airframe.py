@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from arq_contracts.errors import UserError
 from arq_contracts.types import GRAVITY_M_S2
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from ..dynamics.params import RobotParams

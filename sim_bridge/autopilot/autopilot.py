@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -22,7 +23,6 @@ from .mixer import Mixer
 from .navigator import Navigator, NavigatorConfig
 from .position import NAN, NAN3, PositionControl, PositionGains, TrajectorySetpoint, body_z_to_attitude
 from .sensors import Estimate
-from collections.abc import Sequence
 
 
 #: POSCTL: below this speed [m/s] a released stick locks the position (above it the vehicle brakes).

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 
 from arq_contracts.px4 import CUSTOM_MODES, MavResult, Px4Mode, Severity, mode_of
-from collections.abc import Sequence
 
 #: MAV_RESULT values, as PX4 answers a command.
 CmdResult = MavResult

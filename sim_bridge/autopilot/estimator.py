@@ -36,6 +36,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 from enum import Enum
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -45,7 +46,6 @@ from arq_contracts.types import GRAVITY_M_S2, ImuSample
 from . import _ekf_kernels as _ek
 from . import qmath as qm
 from .sensors import Estimate, ImuConfig, MocapConfig, MocapEstimator
-from collections.abc import Sequence
 
 
 class EstimatorKind(str, Enum):

@@ -7,12 +7,12 @@ its drag torque is -/+ c_tau f_j about z (signs of eq. 2: rotors 1, 3 give -c_ta
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import _kernels as _k
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

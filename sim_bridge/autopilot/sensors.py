@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
 
 from arq_contracts.types import GRAVITY_M_S2, ImuSample
 
 from . import qmath as qm
-from collections.abc import Sequence
 
 
 @dataclass(frozen=True)

@@ -13,14 +13,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from enum import Enum
+from collections.abc import Sequence
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
 from arq_contracts.errors import UserError, require_finite, require_positive
 from arq_contracts.types import ARM_DIRS_FLU, GRAVITY_M_S2
-from collections.abc import Sequence
-from typing import Any
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

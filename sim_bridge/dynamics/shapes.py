@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 
@@ -27,8 +28,6 @@ from sim_bridge.dynamics.params import C_A_WALL_DEFAULT, HC_EXPONENT, K_C_WALL_N
 from sim_bridge.dynamics.shape_contact import (
     KIND_BOX, KIND_POLE, W_AXES, W_CTR, W_FACE_OFF, W_HALF, W_KIND,
 )
-from typing import Any
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

@@ -15,7 +15,8 @@ import select
 import socket
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, TYPE_CHECKING
+from collections.abc import Iterable, Sequence
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -26,8 +27,6 @@ from . import hil_codec as hc
 from ..dynamics.state import OMEGA, POS, QUAT, VEL
 from .mocap import MocapStream, encode_pose
 from .process import Px4Error
-from collections.abc import Iterable, Sequence
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import numpy as np

@@ -15,12 +15,12 @@ import socket
 import struct
 from collections import deque
 from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
 
 from arq_contracts import mocap_wire as mw
 from arq_contracts.quat import qmul, qnormalize
-from collections.abc import Sequence
 
 
 @dataclass(frozen=True)

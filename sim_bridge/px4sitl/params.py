@@ -18,13 +18,13 @@ import sys
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from arq_contracts.types import ARM_DIRS_FLU
 
 from ..ned import frd_from_flu
 from .bridge import BridgeConfig
 from .mocap import MocapStreamConfig
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from ..dynamics.params import RobotParams
