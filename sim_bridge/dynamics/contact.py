@@ -42,7 +42,7 @@ import numpy as np
 from arq_contracts.types import ARM_DIRS_FLU
 from sim_bridge._jit import kernel
 from sim_bridge._jit_quat import quat_to_matrix
-from sim_bridge.dynamics.shape_contact import KIND_PLANE, W_KIND, shape_contact_scalar
+from sim_bridge.dynamics.shape_contact import KIND_PLANE, W_KIND, hunt_crossley_normal_N, shape_contact_scalar
 
 # Indices into the packed parameter vector (params.pack_params).
 P_MB, P_MA, P_I0, P_L, P_R0, P_CTAU, P_KL, P_BL, P_G, P_EPS, P_VEPS = 0, 1, 2, 11, 12, 13, 14, 15, 16, 17, 18
@@ -118,9 +118,7 @@ def cage_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, w
     v1 = vel[1] + R[1, 0] * b0 + R[1, 1] * b1 + R[1, 2] * b2
     v2 = vel[2] + R[2, 0] * b0 + R[2, 1] * b1 + R[2, 2] * b2
     ddot = n0 * v0 + n1 * v1 + n2 * v2
-    fn = wall[4] * d ** wall[7] * (1.0 + 1.5 * wall[5] * ddot)
-    if fn < 0.0:
-        fn = 0.0
+    fn = hunt_crossley_normal_N(d, ddot, wall)
     a0, a1, a2 = wall[8], wall[9], wall[10]
     if a0 == 0.0 and a1 == 0.0 and a2 == 0.0:
         t0, t1, t2 = v0 - ddot * n0, v1 - ddot * n1, v2 - ddot * n2
@@ -205,9 +203,7 @@ def cage_contact_eq13_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, veps, w
     else:
         q0, q1, q2 = w0 + pos[0], w1 + pos[1], w2 + pos[2]
         r0b, r1b, r2b = qb0, qb1, qb2
-    fn = wall[4] * d ** wall[7] * (1.0 + 1.5 * wall[5] * ddot)
-    if fn < 0.0:
-        fn = 0.0
+    fn = hunt_crossley_normal_N(d, ddot, wall)
     vn = n0 * v0 + n1 * v1 + n2 * v2
     a0, a1, a2 = wall[8], wall[9], wall[10]
     if a0 == 0.0 and a1 == 0.0 and a2 == 0.0:

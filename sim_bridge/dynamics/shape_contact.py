@@ -56,6 +56,17 @@ _N_SCAN = 12
 
 
 @kernel(inline="always")
+def hunt_crossley_normal_N(d, ddot, wall):
+    """Hunt-Crossley normal force [N] at penetration d > 0 [m] and penetration rate ddot [m/s] of a packed
+    wall row: f_n = max(0, k_c d^n (1 + 1.5 c_a d_dot)), never pulling. The one expression every contact
+    kernel uses (the plane ring, eq. 13's readings, the shapes), in one operation order."""
+    fn = wall[4] * d ** wall[7] * (1.0 + 1.5 * wall[5] * ddot)
+    if fn < 0.0:
+        fn = 0.0
+    return fn
+
+
+@kernel(inline="always")
 def shape_distance(x, y, z, wall):
     """Distance [m] from the point (x, y, z) to a box or pole row (0 inside): a cage centred farther than
     its radius from the shape cannot touch it."""
@@ -395,9 +406,7 @@ def shape_contact_scalar(pos, vel, R, omega_b, l_j, ldot_j, e_j, r0, eps, veps, 
     v1 = vel[1] + R[1, 0] * b0 + R[1, 1] * b1 + R[1, 2] * b2
     v2 = vel[2] + R[2, 0] * b0 + R[2, 1] * b1 + R[2, 2] * b2
     ddot = n0 * v0 + n1 * v1 + n2 * v2
-    fn = wall[4] * d ** wall[7] * (1.0 + 1.5 * wall[5] * ddot)
-    if fn < 0.0:
-        fn = 0.0
+    fn = hunt_crossley_normal_N(d, ddot, wall)
     a0, a1, a2 = wall[8], wall[9], wall[10]
     if a0 == 0.0 and a1 == 0.0 and a2 == 0.0:
         t0, t1, t2 = v0 - ddot * n0, v1 - ddot * n1, v2 - ddot * n2
