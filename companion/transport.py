@@ -21,10 +21,13 @@ and pacing belong to the shell that owns the clock (companion/runtime.py, the lo
 """
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable, TYPE_CHECKING
 
 from arq_contracts.types import StampedHallFrame
 from companion.hall.link import LinkStats
+
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20 import common as mavlink2
 
 
 @runtime_checkable
@@ -39,7 +42,7 @@ class MavlinkPort(Protocol):
         """Every valid message that arrived since the last call, oldest first (BAD_DATA dropped); never blocks."""
         ...
 
-    def send(self, msg) -> None:
+    def send(self, msg: mavlink2.MAVLink_message) -> None:
         """Send one message built with `mav`; a link that cannot send now drops it (link loss is detected on input)."""
         ...
 

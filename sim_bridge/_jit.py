@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
+from typing import Any, Callable
 
 import numba
 from numba import njit
@@ -40,7 +41,7 @@ def _cache_dir() -> str | None:
 _CACHE_DIR = _cache_dir()
 
 
-def kernel(fn=None, **options):
+def kernel(fn: Callable[..., Any] | None = None, **options: Any) -> Any:
     """Compile `fn` in nopython mode, cached under the source-hash directory when writable.
 
     Use as @kernel or @kernel(inline="always") (options go to numba.njit; error_model defaults to

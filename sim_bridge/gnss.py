@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -75,7 +76,7 @@ class GnssModel:
         self._sig = sig
         self._bias = [s_ * float(rng.standard_normal()) for s_ in sig]  # stationary from the start
 
-    def sample(self, t_s: float, pos_nwu_m, vel_nwu_m_s) -> GnssSample | None:
+    def sample(self, t_s: float, pos_nwu_m: Sequence[float], vel_nwu_m_s: Sequence[float]) -> GnssSample | None:
         if t_s + 1e-9 < self._next_s:
             return None
         self._next_s += self._period_s

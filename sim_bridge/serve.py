@@ -29,6 +29,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from urllib.parse import urlparse
+from collections.abc import Sequence
 
 from arq_contracts.cli_checks import read_regular_file
 from arq_contracts.errors import UserError
@@ -206,7 +207,7 @@ class PacingStats:
         """Real-time factor over the whole run: sim time advanced / wall time."""
         return self.sim_s / self.wall_s if self.wall_s > 0 else 0.0
 
-    def percentiles_ms(self, qs=(50, 90, 99, 99.9)) -> dict[float, float]:
+    def percentiles_ms(self, qs: Sequence[float] = (50, 90, 99, 99.9)) -> dict[float, float]:
         lags = sorted(self.lags_s)
         if not lags:
             return {q: 0.0 for q in qs}

@@ -28,6 +28,7 @@ Per frame:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 
 from arq_contracts.errors import require_positive
 from companion.estimation.arm_filter import ArmFilter, ArmFilterConfig
@@ -118,8 +119,9 @@ class HallPipeline:
         return ArmState(s.t_s, s.length_m, s.rate_m_s, s.deflection_m, stale, s.faulty)
 
     # --- per frame ------------------------------------------------------------------------------
-    def update(self, stamped: StampedHallFrame, q_wxyz=(1.0, 0.0, 0.0, 0.0), vel_nwu_m_s=None,
-               pos_nwu_m=None) -> tuple[ArmState, ImpactEvent | None]:
+    def update(self, stamped: StampedHallFrame, q_wxyz: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
+               vel_nwu_m_s: Sequence[float] | None = None,
+               pos_nwu_m: Sequence[float] | None = None) -> tuple[ArmState, ImpactEvent | None]:
         fr = stamped.frame
         cfg = self.cfg
         kf = self.filter

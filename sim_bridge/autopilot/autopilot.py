@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -126,7 +127,8 @@ class Autopilot:
             self.navigator.reposition_target = None  # a plain HOLD holds where it is
         return res
 
-    def cmd_reposition(self, t_s: float, target_nwu_m, yaw_rad: float = NAN, change_mode: bool = True) -> tuple[CmdResult, str]:
+    def cmd_reposition(self, t_s: float, target_nwu_m: Sequence[float], yaw_rad: float = NAN,
+                       change_mode: bool = True) -> tuple[CmdResult, str]:
         """DO_REPOSITION: fly to target (NaN components: keep) and hold there, in HOLD. Ignored (but
         accepted, as PX4 does) while disarmed or without the change-mode flag outside HOLD."""
         cmdr = self.commander
@@ -180,7 +182,7 @@ class Autopilot:
         self.mixer.mix(0.0, (0.0, 0.0, 0.0))  # stateless
 
     # --- control cycle -----------------------------------------------------------------------
-    def update(self, t_s: float, est: Estimate, arm_lengths_m=None) -> list[float]:
+    def update(self, t_s: float, est: Estimate, arm_lengths_m: Sequence[float] | None = None) -> list[float]:
         """One control cycle; returns rotor thrust commands [N], arms 1..4.
 
         Multi-rate like PX4: the commander and the position loop run at `position_hz` (PX4 runs
