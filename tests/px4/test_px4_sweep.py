@@ -54,6 +54,19 @@ def _our_px4s() -> list[psutil.Process]:
     return out
 
 
+def _px4_children(pid: int) -> list[psutil.Process]:
+    """The px4 processes among pid's descendants. A child can exit between children() and name() (a PX4 or
+    the sweep's short-lived helpers ending): it is skipped, not an error."""
+    out = []
+    for k in psutil.Process(pid).children(recursive=True):
+        try:
+            if k.name() == "px4":
+                out.append(k)
+        except psutil.NoSuchProcess:
+            pass
+    return out
+
+
 class _Px4Watch:
     """Samples the driver's px4 descendants while it runs: {pid: instance} and the most seen alive at once."""
 
@@ -67,7 +80,7 @@ class _Px4Watch:
     def _run(self, pid: int) -> None:
         while not self._stop.is_set():
             try:
-                kids = [k for k in psutil.Process(pid).children(recursive=True) if k.name() == "px4"]
+                kids = _px4_children(pid)
             except psutil.Error:
                 return
             alive = {k.pid: _instance(k) for k in kids}
@@ -144,8 +157,7 @@ def test_kill_9_of_the_driver_leaves_no_px4(px4_build, tmp_path):
         while not px4:
             assert time.monotonic() - t0 < 180, "no PX4 process started"
             time.sleep(0.3)
-            kids = psutil.Process(driver.pid).children(recursive=True)
-            px4 = [k for k in kids if k.name() == "px4"]
+            px4 = _px4_children(driver.pid)
         time.sleep(2.0)  # PX4 booting or flying: mid-trial
         kids = psutil.Process(driver.pid).children(recursive=True)
         os.kill(driver.pid, signal.SIGKILL)
@@ -170,7 +182,7 @@ def test_a_px4_killed_mid_trial_is_that_trials_error_and_the_sweep_goes_on(px4_b
         while not px4:
             assert time.monotonic() - t0 < 180, "no PX4 process started"
             time.sleep(0.2)
-            px4 = [k for k in psutil.Process(driver.pid).children(recursive=True) if k.name() == "px4"]
+            px4 = _px4_children(driver.pid)
         time.sleep(3.0)  # booted (about 1-2 s) and flying
         px4[0].kill()
         stdout, stderr = driver.communicate(timeout=300)
