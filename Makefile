@@ -53,8 +53,9 @@ bench: $(STAMP)
 validate: $(STAMP)
 	$(VENV)/bin/arq-sim validate --plots $(OUT)/validation
 
-# the Section V-B matrix and Table IV on real PX4 SITL (ARQ_PX4_DIR or PX4=DIR; 140 trials, ~25 min on a quiet
-# machine, 1-3 h on a loaded one; resumable: docs/figures/px4/px4_matrix_companion.json); not part of `make test`
+# the Section V-B matrix and Table IV on real PX4 SITL (ARQ_PX4_DIR or PX4=DIR; 140 trials; the one full run, at
+# load 4-15 and before the lockstep speed-up of docs/px4.md s.6a, took ~49 min of trial time; resumable:
+# docs/figures/px4/px4_matrix_companion.json); not part of `make test`
 PX4_TRIALS ?= 10
 .PHONY: px4-matrix
 px4-matrix: $(STAMP)
@@ -64,6 +65,15 @@ px4-matrix: $(STAMP)
 .PHONY: envelope
 envelope: $(STAMP)
 	$(VPY) -m arq_experiments.grid envelope --out docs/figures/envelope --workers 2
+
+# the Section V-B matrix on the emulated autopilot (docs/results.md "Collisions (Section V-B)": 14 cells x 10 seeds,
+# ~12 min here, one core) and the wall-friction study ("Sensitivity to the wall's friction law", ~5 min)
+.PHONY: collision-matrix friction-matrix
+collision-matrix: $(STAMP)
+	$(VPY) -m arq_experiments.collision docs/figures/experiments $(or $(SEEDS),10)
+	$(VPY) -m arq_experiments.collision table docs/figures/experiments/collision_matrix.json
+friction-matrix: $(STAMP)
+	$(VPY) -m arq_experiments.collision friction docs/figures/experiments $(or $(SEEDS),10)
 
 # consecutive collisions in one flight (docs/results.md "Consecutive collisions"; ~12 min here, one core)
 .PHONY: consecutive
@@ -80,10 +90,14 @@ sweep-1000: $(STAMP)
 	$(VENV)/bin/arq-sim sweep benchmarks/sweep_1000.toml --out $(OUT)/sweep-1000
 	$(VENV)/bin/arq-sim sweep-report $(OUT)/sweep-1000 --plots $(OUT)/sweep-1000/report
 
-# issue-10 ablation: which switch moves which Section V-B cell (docs/results.md; SEEDS=5: 500 trials, ~15 min here; companion_on_mocap rows: docs/figures/ablation-companion-state)
-.PHONY: ablation estimator-fidelity
+# issue-10 ablation: which switch moves which Section V-B cell (docs/results.md; the documented table is SEEDS=5,
+# the default: 500 trials, ~29 min of trial time on 2 workers here; resumable; companion_on_mocap rows:
+# docs/figures/ablation-companion-state), and its physics rows on real PX4 (px4-ablation: 3 cells x 2 rows x 6 seeds)
+.PHONY: ablation estimator-fidelity px4-ablation
 ablation: $(STAMP)
-	$(VPY) -m arq_experiments.ablation run --out docs/figures/ablation --workers 2 --seeds $(or $(SEEDS),3)
+	$(VPY) -m arq_experiments.ablation run --out docs/figures/ablation --workers 2 --seeds $(or $(SEEDS),5)
+px4-ablation: $(STAMP)
+	$(VPY) benchmarks/px4_ablation.py --rows physics --seeds $(or $(SEEDS),6) $(if $(PX4),--px4 $(PX4))
 
 # the emulator's two estimators against the real-PX4 measurements of docs/px4.md (~16 trials + hover + step)
 estimator-fidelity: $(STAMP)

@@ -24,7 +24,7 @@ as external vision (EKF2_EV_CTRL 15: position, velocity, yaw; no GNSS, baro or m
 So after an impact that clips the accelerometer, the estimated velocity is off by the velocity change
 the clipped samples missed, the mocap velocity and then position are rejected by their gates, and
 the estimate comes back only with the reset about `horizon_s + fusion_timeout_s` later: measured on
-PX4 SITL (docs/results.md, "Estimator realism"), this is what real EKF2 does in our collision trials.
+PX4 SITL (docs/px4.md s.7, "The emulator checked against PX4"), this is what real EKF2 does in our collision trials.
 Not modelled: EKF2's gravity-vector fusion (EKF2_IMU_CTRL bit 2), yaw resets, the vertical
 "alternative" output filter, the sensor-offset corrections (the IMU sits at the centre of mass).
 
@@ -123,8 +123,8 @@ class EkfConfig:
 class EstimatorConfig:
     """The emulated autopilot's estimator (a WorldConfig field).
 
-    The default is the IMU-propagated EKF: measured against real PX4 SITL on the same trials (docs/results.md,
-    "Estimator realism") it reproduces PX4's post-impact recovery, which the mocap-held one does not; the
+    The default is the IMU-propagated EKF: measured against real PX4 SITL on the same trials (docs/px4.md s.7,
+    "The emulator checked against PX4") it reproduces PX4's post-impact recovery, which the mocap-held one does not; the
     pip-only default must not be the optimistic one (issue 9). EstimatorKind.MOCAP is the emulator before."""
 
     kind: EstimatorKind = EstimatorKind.EKF

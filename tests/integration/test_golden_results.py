@@ -45,7 +45,7 @@ def test_validate_table_iii(capsys):
 
 
 # Re-pinned 2026-12-16 (issue 10): the emulator's default estimator became the IMU-propagated EKF2-like one
-# (measured closer to real PX4, docs/results.md "Estimator realism"). ARQ at 2 m/s now settles in 2.7 s as on
+# (measured closer to real PX4, docs/px4.md s.7). ARQ at 2 m/s now settles in 2.7 s as on
 # PX4 (1.37 s before); Quad at 3.5 m/s now fails as in the paper and on PX4 (the clipped impact corrupts the
 # estimate until EKF2's reset), so its settle times are None and its a_max includes the crash.
 # Re-pinned again (session 3): an inhibited accelerometer-bias axis is now uncorrelated as in EKF2 (before, its
