@@ -91,7 +91,7 @@ sweep-1000: $(STAMP)
 	$(VENV)/bin/arq-sim sweep-report $(OUT)/sweep-1000 --plots $(OUT)/sweep-1000/report
 
 # issue-10 ablation: which switch moves which Section V-B cell (docs/results.md; the documented table is SEEDS=5,
-# the default: 500 trials, ~29 min of trial time on 2 workers here; resumable; companion_on_mocap rows:
+# the default: 500 trials, 59 min of trial time summed, ~30 min with 2 workers here; resumable; companion_on_mocap rows:
 # docs/figures/ablation-companion-state), and its physics rows on real PX4 (px4-ablation: 3 cells x 2 rows x 6 seeds)
 .PHONY: ablation estimator-fidelity px4-ablation
 ablation: $(STAMP)
