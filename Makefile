@@ -16,7 +16,7 @@ AUTOPILOT ?= serve
 
 $(STAMP): pyproject.toml
 	@echo "== make: creating $(VENV): the simulator, the companion and the test tools ($(PY) -m pip install -e '.[test]')."
-	@echo "== make: a first run downloads ~220 MB and installs ~920 MB (measured: 1.5 min on a fast link); later runs reuse $(VENV)."
+	@echo "== make: a first run downloads ~310 MB and installs ~1.2 GB (measured: about 1 min on a fast link); later runs reuse $(VENV)."
 	@t0=$$(date +%s); \
 	$(PY) -m venv $(VENV) && \
 	$(VPY) -m pip install --upgrade pip && \
