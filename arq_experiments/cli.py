@@ -19,6 +19,10 @@ def _autopilot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot", choices=["emulated", "px4"], default="emulated",
                    help="emulated PX4 (default) or real PX4 SITL in lockstep with the same world (docs/px4.md)")
     p.add_argument("--px4", metavar="DIR", type=nonempty, help="PX4 SITL build folder (bin/px4 + etc/; default $ARQ_PX4_DIR)")
+    p.add_argument("--px4-log", metavar="DIR", type=out_dir,
+                   help="with --autopilot px4: keep each trial's PX4 run folder (console px4.log, ULog *.ulg) under DIR, "
+                        "one per trial: DATE-TIME-px4-ROBOT-SPEEDms_ANGLEdeg-seedSEED for collision, "
+                        "DATE-TIME-px4-ROBOT-step|circle-SEED (default: temporary folders, removed; docs/px4.md s.5)")
     p.add_argument("--estimator", choices=limits.ESTIMATORS, default=None,
                    help="the emulated autopilot's estimator: ekf (default; IMU-propagated, as PX4's EKF2) or "
                         "mocap (motion capture held: the emulator before issue 10)")

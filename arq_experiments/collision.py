@@ -231,6 +231,12 @@ def _trial_setup(robot: str, speed: float, angle: float, friction: str, wall_mu:
     return walls, cfg, start_x, world_kw
 
 
+def px4_run_tag(robot: str, speed: float, angle: float, seed: int, hits: int = 1) -> str:
+    """Name of a trial's PX4 run folder (after its date and time, px4_lockstep.open_px4_run), e.g.
+    px4-arq-2ms_-45deg-seed3; a consecutive flight adds its hits (px4-arq-2ms_0deg-x10-seed0)."""
+    return f"px4-{robot}-{speed:g}ms_{angle:g}deg" + (f"-x{hits}" if hits > 1 else "") + f"-seed{seed}"
+
+
 def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: bool = False, friction: str = "coulomb",
               wall_mu: float | None = None, world: list | None = None, yaw_deg: float = 0.0, params: dict | None = None,
               autopilot: str = "emulated", px4_dir: str | None = None,
@@ -250,7 +256,7 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
     the mass, maximum thrust and arm length also reach the companion's vehicle model.
     world_kw goes to the simulated world (sensitivity studies only, e.g. autopilot=...).
     autopilot "px4": real PX4 SITL (px4_dir, else $ARQ_PX4_DIR) in lockstep with the same world;
-    px4_run_dir keeps PX4's run folder (console, ULog) there, px4_options are Px4SitlConfig fields
+    px4_run_dir keeps PX4's run folder (console, ULog) there (px4_run_tag's name), px4_options are Px4SitlConfig fields
     (arq_experiments.px4_lockstep.open_px4_run's sitl_options). observe(run): called after every
     control cycle (read only; benchmarks record what the trial does not keep).
     """
@@ -272,7 +278,8 @@ def run_trial(robot: str, speed: float, angle: float, seed: int, keep_trace: boo
         from arq_experiments.px4_lockstep import open_px4_run
 
         with open_px4_run(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0),
-                          px4_dir=px4_dir, run_dir=px4_run_dir, sitl_options=px4_options, **world_kw) as run:
+                          px4_dir=px4_dir, run_dir=px4_run_dir, sitl_options=px4_options,
+                          run_tag=px4_run_tag(robot, speed, angle, seed), **world_kw) as run:
             res = run.run(60.0, stop=stop)
     else:
         run = LockstepRun(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
@@ -523,7 +530,8 @@ def _baselines(tr: dict, t0_s: float, t1_s: float, rest_m: float | None) -> tupl
 
 def run_flight(robot: str, speed: float, angle: float, seed: int, hits: int, keep_going: bool = False,
                friction: str = "coulomb", wall_mu: float | None = None, world: list | None = None,
-               autopilot: str = "emulated", px4_dir: str | None = None, **world_kw: Any) -> Flight:
+               autopilot: str = "emulated", px4_dir: str | None = None, px4_run_dir: str | None = None,
+               **world_kw: Any) -> Flight:
     """`hits` consecutive collisions in one flight (Fig. 10): the companion's wall mission with
     [mission].wall_repeats = hits, flown once; after each recovery it holds the setpoint WINDOW_S, flies
     back to the start point, settles and approaches again, with the same detectors, filter and supervisor.
@@ -595,7 +603,8 @@ def run_flight(robot: str, speed: float, angle: float, seed: int, hits: int, kee
         from arq_experiments.px4_lockstep import open_px4_run
 
         with open_px4_run(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0),
-                          px4_dir=px4_dir, **world_kw) as run:
+                          px4_dir=px4_dir, run_dir=px4_run_dir, run_tag=px4_run_tag(robot, speed, angle, seed, hits),
+                          **world_kw) as run:
             run.run(t_max_s, stop=stop)
     else:
         run = LockstepRun(robot, "wall", cfg, seed=seed, walls=walls, start_pos_nwu_m=(start_x, 0.0, 0.0), **world_kw)
@@ -695,14 +704,17 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
                          keep_first_trace: bool = False, friction: str = "coulomb",
                          wall_mu: float | None = None, world: list | None = None, autopilot: str = "emulated",
                          px4_dir: str | None = None, estimator: str | None = None, consecutive: int = 1,
-                         keep_going: bool = False, companion_state: str = "autopilot") -> tuple[dict, list]:
+                         keep_going: bool = False, companion_state: str = "autopilot",
+                         px4_log: str | None = None) -> tuple[dict, list]:
     """`trials` seeded trials (seed, seed+1, ...) -> (docs/architecture.md s.6 JSON summary + "friction", "wall_mu"; trials).
 
     estimator: the emulated autopilot's (limits.ESTIMATORS; None: the world's default).
     consecutive > 1: each trial is one flight of that many collisions (run_flight; keep_going: score
     every hit flown, not only up to the first failure); the results are Flights and the summary is
     consecutive_summary's. 1: single collisions, exactly as ever.
-    companion_state: the companion's state source (run_trial)."""
+    companion_state: the companion's state source (run_trial).
+    px4_log: with autopilot "px4", keep each trial's PX4 run folder (console, ULog) below this folder, one per
+    trial, named DATE-TIME-px4_run_tag (None: temporary folders, removed)."""
     from sim_bridge.dynamics.params import MU  # Table II
 
     if not TRIALS[0] <= trials <= TRIALS[1]:
@@ -719,15 +731,17 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         raise UserError(f"--consecutive must be in [{CONSECUTIVE[0]}, {CONSECUTIVE[1]}], got {consecutive}")
     if consecutive > 1 and companion_state != "autopilot":
         raise UserError("--consecutive flies the companion on the autopilot's estimate only (no --companion-state)")
+    px4_log = px4_log_dir(px4_log, autopilot)  # the last check: it creates the folder
     if consecutive > 1:
         flights = [run_flight(robot, speed, angle, seed + k, consecutive, keep_going=keep_going, friction=friction,
-                              wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir, **world_kw)
+                              wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir,
+                              px4_run_dir=px4_log, **world_kw)
                    for k in range(trials)]
         return consecutive_summary(flights, robot, speed, angle, consecutive, keep_going, friction,
                                    float(MU if wall_mu is None else wall_mu), autopilot), flights
     results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
                          friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir,
-                         companion_state=companion_state, **world_kw)
+                         px4_run_dir=px4_log, companion_state=companion_state, **world_kw)
                for k in range(trials)]
     succ = sum(r.success for r in results)
     succ_strict = sum(r.success_strict for r in results)
@@ -788,6 +802,18 @@ def estimator_option(estimator: str | None, autopilot: str = "emulated") -> dict
     if autopilot == "px4":
         raise UserError("--estimator chooses the emulated autopilot's estimator: real PX4 runs its own EKF2")
     return {"estimator": EstimatorConfig(kind=EstimatorKind(estimator))}
+
+
+def px4_log_dir(px4_log: str | None, autopilot: str = "emulated") -> str | None:
+    """--px4-log DIR, created now (before the first trial; UserError naming it if it cannot be); None: PX4's
+    run folders are temporary. Refused without --autopilot px4: the emulated autopilot writes no run folder."""
+    from arq_contracts.cli_checks import ensure_out_dir
+
+    if px4_log is None:
+        return None
+    if autopilot != "px4":
+        raise UserError("--px4-log needs --autopilot px4 (it keeps real PX4's run folders: console and ULog)")
+    return ensure_out_dir(px4_log, "--px4-log")
 
 
 def trial_detail(trial: Trial) -> dict:
@@ -994,7 +1020,8 @@ def cli_collision(args: argparse.Namespace) -> int:
                                             autopilot=getattr(args, "autopilot", "emulated"), px4_dir=getattr(args, "px4", None),
                                             estimator=getattr(args, "estimator", None), consecutive=consecutive,
                                             keep_going=getattr(args, "keep_going", False),
-                                            companion_state=getattr(args, "companion_state", "autopilot"))
+                                            companion_state=getattr(args, "companion_state", "autopilot"),
+                                            px4_log=getattr(args, "px4_log", None))
     if consecutive > 1:
         return _print_consecutive(args, summary)
     if args.plots:

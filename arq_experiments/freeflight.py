@@ -51,8 +51,16 @@ def rise_time_s(t: np.ndarray, y: np.ndarray, y0: float, t_step: float) -> float
 
 
 def _fly(robot: str, mission: str, seed: int, t_max_s: float, autopilot: str = "emulated",
-         px4_dir: str | None = None, world_kw: dict | None = None, **mission_over):
-    """world_kw: the emulated world's options (sensitivity studies, e.g. estimator=...)."""
+         px4_dir: str | None = None, world_kw: dict | None = None, px4_log: str | None = None, **mission_over):
+    """world_kw: the emulated world's options (sensitivity studies, e.g. estimator=...); px4_log: with
+    autopilot "px4", keep PX4's run folder below it (collision.px4_log_dir; None: a temporary one)."""
+    from arq_experiments.collision import px4_log_dir
+
+    if autopilot == "px4":
+        from sim_bridge.px4sitl.locate import locate_px4
+
+        locate_px4(px4_dir)  # a wrong PX4 folder: one line, before --px4-log's folder is created
+    px4_log = px4_log_dir(px4_log, autopilot)
     cfg = default_config(robot, mission={"hover_s": 3.0, **mission_over})
 
     def stop(r) -> bool:
@@ -61,7 +69,8 @@ def _fly(robot: str, mission: str, seed: int, t_max_s: float, autopilot: str = "
     if autopilot == "px4":  # real PX4 SITL in lockstep with the same world (docs/px4.md)
         from arq_experiments.px4_lockstep import open_px4_run
 
-        with open_px4_run(robot, mission, cfg, seed=seed, walls=_floor_only(), px4_dir=px4_dir) as run:
+        with open_px4_run(robot, mission, cfg, seed=seed, walls=_floor_only(), px4_dir=px4_dir,
+                          run_dir=px4_log) as run:
             return run, run.run(t_max_s, stop=stop)
     run = LockstepRun(robot, mission, cfg, seed=seed, walls=_floor_only(), **(world_kw or {}))
     res = run.run(t_max_s, stop=stop)
@@ -75,10 +84,10 @@ def _floor_only():
 
 
 def step_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_dir: str | None = None,
-                    world_kw: dict | None = None) -> dict:
+                    world_kw: dict | None = None, px4_log: str | None = None) -> dict:
     """Table IV step response for one robot. Returns the JSON of docs/architecture.md s.6 plus traces.
-    world_kw: options of the emulated world (e.g. estimator=EstimatorConfig(...))."""
-    run, res = _fly(robot, "step", seed, 60.0, autopilot, px4_dir, world_kw)
+    world_kw: options of the emulated world (e.g. estimator=EstimatorConfig(...)); px4_log: _fly's."""
+    run, res = _fly(robot, "step", seed, 60.0, autopilot, px4_dir, world_kw, px4_log)
     tr = res.trace
     core = run.core
     t = tr["t_s"]
@@ -101,9 +110,9 @@ def step_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_
 
 
 def circle_experiment(robot: str, seed: int = 0, autopilot: str = "emulated", px4_dir: str | None = None,
-                      world_kw: dict | None = None) -> dict:
+                      world_kw: dict | None = None, px4_log: str | None = None) -> dict:
     """Table IV planar circles for one robot (MSE x 1e-3)."""
-    run, res = _fly(robot, "circle", seed, 80.0, autopilot, px4_dir, world_kw)
+    run, res = _fly(robot, "circle", seed, 80.0, autopilot, px4_dir, world_kw, px4_log)
     tr = res.trace
     t, ph = tr["t_s"], tr["phase"]
     cfg = run.core.cfg.mission
@@ -216,7 +225,7 @@ def cli_step(args: argparse.Namespace) -> int:
     if args.plots:
         ensure_out_dir(args.plots, "--plots")  # before the flight, not after it
     res = step_experiment(args.robot, args.seed, getattr(args, "autopilot", "emulated"), getattr(args, "px4", None),
-                          _estimator_kw(args))
+                          _estimator_kw(args), getattr(args, "px4_log", None))
     if args.plots:
         _plot_step(args.robot, res, args.plots)
     pub = _public(res)
@@ -238,7 +247,7 @@ def cli_circle(args: argparse.Namespace) -> int:
     if args.plots:
         ensure_out_dir(args.plots, "--plots")  # before the flight, not after it
     res = circle_experiment(args.robot, args.seed, getattr(args, "autopilot", "emulated"), getattr(args, "px4", None),
-                            _estimator_kw(args))
+                            _estimator_kw(args), getattr(args, "px4_log", None))
     if args.plots:
         _plot_circle(args.robot, res, args.plots)
     pub = _public(res)

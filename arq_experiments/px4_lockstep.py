@@ -222,15 +222,16 @@ def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 
                  walls: Sequence[Obstacle] | None = None, start_pos_nwu_m: Sequence[float] = (0.0, 0.0, 0.0),
                  px4_dir: str | None = None, run_dir: str | Path | None = None, params: RobotParams | None = None,
                  start_yaw_rad: float = 0.0, sitl_options: Mapping[str, Any] | None = None,
-                 **world_kw: Any) -> Iterator[LockstepRun]:
+                 run_tag: str | None = None, **world_kw: Any) -> Iterator[LockstepRun]:
     """PX4 booted for one trial (its own instance and run folder), the run ready to fly:
 
         with open_px4_run("arq", "wall", cfg, seed=3, px4_dir=None) as run:   # $ARQ_PX4_DIR
             res = run.run(60.0, stop=...)
 
-    run_dir: where PX4's console and ULog stay (run_dir_for(run_dir, tag) below it); None: a
-    temporary folder, removed afterwards (a 20 s trial logs ~8 MB). params: a RobotParams for the
-    world and for PX4's airframe parameters; start_yaw_rad: the initial heading. Other world
+    run_dir: where PX4's console and ULog stay (run_dir_for(run_dir, run_tag) below it: DATE-TIME-run_tag,
+    run_tag default px4-ROBOT-MISSION-SEED); None: a temporary folder, removed afterwards (a 20 s trial
+    logs ~8 MB). params: a RobotParams for the world and for PX4's airframe parameters;
+    start_yaw_rad: the initial heading. Other world
     options (the emulated autopilot's) cannot apply to PX4: UserError. sitl_options: other
     Px4SitlConfig fields (benchmarks and diagnostics: bridge, extra_params, mocap, mocap_route).
     """
@@ -249,7 +250,7 @@ def open_px4_run(robot: str, mission: str, config: CompanionConfig, seed: int = 
     if sitl_options:
         cfg = dataclasses.replace(cfg, **sitl_options)
     keep = run_dir is not None
-    d = run_dir_for(run_dir, f"px4-{robot}-{mission}-{seed}") if keep else Path(tempfile.mkdtemp(prefix="arq-px4-"))
+    d = run_dir_for(run_dir, run_tag or f"px4-{robot}-{mission}-{seed}") if keep else Path(tempfile.mkdtemp(prefix="arq-px4-"))
     try:
         with Px4Sitl(build, cfg, d) as sitl:
             run = px4_lockstep_run(sitl, mission, config)
