@@ -25,7 +25,9 @@ the robot survives and returns to a stable hover; later touches of the wall are 
 """
 from __future__ import annotations
 
+import logging
 import math
+import time
 from dataclasses import dataclass, field
 from enum import Enum
 from collections.abc import Callable, Sequence
@@ -46,6 +48,8 @@ if TYPE_CHECKING:
     import argparse
     from matplotlib.figure import Figure
     from sim_bridge.dynamics.params import RobotParams
+
+log = logging.getLogger(__name__)
 
 WALL_X_M = 2.75
 WINDOW_S = 6.0
@@ -733,16 +737,22 @@ def collision_experiment(robot: str, speed: float, angle: float, trials: int, se
         raise UserError("--consecutive flies the companion on the autopilot's estimate only (no --companion-state)")
     px4_log = px4_log_dir(px4_log, autopilot)  # the last check: it creates the folder
     if consecutive > 1:
-        flights = [run_flight(robot, speed, angle, seed + k, consecutive, keep_going=keep_going, friction=friction,
-                              wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir,
-                              px4_run_dir=px4_log, **world_kw)
-                   for k in range(trials)]
+        flights = []
+        for k in range(trials):
+            t0 = time.monotonic()
+            flights.append(run_flight(robot, speed, angle, seed + k, consecutive, keep_going=keep_going,
+                                      friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot,
+                                      px4_dir=px4_dir, px4_run_dir=px4_log, **world_kw))
+            log.info("%s", flight_progress(k + 1, trials, robot, speed, angle, flights[-1], time.monotonic() - t0))
         return consecutive_summary(flights, robot, speed, angle, consecutive, keep_going, friction,
                                    float(MU if wall_mu is None else wall_mu), autopilot), flights
-    results = [run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
-                         friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot, px4_dir=px4_dir,
-                         px4_run_dir=px4_log, companion_state=companion_state, **world_kw)
-               for k in range(trials)]
+    results = []
+    for k in range(trials):
+        t0 = time.monotonic()
+        results.append(run_trial(robot, speed, angle, seed + k, keep_trace=keep_first_trace and k == 0,
+                                 friction=friction, wall_mu=wall_mu, world=world, autopilot=autopilot,
+                                 px4_dir=px4_dir, px4_run_dir=px4_log, companion_state=companion_state, **world_kw))
+        log.info("%s", trial_progress(k + 1, trials, robot, speed, angle, results[-1], time.monotonic() - t0))
     succ = sum(r.success for r in results)
     succ_strict = sum(r.success_strict for r in results)
     summary = {
@@ -802,6 +812,32 @@ def estimator_option(estimator: str | None, autopilot: str = "emulated") -> dict
     if autopilot == "px4":
         raise UserError("--estimator chooses the emulated autopilot's estimator: real PX4 runs its own EKF2")
     return {"estimator": EstimatorConfig(kind=EstimatorKind(estimator))}
+
+
+def _verdict(ok: bool, trial: Trial, criteria: Sequence[Criterion], reasons: list) -> str:
+    """"success", or "fail" and the failed criteria ("fail S4", "fail P1, P4"; a failure no criterion names: its reason)."""
+    if ok:
+        return "success"
+    if trial.contact_t_s is None:
+        return "fail (no wall contact)"
+    failed = [c.value.split("_")[0] for c in criteria if not trial.criteria.get(c, False)]
+    return "fail " + ", ".join(failed) if failed else f"fail ({reasons[0] if reasons else 'no reason given'})"
+
+
+def trial_progress(k: int, n: int, robot: str, speed: float, angle: float, trial: Trial, wall_s: float) -> str:
+    """The progress line of trial k of n (logged at INFO as each trial ends), e.g.
+    "trial 3/10: arq 2 m/s -45 deg seed 3: success (paper-like), strict fail S4, 4.1 s" (wall time)."""
+    return (f"trial {k}/{n}: {robot} {speed:g} m/s {angle:g} deg seed {trial.seed}: "
+            f"{_verdict(trial.success, trial, PAPER_LIKE, trial.reasons)} (paper-like), "
+            f"strict {_verdict(trial.success_strict, trial, STRICT, trial.reasons_strict)}, {wall_s:.1f} s")
+
+
+def flight_progress(k: int, n: int, robot: str, speed: float, angle: float, flight: Flight, wall_s: float) -> str:
+    """trial_progress for a flight of consecutive collisions: its hits ok of those asked, and how it ended."""
+    ok = sum(h.trial.success for h in flight.hits)
+    ok_strict = sum(h.trial.success_strict for h in flight.hits)
+    return (f"flight {k}/{n}: {robot} {speed:g} m/s {angle:g} deg seed {flight.seed}: {ok}/{flight.hits_asked} hits "
+            f"ok (paper-like), {ok_strict} strict, {len(flight.hits)} flown ({flight.ended_by}), {wall_s:.1f} s")
 
 
 def px4_log_dir(px4_log: str | None, autopilot: str = "emulated") -> str | None:

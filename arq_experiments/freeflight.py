@@ -13,7 +13,9 @@ No walls (floor only). Honest numbers: nothing here is tuned to the paper's valu
 """
 from __future__ import annotations
 
+import logging
 import math
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -23,6 +25,8 @@ from arq_experiments.runner import LockstepRun
 
 if TYPE_CHECKING:
     import argparse
+
+log = logging.getLogger(__name__)
 
 PAPER_STEP = {  # Table IV
     "quad": {"rise_time_s": {"x": 0.649, "y": 0.662, "z": 0.625}, "mse_m": {"x": 0.090, "y": 0.094, "z": 0.059}},
@@ -66,14 +70,19 @@ def _fly(robot: str, mission: str, seed: int, t_max_s: float, autopilot: str = "
     def stop(r) -> bool:
         return r.core.m.stage in ("hover_post", "land", "landing", "done")
 
+    t0 = time.monotonic()
     if autopilot == "px4":  # real PX4 SITL in lockstep with the same world (docs/px4.md)
         from arq_experiments.px4_lockstep import open_px4_run
 
         with open_px4_run(robot, mission, cfg, seed=seed, walls=_floor_only(), px4_dir=px4_dir,
                           run_dir=px4_log) as run:
-            return run, run.run(t_max_s, stop=stop)
-    run = LockstepRun(robot, mission, cfg, seed=seed, walls=_floor_only(), **(world_kw or {}))
-    res = run.run(t_max_s, stop=stop)
+            res = run.run(t_max_s, stop=stop)
+    else:
+        run = LockstepRun(robot, mission, cfg, seed=seed, walls=_floor_only(), **(world_kw or {}))
+        res = run.run(t_max_s, stop=stop)
+    failure = f", companion failure: {run.core.failure}" if run.core.failure else ""
+    log.info("%s 1/1: %s seed %d: flown to stage %s%s, %.1f s simulated, %.1f s", mission, robot, seed,
+             run.core.m.stage.value, failure, run.ls.t_s, time.monotonic() - t0)
     return run, res
 
 
