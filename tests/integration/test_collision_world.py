@@ -45,3 +45,25 @@ def test_a_world_with_a_pole_and_a_finite_wall_flies_in_the_collision_experiment
     # one cage on a 5 cm pole is softer than two cages on the paper's wall (339 m/s^2 at 2 m/s, docs/results.md)
     assert 0.0 < trial["a_max_m_s2"] < 339.0
     assert trial["detector"] == "hall" and trial["detection_latency_ms"] < 50.0
+
+
+@pytest.mark.slow
+def test_a_box_in_the_approach_path_is_hit_and_the_hit_detected(capsys):
+    """`arq-sim experiment collision --world docs/worlds/box.toml`: the floor and a crate whose front face stands
+    where the approach ends (x = 2.75 m); the cages touch the crate and the Hall chain detects it."""
+    import json
+    from pathlib import Path
+
+    world = Path(__file__).resolve().parents[2] / "docs" / "worlds" / "box.toml"
+    walls = resolve_world(str(world))
+    assert [(w.name, w.floor) for w in walls] == [("floor", True), ("crate", False)]  # any wall contact is the crate
+    rc = main(["experiment", "collision", "--robot", "arq", "--speed", "2", "--angle", "0", "--trials", "1",
+               "--world", str(world), "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    (trial,) = out["trials_detail"]
+    assert trial["wall_contacts"] >= 1 and "no wall contact" not in (trial["failure_reason"] or "")
+    # the crate's face meets the cages at the planned speed and pitch, as the paper's wall does
+    assert abs(trial["contact_speed_m_s"] - 2.0) < 0.1 and abs(trial["contact_pitch_deg"]) < 2.0
+    assert trial["a_max_m_s2"] > 100.0
+    assert trial["detector"] == "hall" and trial["detection_latency_ms"] < 50.0
