@@ -126,9 +126,11 @@ ROW_LABELS = {"default": "default (EKF2-like estimator)",
               "physics_on_mocap": "the three physics switches, the companion on motion capture",
               **{k: SWITCHES[k].label for k in SWITCHES}}
 
-#: The Section V-B cells (robot, speed m/s, contact pitch deg) that differ from the paper with either
-#: estimator: ARQ at -45 deg and Quad at 3.5 m/s and -45 deg with the mocap-held one, ARQ at 3.5 m/s and
-#: -30 deg with the EKF2-like one (docs/results.md).
+#: Section V-B cells (robot, speed m/s, contact pitch deg) for the ablation. In docs/results.md's current matrix
+#: four differ from the paper with one estimator or both: ARQ at -45 deg (0/10 with both), ARQ at 3.5 m/s (0/10
+#: with the EKF2-like one), Quad at 3.5 m/s (10/10 with the mocap-held one; the paper 0/10) and Quad at -45 deg
+#: (0/10 with the mocap-held one, 10/10 with the EKF2-like one; the paper "lower"). ARQ at -30 deg is 10/10 with
+#: both, as in the paper: a cell that agrees, so a switch that breaks it shows.
 CELLS = (("arq", 3.5, 0.0), ("arq", 2.0, -45.0), ("arq", 2.0, -30.0), ("quad", 3.5, 0.0), ("quad", 2.0, -45.0))
 
 
