@@ -32,7 +32,7 @@ from companion.estimation.impact import constrain_to_arm_cone  # noqa: E402
 from companion.estimation.pipeline import HallPipeline, PipelineConfig  # noqa: E402
 from companion.rotation import quat_rotate, quat_rotate_inv  # noqa: E402
 from companion.hall.codec import BAUD, FRAME_LEN  # noqa: E402
-from arq_contracts.types import ARM_DIRS_FLU, StampedHallFrame  # noqa: E402
+from arq_contracts.types import ARM_DIRS_FLU, GRAVITY_M_S2, StampedHallFrame  # noqa: E402
 from sim_bridge.hall_emulator import HallEmulator  # noqa: E402
 
 WIRE_S = FRAME_LEN * 10 / BAUD
@@ -90,14 +90,14 @@ def impact_case(speed, yaw_deg, pitch_deg, seed, dt_s=2e-4, noise_volts=0.005, a
     a = math.radians(approach_deg)
     v0 = (speed * math.cos(a), speed * math.sin(a), 0.0)
     s = robot.initial_state(pos_nwu_m=(x0, 0, 1), vel_nwu_m_s=v0, q_wxyz=q)
-    thrust = [robot.params.mass_kg * 9.81 / 4] * 4
+    thrust = [robot.params.mass_kg * GRAVITY_M_S2 / 4] * 4
     emu = HallEmulator(seed=seed, noise_volts=noise_volts)
     cfg = PipelineConfig(noise_volts=noise_volts)
     pipes = {"hall_only": HallPipeline(config=cfg), "with_velocity": HallPipeline(config=cfg)}
     t_contact = None
     events = {}
     imu_err = float("nan")
-    sat = 16 * 9.81  # Pixhawk 4 Mini accelerometer range per axis
+    sat = 16 * GRAVITY_M_S2  # Pixhawk 4 Mini accelerometer range per axis
     # 1 s of flight before the approach (arms at rest): the pipeline is warm and its noise estimate settled.
     t_pre = 1.0
     trace = []  # per frame: (stamp, true arm lengths [m], counts, S - S_base of the hall_only pipeline [N])
@@ -162,7 +162,7 @@ def imu_impact_case(speed, imu_hz, seed, dt_s=2e-4):
     rng = np.random.default_rng(seed)
     reach = 0.19 * math.sqrt(0.5) + 0.11
     s = robot.initial_state(pos_nwu_m=(1.0 - reach - speed * rng.uniform(0.02, 0.03), 0, 1), vel_nwu_m_s=(speed, 0, 0))
-    thrust = [robot.params.mass_kg * 9.81 / 4] * 4
+    thrust = [robot.params.mass_kg * GRAVITY_M_S2 / 4] * 4
     det = ImuImpactDetector(ImuImpactConfig(mass_kg=robot.params.mass_kg))
     period = 1.0 / imu_hz
     t_next = rng.uniform(0, period)
@@ -173,7 +173,8 @@ def imu_impact_case(speed, imu_hz, seed, dt_s=2e-4):
             t_contact = s.t_s - dt_s / 2
         if s.t_s >= t_next:
             t_next += period
-            a = np.clip(robot.specific_force_flu_m_s2(s, thrust) + rng.normal(0, 0.05, 3), -16 * 9.81, 16 * 9.81)
+            a = np.clip(robot.specific_force_flu_m_s2(s, thrust) + rng.normal(0, 0.05, 3),
+                        -16 * GRAVITY_M_S2, 16 * GRAVITY_M_S2)
             ev = det.update(ImuSample(s.t_s, tuple(a), (0, 0, 0)), tuple(s.q_wxyz), sum(thrust) / robot.params.mass_kg,
                             tuple(s.vel_nwu_m_s))
             if ev is not None:
@@ -295,7 +296,7 @@ class FreeFlight:
 
         self.robot = make_robot(ARQ)
         m = self.robot.params.mass_kg
-        self.ctrl = SE3Controller(m, SE3Gains(kx_N_m=8.0 * m, kv_N_s_m=4.0 * m, max_thrust_N=4 * m * 9.81))
+        self.ctrl = SE3Controller(m, SE3Gains(kx_N_m=8.0 * m, kv_N_s_m=4.0 * m, max_thrust_N=4 * m * GRAVITY_M_S2))
         Lx = 0.19 / math.sqrt(2)
         ct = 0.016
         self.mix_inv = np.linalg.inv(np.array([[1, 1, 1, 1], [Lx, -Lx, -Lx, Lx], [-Lx, -Lx, Lx, Lx], [-ct, ct, -ct, ct]]))

@@ -290,7 +290,8 @@ def companion_view(rec: dict, tc: float, window_s: float = 3.0) -> dict:
 def contact_dv(rec: dict, tc: float, accel_limit_m_s2: float = 16.0 * 9.80665) -> dict:
     """The contact's velocity change along body x (~ world x near 0 deg), 4 ms before to 60 ms after
     the first contact: true, and as the IMU model's 250 Hz samples of the specific force sum it up
-    unclipped and clipped at 16 g (what PX4 can integrate)."""
+    unclipped and clipped at 16 g (what PX4 can integrate; 9.80665 is PX4's CONSTANTS_ONE_G,
+    hil_codec.PX4_G, deliberately not our GRAVITY_M_S2)."""
     from arq_contracts.quat import qrotate_inv
 
     t = rec["t"]

@@ -21,6 +21,7 @@ from typing import Any
 
 from arq_contracts.cli_checks import parse_toml_bytes, read_regular_file
 from arq_contracts.errors import UserError
+from arq_contracts.types import GRAVITY_M_S2
 
 
 def _num(default: float, lo: float, hi: float, unit: str, doc: str = ""):
@@ -182,8 +183,8 @@ class CompanionConfig:
 #: 0.374 kg battery (the value docs/model.md infers from the hover flight times), and the maximum
 #: collective thrust from Table I: (mass without battery + maximum payload) g.
 ROBOT_DEFAULTS: dict[str, dict[str, float]] = {
-    "arq": {"mass_kg": 1.034 + 0.374, "max_total_thrust_N": (1.034 + 1.38) * 9.81},
-    "quad": {"mass_kg": 0.844 + 0.374, "max_total_thrust_N": (0.844 + 1.64) * 9.81},
+    "arq": {"mass_kg": 1.034 + 0.374, "max_total_thrust_N": (1.034 + 1.38) * GRAVITY_M_S2},
+    "quad": {"mass_kg": 0.844 + 0.374, "max_total_thrust_N": (0.844 + 1.64) * GRAVITY_M_S2},
 }
 
 _SECTION_TYPES = {
@@ -250,7 +251,7 @@ def config_from_dict(data: dict[str, Any]) -> CompanionConfig:
 
 def _check_consistency(cfg: CompanionConfig) -> None:
     """Cross-field rules that single bounds cannot express."""
-    weight_N = cfg.vehicle.mass_kg * 9.81
+    weight_N = cfg.vehicle.mass_kg * GRAVITY_M_S2
     usable_N = cfg.vehicle.max_total_thrust_N * cfg.control.max_thrust_fraction
     if usable_N <= 1.1 * weight_N:
         raise UserError(

@@ -32,7 +32,7 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 
-from arq_contracts.types import ImpactEvent, Vec3
+from arq_contracts.types import GRAVITY_M_S2, ImpactEvent, Vec3
 from companion.estimation.hall_health import HallHealth
 
 
@@ -56,7 +56,7 @@ class ArbiterConfig:
     confirm_window_s: float = 0.03
     #: accelerometer residual along -d that confirms a contact [m/s^2] (1 g: above hover noise, far
     #: below the 70-800 m/s^2 of the wall impacts in docs/results.md)
-    imu_confirm_m_s2: float = 9.81
+    imu_confirm_m_s2: float = GRAVITY_M_S2
     #: a mode made worse by the link's health is announced once it has held this long [s] (more than
     #: one health window: a fault that starts inside a window reads DEGRADED there and BAD in the
     #: next, which is one change for the operator, not two); the mode itself changes at once

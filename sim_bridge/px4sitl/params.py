@@ -20,7 +20,7 @@ from enum import Enum
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from arq_contracts.types import ARM_DIRS_FLU
+from arq_contracts.types import ARM_DIRS_FLU, GRAVITY_M_S2
 
 from ..ned import frd_from_flu
 from .bridge import BridgeConfig
@@ -65,7 +65,7 @@ def airframe_params(robot_params: RobotParams) -> list[Param]:
     L = float(robot_params.arm_length_m)
     c_tau = float(robot_params.c_tau_m)
     f_max = float(robot_params.max_thrust_per_motor_N)
-    hover = robot_params.mass_kg * 9.81 / (4.0 * f_max)
+    hover = robot_params.mass_kg * GRAVITY_M_S2 / (4.0 * f_max)
     out = [Param("CA_AIRFRAME", 0, "multicopter"), Param("CA_ROTOR_COUNT", 4, "X quadrotor")]
     for i in range(4):
         p = frd_from_flu(L * ARM_DIRS_FLU[i])
