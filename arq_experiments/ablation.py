@@ -28,15 +28,13 @@ from typing import Sequence
 from arq_contracts.errors import UserError
 from arq_contracts.types import GRAVITY_M_S2
 
-#: Table I: mass without battery and maximum payload [kg]; the battery as docs/model.md infers it
-_M_NB = {"arq": 1.034, "quad": 0.844}
-_PAYLOAD = {"arq": 1.38, "quad": 1.64}
 
+def _payload_over_battery_thrust_N(robot: str) -> float:
+    """Max thrust per motor [N] with Table I's maximum payload carried on top of the battery:
+    (mass without battery + battery + payload) g / 4, from the simulator's own Table I numbers."""
+    from sim_bridge.dynamics.params import BATTERY_KG, TABLE1_MASS_NO_BATTERY_KG, TABLE1_MAX_PAYLOAD_KG
 
-def _battery_kg() -> float:
-    from sim_bridge.dynamics.params import BATTERY_KG
-
-    return BATTERY_KG
+    return (TABLE1_MASS_NO_BATTERY_KG[robot] + BATTERY_KG + TABLE1_MAX_PAYLOAD_KG[robot]) * GRAVITY_M_S2 / 4.0
 
 
 @dataclass(frozen=True)
@@ -151,7 +149,7 @@ def switch_config(robot: str, keys: Sequence[str]) -> dict:
                 raise UserError(f"ablation switches {keys} set {name} twice")
             params[name] = value
         if s.payload_over_battery:
-            params["max_thrust_per_motor_N"] = (_M_NB[robot] + _battery_kg() + _PAYLOAD[robot]) * GRAVITY_M_S2 / 4.0
+            params["max_thrust_per_motor_N"] = _payload_over_battery_thrust_N(robot)
         if s.friction is not None:
             kw["friction"] = s.friction
         if s.wall_mu is not None:

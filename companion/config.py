@@ -179,12 +179,20 @@ class CompanionConfig:
         return "hall" if self.vehicle.robot == "arq" else "imu"
 
 
-#: Vehicle defaults per robot, as a lab would measure them: Table I mass without battery plus a
-#: 0.374 kg battery (the value docs/model.md infers from the hover flight times), and the maximum
-#: collective thrust from Table I: (mass without battery + maximum payload) g.
+#: Table I per robot: (mass without battery, maximum payload) [kg]; and the battery, 0.374 kg (the
+#: value docs/model.md infers from the hover flight times, rounded as a lab's scale would read it).
+#: Deliberately the companion's own numbers, not the simulator's (sim_bridge.dynamics.params): the
+#: companion is configured by its user for the vehicle in front of them ([vehicle] in the config),
+#: never by the simulator, and must not import it (docs/architecture.md s.2); so its defaults are
+#: what a lab would measure (1.408 kg for ARQ against the simulator's 1.40771 kg).
+_TABLE1_KG = {"arq": (1.034, 1.38), "quad": (0.844, 1.64)}
+_BATTERY_KG = 0.374
+#: Vehicle defaults per robot: mass with the battery, and the maximum collective thrust from Table I,
+#: (mass without battery + maximum payload) g. config_from_dict starts every [vehicle] from these;
+#: VehicleConfig's own field defaults are ARQ's, rounded (23.68 N) as docs/companion.md lists them.
 ROBOT_DEFAULTS: dict[str, dict[str, float]] = {
-    "arq": {"mass_kg": 1.034 + 0.374, "max_total_thrust_N": (1.034 + 1.38) * GRAVITY_M_S2},
-    "quad": {"mass_kg": 0.844 + 0.374, "max_total_thrust_N": (0.844 + 1.64) * GRAVITY_M_S2},
+    robot: {"mass_kg": m_nb + _BATTERY_KG, "max_total_thrust_N": (m_nb + payload) * GRAVITY_M_S2}
+    for robot, (m_nb, payload) in _TABLE1_KG.items()
 }
 
 _SECTION_TYPES = {

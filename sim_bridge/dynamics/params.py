@@ -32,9 +32,13 @@ TABLE1_MAX_PAYLOAD_KG = {"arq": 1.38, "quad": 1.64}
 TABLE1_HOVER_TIME_S = {"arq": 461.0, "quad": 573.0}
 ARM_LENGTH_M = 0.19
 CAGE_RADIUS_M = 0.11
-#: Table II: the slider bar is m_rigid - Quad's mass (1.892 - 0.844); ARQ + bar = 1.882 + 0.2 = 2.082.
-SLIDER_BAR_KG = 1.892 - 0.844
-ARM_MASS_KG = 0.2 / 4.0
+#: Table II: m_b (ARQ's body on the slider), m_a (all four arms) and m_rigid (Quad on the slider) [kg].
+TABLE2_M_B_KG = 1.882
+TABLE2_M_A_KG = 0.2
+TABLE2_M_RIGID_KG = 1.892
+#: The slider bar is m_rigid - Quad's mass (1.892 - 0.844); ARQ + bar = m_b + m_a = 1.882 + 0.2 = 2.082.
+SLIDER_BAR_KG = TABLE2_M_RIGID_KG - TABLE1_MASS_NO_BATTERY_KG["quad"]
+ARM_MASS_KG = TABLE2_M_A_KG / 4.0
 K_L_N_M = 5.0e3
 B_L_N_S_M = 90.0
 MU = 0.8
@@ -296,7 +300,7 @@ QUAD = _flying("quad", compliant=False)
 ARQ_SLIDER = RobotParams(
     name="arq_slider",
     compliant=True,
-    body_mass_kg=1.882,
+    body_mass_kg=TABLE2_M_B_KG,
     arm_mass_kg=ARM_MASS_KG,
     inertia_diag_kg_m2=TABLE1_INERTIA_DIAG_KG_M2["arq"],
     max_thrust_per_motor_N=ARQ.max_thrust_per_motor_N,
@@ -305,7 +309,7 @@ ARQ_SLIDER = RobotParams(
 QUAD_SLIDER = RobotParams(
     name="quad_slider",
     compliant=False,
-    body_mass_kg=1.892 - 4 * ARM_MASS_KG,
+    body_mass_kg=TABLE2_M_RIGID_KG - 4 * ARM_MASS_KG,
     arm_mass_kg=ARM_MASS_KG,
     inertia_diag_kg_m2=TABLE1_INERTIA_DIAG_KG_M2["quad"],
     max_thrust_per_motor_N=QUAD.max_thrust_per_motor_N,
