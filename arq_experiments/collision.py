@@ -401,7 +401,7 @@ class _Observer:
         w = r.ls.world
         cmd = w.autopilot.commander
         self.t_s.append(w.t_s)
-        omega = w.state.x[10:13]
+        omega = w.state.omega_flu_rad_s
         self.rate_rad_s.append(math.sqrt(float(omega @ omega)))
         self.in_control.append(bool(cmd.armed and cmd.mode == "OFFBOARD"))
 

@@ -126,7 +126,7 @@ def failsafe(robot: str, seed: int, px4_dir, after_s: float = 25.0) -> dict:
     while ls.t_s < t_cut + after_s:
         ls.mavlink_out()
         ls.advance(run.dt_s)
-        samples.append((ls.t_s, str(cmd.mode), bool(cmd.armed), float(ls.world.state.x[2])))
+        samples.append((ls.t_s, str(cmd.mode), bool(cmd.armed), float(ls.world.state.pos_nwu_m[2])))
     out["emulated"] = _failsafe_summary(t_cut, samples, None)
     for route in ("direct", "companion"):
         out[f"px4 ({route} mocap)"] = _px4_failsafe(robot, seed, px4_dir, cfg, after_s, route)
@@ -151,7 +151,7 @@ def _px4_failsafe(robot: str, seed: int, px4_dir, cfg, after_s: float, route: st
                 ls.mavlink_out()  # PX4's telemetry is drained (and its HEARTBEAT read), nothing is sent
                 ls.advance(run.dt_s)
                 samples.append((ls.t_s, ls.world.autopilot.commander.mode, bool(ls.world.armed),
-                                float(ls.world.state.x[2])))
+                                float(ls.world.state.pos_nwu_m[2])))
                 if not ls.world.armed and ls.t_s > t_cut + 3.0:
                     break
             sitl_dir = run.ls.sitl.run_dir
@@ -196,12 +196,12 @@ class _Recorder:
         self.accel = []
 
     def __call__(self, r) -> None:
-        x = r.ls.world.state.x
+        st = r.ls.world.state
         self.accel.append(np.asarray(r.ls.world._accel, dtype=float))  # what the IMU model samples (read only)
         self.t.append(r.ls.t_s)
-        self.pos.append(x[0:3].copy())
-        self.vel.append(x[3:6].copy())
-        self.q.append(x[6:10].copy())
+        self.pos.append(st.pos_nwu_m)
+        self.vel.append(st.vel_nwu_m_s)
+        self.q.append(st.q_wxyz)
         s = r.core.last_signals
         self.sig_pitch.append(s.pitch_deg if s is not None and s.pitch_deg is not None else np.nan)
         v = s.vel_nwu_m_s if s is not None and s.vel_nwu_m_s is not None else (np.nan,) * 3

@@ -55,7 +55,7 @@ def test_wall_mission_hall_detection_recovery_landing_disarm(sitl):
     assert imp["direction_nwu"][0] > 0.95  # the wall is at +x
     assert 1.5 < imp["speed_m_s"] < 2.5
     assert r.first_contact_t_s is not None and 0.0 <= imp["t_s"] - r.first_contact_t_s < 0.010  # Hall, < 10 ms
-    assert s["final_pos_nwu_m"][2] < 0.1 and sitl.world.state.x[2] < 0.1  # landed (estimate and truth)
+    assert s["final_pos_nwu_m"][2] < 0.1 and sitl.world.state.pos_nwu_m[2] < 0.1  # landed (estimate and truth)
     assert 1.5 < s["final_pos_nwu_m"][0] < 2.7  # short of the wall (2.75 m), not bounced away
     # PX4's land detector disarms on its own (COM_DISARM_LAND = 2 s)
     for _ in range(int(5.0 / sitl.cfg.bridge.step_s)):

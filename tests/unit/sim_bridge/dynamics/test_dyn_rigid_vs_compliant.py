@@ -3,7 +3,7 @@ import numpy as np
 
 from sim_bridge.dynamics import ARQ, Wall, make_robot
 from sim_bridge.dynamics.robot import Robot
-from sim_bridge.dynamics.state import OMEGA, VEL
+from sim_bridge.dynamics.state import OMEGA, POS, VEL
 
 START = dict(pos_nwu_m=(0.0, 0.0, 1.0), vel_nwu_m_s=(1.5, 0.3, 0.2), q_wxyz=(0.95, 0.1, -0.2, 0.2),
              omega_flu_rad_s=(2.0, -1.0, 3.0))
@@ -28,7 +28,7 @@ def test_locked_compliant_equals_rigid_with_wall_contact():
     touched = []
     a, b = trajectory(rigid, touched=touched), trajectory(locked)
     assert len(touched) > 5  # it hit the wall (several ms of contact)
-    np.testing.assert_allclose(b[:, 0:13], a[:, 0:13], atol=1e-7)
+    np.testing.assert_allclose(b[:, :OMEGA.stop], a[:, :OMEGA.stop], atol=1e-7)
 
 
 def test_stiff_arms_converge_to_rigid():
@@ -37,7 +37,7 @@ def test_stiff_arms_converge_to_rigid():
     for k in (1e5, 1e6, 1e7):
         p = ARQ.with_(k_l_N_m=k, b_l_N_s_m=2.0 * np.sqrt(k * ARQ.arm_mass_kg))
         comp = trajectory(make_robot(p, rtol=1e-9, atol=1e-11))
-        errs.append(np.max(np.abs(comp[:, 0:3] - rigid[:, 0:3])))
+        errs.append(np.max(np.abs(comp[:, POS] - rigid[:, POS])))
     # The difference shrinks roughly in proportion to 1/k (static arm deflection ~ load / k).
     assert errs[0] > errs[1] > errs[2]
     assert errs[2] < 1e-5
