@@ -28,7 +28,7 @@ def _clamp(x, lo, hi):
 
 
 @_jit
-def attitude_rate_sp(q, q_sp, kp, yaw_weight, rate_max, yawrate_ff_rad_s):
+def attitude_rate_sp(q, q_sp, kp, yaw_weight, rate_max, yaw_rate_ff_rad_s):
     """AttitudeControl.update: q, q_sp (w-first, body -> world), gains -> body-rate setpoint [rad/s]."""
     e_z = dcm_z(q)
     e_z_d = dcm_z(q_sp)
@@ -45,12 +45,12 @@ def attitude_rate_sp(q, q_sp, kp, yaw_weight, rate_max, yawrate_ff_rad_s):
     r0 = 2.0 * qe[1] * kp[0]
     r1 = 2.0 * qe[2] * kp[1]
     r2 = 2.0 * qe[3] * kp[2]
-    if math.isfinite(yawrate_ff_rad_s):
+    if math.isfinite(yaw_rate_ff_rad_s):
         # yaw-rate feed-forward is about the world z axis: express it in the body frame
         zb = qrotate(qconj(q), (0.0, 0.0, 1.0))
-        r0 = r0 + zb[0] * yawrate_ff_rad_s
-        r1 = r1 + zb[1] * yawrate_ff_rad_s
-        r2 = r2 + zb[2] * yawrate_ff_rad_s
+        r0 = r0 + zb[0] * yaw_rate_ff_rad_s
+        r1 = r1 + zb[1] * yaw_rate_ff_rad_s
+        r2 = r2 + zb[2] * yaw_rate_ff_rad_s
     return (_clamp(r0, -rate_max[0], rate_max[0]), _clamp(r1, -rate_max[1], rate_max[1]),
             _clamp(r2, -rate_max[2], rate_max[2]))
 

@@ -61,11 +61,11 @@ class AttitudeControl:
             kp[2] = 0.0
         self.kp = tuple(kp)
 
-    def update(self, q: qm.Q, q_sp: qm.Q, yawrate_ff_rad_s: float = float("nan")) -> qm.Vec:
+    def update(self, q: qm.Q, q_sp: qm.Q, yaw_rate_ff_rad_s: float = float("nan")) -> qm.Vec:
         # _kernels.attitude_rate_sp: tilt via the shortest rotation of the thrust axis, yaw mixed in
         # with yaw_weight, rate = kp * 2 Im(q_err) (+ world-z yaw-rate feed-forward), limited.
         return _k.attitude_rate_sp(tuple(q), tuple(q_sp), self.kp, self.yaw_weight, self.gains.rate_max_rad_s,
-                                   float(yawrate_ff_rad_s))
+                                   float(yaw_rate_ff_rad_s))
 
 
 class RateControl:

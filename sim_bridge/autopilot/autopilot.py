@@ -215,7 +215,7 @@ class Autopilot:
                 rate_sp = tuple(x if math.isfinite(x) else 0.0 for x in r)  # type: ignore[assignment]
         else:
             q_sp, thrust = self._outer_q_sp, self._outer_thrust
-            rate_sp = self.att_ctl.update(est.q_wxyz, q_sp, self.traj_sp.yawrate_rad_s)
+            rate_sp = self.att_ctl.update(est.q_wxyz, q_sp, self.traj_sp.yaw_rate_rad_s)
         self.q_sp, self.thrust_sp_norm, self.rate_sp = q_sp, thrust, rate_sp
         torque_n = self.rate_ctl.update(rate_sp, est.omega_flu_rad_s, dt, cmdr.landed, self._saturated)
         s = self.torque_scale
@@ -343,7 +343,7 @@ class Autopilot:
             yaw_rate = -yaw_in * mc.yaw_rate_rad_s  # clockwise (NED) is negative about NWU's up axis
             yaw_sp = NAN
         self._hold_sp = TrajectorySetpoint(pos_nwu_m=tuple(hp), yaw_rad=yaw if yaw_in else yaw_sp)  # type: ignore[arg-type]
-        return TrajectorySetpoint(pos_nwu_m=tuple(pos), vel_nwu_m_s=tuple(vel), yaw_rad=yaw_sp, yawrate_rad_s=yaw_rate)  # type: ignore[arg-type]
+        return TrajectorySetpoint(pos_nwu_m=tuple(pos), vel_nwu_m_s=tuple(vel), yaw_rad=yaw_sp, yaw_rate_rad_s=yaw_rate)  # type: ignore[arg-type]
 
     @staticmethod
     def _wants_climb(sp: TrajectorySetpoint, est: Estimate) -> bool:

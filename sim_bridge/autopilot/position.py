@@ -43,7 +43,7 @@ class TrajectorySetpoint:
     vel_nwu_m_s: tuple[float, float, float] = NAN3
     acc_nwu_m_s2: tuple[float, float, float] = NAN3
     yaw_rad: float = NAN
-    yawrate_rad_s: float = NAN
+    yaw_rate_rad_s: float = NAN
 
     def valid(self) -> bool:
         """PX4 _inputValid: every axis has something, x/y in pairs."""

@@ -81,7 +81,7 @@ def decode_position_target(msg: M.MAVLink_message, q_nwu_flu: qm.Q | None) -> Tr
         vel_nwu_m_s=ned.nwu_from_ned(vel),
         acc_nwu_m_s2=ned.nwu_from_ned(acc),
         yaw_rad=ned.heading_nwu_from_ned(msg.yaw) if yaw_used else NAN,
-        yawrate_rad_s=ned.heading_nwu_from_ned(msg.yaw_rate) if yaw_rate_used else NAN,
+        yaw_rate_rad_s=ned.heading_nwu_from_ned(msg.yaw_rate) if yaw_rate_used else NAN,
     )
     if not sp.valid():
         return Rejected(f"type_mask {tm:#06x}: every axis needs a position, velocity or acceleration, x/y in pairs")

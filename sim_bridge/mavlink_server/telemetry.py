@@ -165,7 +165,7 @@ def position_target_local_ned(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.M
     yaw = ned.heading_ned_from_nwu(sp.yaw_rad) if math.isfinite(sp.yaw_rad) else NAN
     if not math.isfinite(yaw):
         tm |= PositionTargetIgnore.YAW
-    yaw_rate = ned.heading_ned_from_nwu(sp.yawrate_rad_s) if math.isfinite(sp.yawrate_rad_s) else NAN
+    yaw_rate = ned.heading_ned_from_nwu(sp.yaw_rate_rad_s) if math.isfinite(sp.yaw_rate_rad_s) else NAN
     if not math.isfinite(yaw_rate):
         tm |= PositionTargetIgnore.YAW_RATE
     return mav.position_target_local_ned_encode(
