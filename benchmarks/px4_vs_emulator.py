@@ -126,7 +126,7 @@ def failsafe(robot: str, seed: int, px4_dir, after_s: float = 25.0) -> dict:
     while ls.t_s < t_cut + after_s:
         ls.mavlink_out()
         ls.advance(run.dt_s)
-        samples.append((ls.t_s, str(cmd.mode), bool(cmd.armed), float(ls.world.state.x[2])))
+        samples.append((ls.t_s, str(cmd.mode), bool(cmd.armed), float(ls.world.state.pos_nwu_m[2])))
     out["emulated"] = _failsafe_summary(t_cut, samples, None)
     for route in ("direct", "companion"):
         out[f"px4 ({route} mocap)"] = _px4_failsafe(robot, seed, px4_dir, cfg, after_s, route)
@@ -151,7 +151,7 @@ def _px4_failsafe(robot: str, seed: int, px4_dir, cfg, after_s: float, route: st
                 ls.mavlink_out()  # PX4's telemetry is drained (and its HEARTBEAT read), nothing is sent
                 ls.advance(run.dt_s)
                 samples.append((ls.t_s, ls.world.autopilot.commander.mode, bool(ls.world.armed),
-                                float(ls.world.state.x[2])))
+                                float(ls.world.state.pos_nwu_m[2])))
                 if not ls.world.armed and ls.t_s > t_cut + 3.0:
                     break
             sitl_dir = run.ls.sitl.run_dir
@@ -196,12 +196,12 @@ class _Recorder:
         self.accel = []
 
     def __call__(self, r) -> None:
-        x = r.ls.world.state.x
+        st = r.ls.world.state
         self.accel.append(np.asarray(r.ls.world._accel, dtype=float))  # what the IMU model samples (read only)
         self.t.append(r.ls.t_s)
-        self.pos.append(x[0:3].copy())
-        self.vel.append(x[3:6].copy())
-        self.q.append(x[6:10].copy())
+        self.pos.append(st.pos_nwu_m)
+        self.vel.append(st.vel_nwu_m_s)
+        self.q.append(st.q_wxyz)
         s = r.core.last_signals
         self.sig_pitch.append(s.pitch_deg if s is not None and s.pitch_deg is not None else np.nan)
         v = s.vel_nwu_m_s if s is not None and s.vel_nwu_m_s is not None else (np.nan,) * 3
@@ -290,7 +290,8 @@ def companion_view(rec: dict, tc: float, window_s: float = 3.0) -> dict:
 def contact_dv(rec: dict, tc: float, accel_limit_m_s2: float = 16.0 * 9.80665) -> dict:
     """The contact's velocity change along body x (~ world x near 0 deg), 4 ms before to 60 ms after
     the first contact: true, and as the IMU model's 250 Hz samples of the specific force sum it up
-    unclipped and clipped at 16 g (what PX4 can integrate)."""
+    unclipped and clipped at 16 g (what PX4 can integrate; 9.80665 is PX4's CONSTANTS_ONE_G,
+    hil_codec.PX4_G, deliberately not our GRAVITY_M_S2)."""
     from arq_contracts.quat import qrotate_inv
 
     t = rec["t"]
