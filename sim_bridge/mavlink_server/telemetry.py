@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Sequence
 from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -113,7 +114,8 @@ def highres_imu(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message
     g = ned.frd_from_flu(imu.gyro_flu_rad_s)
     mag = ned.frd_from_flu(qm.qrotate_inv(e.q_wxyz, EARTH_FIELD_NWU_G))
     alt = e.pos_nwu_m[2]
-    pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588  # ISA barometric formula
+    base = 1.0 - 2.25577e-5 * alt  # ISA barometric formula; it reaches 0 hPa at 44.3 km (then complex)
+    pressure_hpa = 1013.25 * (base ** 5.25588 if not base < 0.0 else 0.0)
     return mav.highres_imu_encode(
         int(t_s * 1e6), a[0], a[1], a[2], g[0], g[1], g[2], mag[0], mag[1], mag[2],
         pressure_hpa, 0.0, alt, 25.0, HIGHRES_ALL_FIELDS,
@@ -228,8 +230,8 @@ def home_position(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_messa
     if h is None:
         return None
     p = ned.ned_from_nwu(h)
-    lat, lon, alt = geo.global_from_ned(v.origin, p)
-    return mav.home_position_encode(_e7(lat), _e7(lon), int(round(alt * 1000.0)), p[0], p[1], p[2], [1.0, 0.0, 0.0, 0.0],
+    lat, lon, alt = _global(v.origin, p)
+    return mav.home_position_encode(_e7(lat), _e7(lon), _i32(alt * 1000.0), p[0], p[1], p[2], [1.0, 0.0, 0.0, 0.0],
                                     0.0, 0.0, 0.0, int(t_s * 1e6))
 
 
@@ -239,13 +241,41 @@ def _cm_s_i16(v_m_s: float) -> int:
     return max(-32768, min(32767, int(v_m_s * 100.0))) if math.isfinite(v_m_s) else 0
 
 
+#: MAVLink's "unknown" for int32 positions (degE7, mm) where a message defines one (CAMERA_FOV_STATUS,
+#: GLOBAL_POSITION_SENSOR: invalid="INT32_MAX"). GLOBAL_POSITION_INT and GPS_RAW_INT define none; a NaN
+#: or inf estimate is sent as this (int() of it raised inside serve's step), finite values saturate below it.
+INT32_UNKNOWN = 0x7FFFFFFF
+#: MAVLink's "unknown" for GLOBAL_POSITION_INT.hdg and GPS_RAW_INT's eph, epv, vel, cog (invalid="UINT16_MAX").
+UINT16_UNKNOWN = 0xFFFF
+
+
+def _i32(x: float, to_int: Callable[[float], int] = round) -> int:
+    """An int32 field from a scaled value: saturated, INT32_UNKNOWN when not finite."""
+    return max(-0x80000000, min(INT32_UNKNOWN - 1, to_int(x))) if math.isfinite(x) else INT32_UNKNOWN
+
+
+def _u16(x: float) -> int:
+    """A uint16 field that defines UINT16_MAX as unknown: saturated below it, unknown when not finite."""
+    return max(0, min(UINT16_UNKNOWN - 1, int(x))) if math.isfinite(x) else UINT16_UNKNOWN
+
+
 def _e7(deg: float) -> int:
-    return int(round(deg * 1e7))
+    return _i32(deg * 1e7)
 
 
 def _cdeg_heading(yaw_ned_rad: float) -> int:
-    """A heading as PX4 sends it: degrees(wrap_2pi(h)) * 100 (0..35999)."""
+    """A heading as PX4 sends it: degrees(wrap_2pi(h)) * 100 (0..35999); UINT16_UNKNOWN if not finite."""
+    if not math.isfinite(yaw_ned_rad):
+        return UINT16_UNKNOWN
     return int(math.degrees(yaw_ned_rad % (2.0 * math.pi)) * 100.0) % 36000
+
+
+def _global(origin: geo.GlobalOrigin, p_ned_m: Sequence[float]) -> tuple[float, float, float]:
+    """geo.global_from_ned, with NaN lat/lon for a position that is not finite (reproject would return
+    the origin for a NaN north and raise for an inf one)."""
+    if math.isfinite(p_ned_m[0]) and math.isfinite(p_ned_m[1]):
+        return geo.global_from_ned(origin, p_ned_m)
+    return NAN, NAN, origin.alt_m - float(p_ned_m[2])
 
 
 def global_position_int(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | None:
@@ -256,12 +286,13 @@ def global_position_int(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink
         return None
     p = ned.ned_from_nwu(e.pos_nwu_m)
     vel = ned.ned_from_nwu(e.vel_nwu_m_s)
-    lat, lon, alt = geo.global_from_ned(v.origin, p)
+    lat, lon, alt = _global(v.origin, p)
     home_alt = v.home_alt_m()
     rel = alt - (home_alt if home_alt is not None else 0.0)
     hdg = _cdeg_heading(ned.heading_ned_from_nwu(qm.yaw_of(e.q_wxyz)))
-    return mav.global_position_int_encode(_ms(t_s), _e7(lat), _e7(lon), int(alt * 1000.0), int(rel * 1000.0),
-                                          _cm_s_i16(vel[0]), _cm_s_i16(vel[1]), _cm_s_i16(vel[2]), hdg)
+    return mav.global_position_int_encode(_ms(t_s), _e7(lat), _e7(lon), _i32(alt * 1000.0, int),
+                                          _i32(rel * 1000.0, int), _cm_s_i16(vel[0]), _cm_s_i16(vel[1]),
+                                          _cm_s_i16(vel[2]), hdg)
 
 
 def gps_global_origin(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message:
@@ -275,13 +306,13 @@ def gps_raw_int(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message
     g = v.gnss
     if g is None:
         return None
-    lat, lon, alt = geo.global_from_ned(v.origin, ned.ned_from_nwu(g.pos_nwu_m))
+    lat, lon, alt = _global(v.origin, ned.ned_from_nwu(g.pos_nwu_m))
     vn, ve, _ = ned.ned_from_nwu(g.vel_nwu_m_s)
     speed = math.hypot(vn, ve)
-    cog = _cdeg_heading(math.atan2(ve, vn)) if speed > 0.0 else 0
-    alt_mm = int(round(alt * 1000.0))
-    return mav.gps_raw_int_encode(int(g.t_s * 1e6), g.fix_type, _e7(lat), _e7(lon), alt_mm, int(g.hdop * 100),
-                                  int(g.vdop * 100), int(speed * 100.0), cog, g.satellites, alt_mm,
+    cog = 0 if speed == 0.0 else _cdeg_heading(math.atan2(ve, vn))  # NaN velocity: unknown
+    alt_mm = _i32(alt * 1000.0)
+    return mav.gps_raw_int_encode(int(g.t_s * 1e6), g.fix_type, _e7(lat), _e7(lon), alt_mm, _u16(g.hdop * 100),
+                                  _u16(g.vdop * 100), _u16(speed * 100.0), cog, g.satellites, alt_mm,
                                   int(g.eph_m * 1000), int(g.epv_m * 1000), int(g.speed_acc_m_s * 1000), 0, 0)
 
 
@@ -292,8 +323,12 @@ def vfr_hud(mav: M.MAVLink, v: VehicleView, t_s: float) -> M.MAVLink_message | N
     if e is None:
         return None
     vel = ned.ned_from_nwu(e.vel_nwu_m_s)
-    heading = int(math.degrees(ned.heading_ned_from_nwu(qm.yaw_of(e.q_wxyz)) % (2.0 * math.pi))) % 360
-    throttle = int(100.0 * abs(float(v.ap.thrust_sp_norm))) if v.ap.commander.armed else 0
+    yaw = ned.heading_ned_from_nwu(qm.yaw_of(e.q_wxyz))
+    thrust = float(v.ap.thrust_sp_norm)
+    # VFR_HUD defines no "unknown": a NaN heading or thrust is sent as 0, as PX4's float-to-int cast on
+    # a Pixhawk's ARM core gives (int() raised inside serve's step)
+    heading = int(math.degrees(yaw % (2.0 * math.pi))) % 360 if math.isfinite(yaw) else 0
+    throttle = min(0xFFFF, int(100.0 * abs(thrust))) if v.ap.commander.armed and math.isfinite(thrust) else 0
     alt = v.origin.alt_m + float(e.pos_nwu_m[2])
     return mav.vfr_hud_encode(NAN, math.hypot(vel[0], vel[1]), heading, throttle, alt, -vel[2])
 

@@ -56,6 +56,69 @@ def test_global_position_int_saturates_a_diverged_velocity():
     assert len(m.pack(M.MAVLink(None, 1, 1))) > 0
 
 
+INT32_MAX, UINT16_MAX = 2**31 - 1, 2**16 - 1  # MAVLink's "unknown" (GLOBAL_POSITION_INT.hdg defines UINT16_MAX)
+NAN, INF = math.nan, math.inf
+
+
+def diverged(ap, pos=(10.0, 5.0, 2.0), q=YAW_WEST):
+    ap.estimate = Estimate(0.01, pos, (1.0, 2.0, -0.5), (0.0, 0.0, 0.0), q, (0.0, 0.0, 0.0), True)
+
+
+@pytest.mark.parametrize("bad", [NAN, INF, -INF])
+def test_global_position_int_sends_unknown_for_a_non_finite_estimate(bad):
+    # a NaN or inf estimate raised in int()/round() (ValueError, OverflowError) or in the projection
+    # (math.sin(inf)) inside serve's step and killed the emulator mid-flight, as the velocity did
+    ap, ep = vehicle()
+    pack = M.MAVLink(None, 1, 1)
+    diverged(ap, pos=(bad, 5.0, 2.0))  # position: lat/lon (and not the origin's for NaN), altitude kept
+    m = build(ep, telemetry.global_position_int)
+    assert (m.lat, m.lon, m.alt, m.relative_alt, m.hdg) == (INT32_MAX, INT32_MAX, 490000, 2000, 27000)
+    assert len(m.pack(pack)) > 0
+    diverged(ap, pos=(10.0, 5.0, bad))  # altitude: AMSL and above home
+    m = build(ep, telemetry.global_position_int)
+    assert (m.lat, m.lon, m.alt, m.relative_alt) == (473978319, 85455276, INT32_MAX, INT32_MAX)
+    assert len(m.pack(pack)) > 0
+    diverged(ap, q=(NAN, 0.0, 0.0, NAN))  # heading: MAVLink's unknown, the rest as before
+    m = build(ep, telemetry.global_position_int)
+    assert (m.lat, m.lon, m.alt, m.hdg) == (473978319, 85455276, 490000, UINT16_MAX)
+    assert len(m.pack(pack)) > 0
+
+
+def test_global_position_int_saturates_a_far_altitude():
+    ap, ep = vehicle()
+    diverged(ap, pos=(10.0, 5.0, 1e12))  # 1e15 mm: beyond int32, saturated below "unknown"
+    m = build(ep, telemetry.global_position_int)
+    assert (m.alt, m.relative_alt) == (INT32_MAX - 1, INT32_MAX - 1)
+    assert len(m.pack(M.MAVLink(None, 1, 1))) > 0
+
+
+@pytest.mark.parametrize("bad", [NAN, INF])
+def test_gps_raw_int_sends_unknown_for_a_non_finite_fix(bad):
+    _, ep = vehicle(gnss=True)
+    ep.update_gnss(GnssSample(0.01, (bad, -2.0, bad), (bad, -4.0, 0.0), 3, 10, 0.42, 0.5, 0.05, 0.7, 1.1))
+    g = build(ep, telemetry.gps_raw_int)
+    assert (g.lat, g.lon, g.alt, g.alt_ellipsoid) == (INT32_MAX,) * 4
+    assert g.vel == UINT16_MAX and g.cog == (UINT16_MAX if math.isnan(bad) else 0)  # inf north: still a course
+    assert (g.eph, g.epv) == (70, 110)
+    assert len(g.pack(M.MAVLink(None, 1, 1))) > 0
+    ep.update_gnss(GnssSample(0.01, (0.0, 0.0, 0.0), (0.0, -1000.0, 0.0), 3, 10, 0.42, 0.5, 0.05, 0.7, 1.1))
+    assert (build(ep, telemetry.gps_raw_int).vel, build(ep, telemetry.gps_raw_int).cog) == (UINT16_MAX - 1, 9000)
+
+
+@pytest.mark.parametrize("bad", [NAN, INF, -INF, 1e5, -1e5])
+def test_every_stream_survives_a_diverged_estimate(bad):
+    # what serve sends each step, armed: no builder may raise on a diverged estimate or thrust (VFR_HUD's
+    # heading and throttle raised in int(); HIGHRES_IMU's pressure went complex above 44.3 km)
+    ap, ep = vehicle(gnss=True)
+    ep.update_gnss(GnssSample(0.01, (bad, bad, bad), (bad, bad, bad), 3, 10, 0.42, 0.5, 0.05, 0.7, 1.1))
+    diverged(ap, pos=(bad, bad, bad), q=(bad, 0.0, 0.0, bad))
+    ap.commander.armed, ap.thrust_sp_norm, ap.commander.home_nwu_m = True, bad, (bad, bad, bad)
+    pack = M.MAVLink(None, 1, 1)
+    for mid, builder in telemetry.STREAMABLE.items():
+        m = build(ep, builder)
+        assert m is None or len(m.pack(pack)) > 0, mid
+
+
 def test_home_position_and_origin_carry_lat_lon_alt():
     ap, ep = vehicle()
     h = build(ep, telemetry.home_position)
