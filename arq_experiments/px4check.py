@@ -28,6 +28,10 @@ class HoverError:
     max_tilt_deg: float  # the companion's view of the tilt, same samples
     samples: int
     clock_offset_s: float  # ULog time minus companion time
+    # the two parts of the truth error: the companion holding its (PX4's) estimate on the setpoint, and PX4's
+    # estimate against the truth (both rest-aligned, same samples); on a GNSS/baro-aided EKF2 the second dominates
+    tracking_max_m: float = float("nan")  # max |companion's estimate - setpoint|
+    estimator_max_m: float = float("nan")  # max |PX4's vehicle_local_position - truth|
 
 
 def _signals(path: Path) -> dict[str, np.ndarray]:
@@ -61,5 +65,14 @@ def hover_height_error(signals_csv: str | Path, ulog: str | Path, phases: Sequen
     e = truth - sp
     if not len(e):
         raise ValueError("no hover samples inside the ULog")
+    tracking = (s["pz"][m][m2] - rest_est) - sp
+    ekf = read_topic(ulog, "vehicle_local_position", ("z",))
+    h_ekf = -ekf["z"].astype(float)
+    # PX4's estimate at rest where the companion saw the vehicle resting (EKF2's first samples, before its
+    # height source is fused, can sit off by decimetres)
+    t_rest = s["t_s"][on_ground] + off if on_ground.any() else ekf["t_s"][:1]
+    rest_ekf = float(np.median(np.interp(t_rest, ekf["t_s"], h_ekf)))
+    est_err = (np.interp(t[m2], ekf["t_s"], h_ekf) - rest_ekf) - truth
     return HoverError(float(np.abs(e).max()), float(np.abs(e).mean()), float(e.mean()),
-                      float(np.nanmax(s["tilt_deg"][m][m2])), int(len(e)), float(off))
+                      float(np.nanmax(s["tilt_deg"][m][m2])), int(len(e)), float(off),
+                      float(np.nanmax(np.abs(tracking))), float(np.abs(est_err).max()))

@@ -1,6 +1,9 @@
 """`arq-sim experiment collision --world wall|FILE`: the walls the trials fly against; `empty` is refused."""
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 
 from arq_experiments.cli import main
@@ -28,19 +31,25 @@ def test_a_walls_file_is_what_the_trial_flies_against(tmp_path):
     assert "no wall contact" in moved.reasons and moved.a_max_m_s2 != default.a_max_m_s2
 
 
-@pytest.mark.slow
-def test_a_world_with_a_pole_and_a_finite_wall_flies_in_the_collision_experiment(capsys):
-    """`arq-sim experiment collision --world docs/worlds/poles.toml`: the approach meets the pole standing 2.75 m
-    ahead in line with arm 1's motor (the finite wall behind it is out of reach), and the trial is scored."""
-    import json
-    from pathlib import Path
+DOCS_WORLDS = Path(__file__).resolve().parents[2] / "docs" / "worlds"
 
-    world = Path(__file__).resolve().parents[2] / "docs" / "worlds" / "poles.toml"
+
+def _fly_arq_into(capsys, world: Path) -> dict:
+    """One seeded ARQ trial at 2 m/s, 0 deg through `arq-sim experiment collision --world FILE --json`: its
+    trials_detail entry (the command must exit 0)."""
     rc = main(["experiment", "collision", "--robot", "arq", "--speed", "2", "--angle", "0", "--trials", "1",
                "--world", str(world), "--json"])
     out = json.loads(capsys.readouterr().out)
     assert rc == 0
     (trial,) = out["trials_detail"]
+    return trial
+
+
+@pytest.mark.slow
+def test_a_world_with_a_pole_and_a_finite_wall_flies_in_the_collision_experiment(capsys):
+    """`arq-sim experiment collision --world docs/worlds/poles.toml`: the approach meets the pole standing 2.75 m
+    ahead in line with arm 1's motor (the finite wall behind it is out of reach), and the trial is scored."""
+    trial = _fly_arq_into(capsys, DOCS_WORLDS / "poles.toml")
     assert trial["wall_contacts"] >= 1 and "no wall contact" not in (trial["failure_reason"] or "")
     # one cage on a 5 cm pole is softer than two cages on the paper's wall (339 m/s^2 at 2 m/s, docs/results.md)
     assert 0.0 < trial["a_max_m_s2"] < 339.0
@@ -51,17 +60,9 @@ def test_a_world_with_a_pole_and_a_finite_wall_flies_in_the_collision_experiment
 def test_a_box_in_the_approach_path_is_hit_and_the_hit_detected(capsys):
     """`arq-sim experiment collision --world docs/worlds/box.toml`: the floor and a crate whose front face stands
     where the approach ends (x = 2.75 m); the cages touch the crate and the Hall chain detects it."""
-    import json
-    from pathlib import Path
-
-    world = Path(__file__).resolve().parents[2] / "docs" / "worlds" / "box.toml"
-    walls = resolve_world(str(world))
+    walls = resolve_world(str(DOCS_WORLDS / "box.toml"))
     assert [(w.name, w.floor) for w in walls] == [("floor", True), ("crate", False)]  # any wall contact is the crate
-    rc = main(["experiment", "collision", "--robot", "arq", "--speed", "2", "--angle", "0", "--trials", "1",
-               "--world", str(world), "--json"])
-    out = json.loads(capsys.readouterr().out)
-    assert rc == 0
-    (trial,) = out["trials_detail"]
+    trial = _fly_arq_into(capsys, DOCS_WORLDS / "box.toml")
     assert trial["wall_contacts"] >= 1 and "no wall contact" not in (trial["failure_reason"] or "")
     # the crate's face meets the cages at the planned speed and pitch, as the paper's wall does
     assert abs(trial["contact_speed_m_s"] - 2.0) < 0.1 and abs(trial["contact_pitch_deg"]) < 2.0
