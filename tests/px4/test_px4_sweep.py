@@ -67,6 +67,15 @@ def _px4_children(pid: int) -> list[psutil.Process]:
     return out
 
 
+def _first_px4s(driver_pid: int, poll_s: float) -> list[psutil.Process]:
+    """Wait (at most 180 s) until the driver has a px4 descendant; return them."""
+    t0 = time.monotonic()
+    while not (px4 := _px4_children(driver_pid)):
+        assert time.monotonic() - t0 < 180, "no PX4 process started"
+        time.sleep(poll_s)
+    return px4
+
+
 class _Px4Watch:
     """Samples the driver's px4 descendants while it runs: {pid: instance} and the most seen alive at once."""
 
@@ -153,11 +162,7 @@ def test_kill_9_of_the_driver_leaves_no_px4(px4_build, tmp_path):
                                str(tmp_path / "out"), "--workers", "1", "-q"], stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        t0, px4 = time.monotonic(), []
-        while not px4:
-            assert time.monotonic() - t0 < 180, "no PX4 process started"
-            time.sleep(0.3)
-            px4 = _px4_children(driver.pid)
+        _first_px4s(driver.pid, 0.3)
         time.sleep(2.0)  # PX4 booting or flying: mid-trial
         kids = psutil.Process(driver.pid).children(recursive=True)
         os.kill(driver.pid, signal.SIGKILL)
@@ -178,11 +183,7 @@ def test_a_px4_killed_mid_trial_is_that_trials_error_and_the_sweep_goes_on(px4_b
                                "--out", str(out), "--workers", "1", "--json", "-q"], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        t0, px4 = time.monotonic(), []
-        while not px4:
-            assert time.monotonic() - t0 < 180, "no PX4 process started"
-            time.sleep(0.2)
-            px4 = _px4_children(driver.pid)
+        px4 = _first_px4s(driver.pid, 0.2)
         time.sleep(3.0)  # booted (about 1-2 s) and flying
         px4[0].kill()
         stdout, stderr = driver.communicate(timeout=300)
